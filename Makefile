@@ -1,0 +1,32 @@
+# Two commands do all set-up on a fresh machine: `make run` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+COSIM  := $(VENV)/bin/cosim
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test fmus venv bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# Rebuilds only when the C sources change (content hash, see cosim/build_fmus.py).
+fmus: $(STAMP)
+	$(COSIM) build-fmus
+
+run: fmus
+	$(PY) examples/open_loop.py
+
+test: fmus
+	$(PY) -m pytest -q
+
+bench: fmus
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf fmus/build .pytest_cache

@@ -1,0 +1,50 @@
+"""The `cosim` command. Each subcommand lives in its own module, which provides
+`register(subparsers)` adding a parser whose `func(args) -> int` does the work.
+
+Errors: a CosimError (bad input, failed run) prints one line `cosim: error: ...` and exits 2;
+Ctrl-C exits 130. No traceback reaches the user.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from cosim import __version__
+from cosim.errors import CosimError
+
+# Modules that register a subcommand, in the order --help lists them.
+COMMAND_MODULES = [
+    "cosim.build_fmus",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cosim",
+        description="Co-simulation of the Turtle omniwheel robot (FMI plant + report's motion software).",
+    )
+    parser.add_argument("--version", action="version", version=f"turtle-cosim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CosimError as exc:
+        print(f"cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

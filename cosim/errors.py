@@ -1,0 +1,18 @@
+"""The one exception type that the CLI turns into a clear one-line message and exit code 2."""
+
+
+class CosimError(Exception):
+    """Bad input or a failed run, with a message that names the offending field and value."""
+
+
+def require_finite(name: str, value: float) -> float:
+    """Return value as float, or raise CosimError naming the field if it is not a finite number."""
+    import math
+
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise CosimError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise CosimError(f"{name}: expected a finite number, got {value!r}")
+    return v
