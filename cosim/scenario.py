@@ -1,0 +1,217 @@
+"""Scenarios: what a run does, as a validated, plain-data description (design.md 3; issue 4).
+
+A scenario is a TOML file (built-in ones in scenarios/) or a dict built in code. Layout:
+
+    name = "wet-patch"
+    description = "one line"
+    duration = 4.0            # s
+    seed = 1
+    [robot]     robot_id = 2, x0, y0, phi0
+    [planner]   mode = "report" | "fixed", a_max, v_max, plus option names of cosim.motion options
+    [traction]  enabled = true, slip_source = "report" | "observer", plus traction options
+    [estimator] kind = "observer" | "odometry"
+    [control]   bandwidth_hz, ...
+    [plant]     FMU parameter overrides by variable name ("m", "mu.c1", "R[1]", ...)
+    [motor]     DCMotor parameter overrides for all three motors
+    [sensors]   vision.latency_s, accelerometer.noise_std, ...
+    [[events]]  t = 1.0, then one of:
+                target = {x, y, phi, vx, vy}        new goal for the planner (global frame)
+                surface = {wheels = [1, 2], mu_scale = 0.3}
+                force = {Fx, Fy, M}                 external force (global frame) and moment
+                accel_error = {x = 1.5, y = 1.0}    the report's "error + 1": multiplies the measured
+                                                    acceleration the traction controller sees
+
+`--set key=value` overrides any scalar by its dotted path (`planner.a_max=6`, `plant.mu.c1=0.5`,
+`traction.enabled=false`). Every error names the field and the value.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import CosimError
+
+BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+SECTIONS = ("robot", "planner", "traction", "estimator", "control", "plant", "motor", "sensors")
+EVENT_KINDS = {
+    "target": {"x", "y", "phi", "vx", "vy"},
+    "surface": {"wheels", "mu_scale"},
+    "force": {"Fx", "Fy", "M"},
+    "accel_error": {"x", "y"},
+}
+# Sections keyed by FMU/sensor variable names, which contain dots: `mu.c1 = 0.5` in TOML is a nested
+# table, flattened here back to the name "mu.c1".
+FLAT_SECTIONS = ("plant", "motor", "sensors")
+TOP_KEYS = {"name", "description", "duration", "seed", "events", *SECTIONS}
+
+
+@dataclass(frozen=True)
+class Event:
+    t_ns: int
+    kind: str
+    data: dict[str, Any]
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    sections: dict[str, dict[str, Any]] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    source: str = "<code>"
+
+    def section(self, name: str) -> dict[str, Any]:
+        return self.sections.get(name, {})
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (for the log's metadata and for reproducing the run)."""
+        d: dict[str, Any] = {"name": self.name, "description": self.description,
+                             "duration": self.duration_s, "seed": self.seed}
+        d.update(copy.deepcopy(self.sections))
+        d["events"] = [{"t": e.t_ns / 1e9, e.kind: dict(e.data)} for e in self.events]
+        return d
+
+
+def _number(path: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise CosimError(f"{path}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _parse_event(i: int, ev: Any) -> Event:
+    where = f"events[{i}]"
+    if not isinstance(ev, dict):
+        raise CosimError(f"{where}: expected a table, got {ev!r}")
+    if "t" not in ev:
+        raise CosimError(f"{where}.t: missing (time of the event in s)")
+    t = _number(f"{where}.t", ev["t"])
+    if t < 0:
+        raise CosimError(f"{where}.t: must be >= 0, got {t}")
+    kinds = [k for k in ev if k != "t"]
+    if len(kinds) != 1 or kinds[0] not in EVENT_KINDS:
+        raise CosimError(f"{where}: expected exactly one of {sorted(EVENT_KINDS)}, got {kinds}")
+    kind = kinds[0]
+    data = ev[kind]
+    if not isinstance(data, dict):
+        raise CosimError(f"{where}.{kind}: expected a table, got {data!r}")
+    unknown = set(data) - EVENT_KINDS[kind]
+    if unknown:
+        raise CosimError(f"{where}.{kind}: unknown field(s) {sorted(unknown)}; "
+                         f"allowed: {sorted(EVENT_KINDS[kind])}")
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        if kind == "surface" and k == "wheels":
+            if (not isinstance(v, list) or not v
+                    or any(isinstance(w, bool) or w not in (1, 2, 3) for w in v)):
+                raise CosimError(f"{where}.surface.wheels: expected a list of wheel numbers 1..3, got {v!r}")
+            out[k] = [int(w) for w in v]
+        else:
+            out[k] = _number(f"{where}.{kind}.{k}", v)
+    if kind == "surface":
+        if "wheels" not in out or "mu_scale" not in out:
+            raise CosimError(f"{where}.surface: needs both 'wheels' and 'mu_scale'")
+        if out["mu_scale"] < 0:
+            raise CosimError(f"{where}.surface.mu_scale: must be >= 0, got {out['mu_scale']}")
+    if kind == "target" and not ({"x", "y", "phi"} & set(out)):
+        raise CosimError(f"{where}.target: needs at least one of x, y, phi")
+    return Event(round(t * 1e9), kind, out)
+
+
+def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
+    """Validate a scenario given as plain data; raises CosimError naming the bad field."""
+    if not isinstance(d, dict):
+        raise CosimError(f"{source}: expected a table at the top level")
+    unknown = set(d) - TOP_KEYS
+    if unknown:
+        raise CosimError(f"{source}: unknown top-level field(s) {sorted(unknown)}; allowed: {sorted(TOP_KEYS)}")
+    name = d.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise CosimError(f"name: expected a non-empty string, got {name!r}")
+    duration = _number("duration", d.get("duration", 5.0))
+    if not 0 < duration <= 24 * 3600:
+        raise CosimError(f"duration: must be in (0, 86400] s, got {duration}")
+    seed = d.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise CosimError(f"seed: expected a non-negative integer, got {seed!r}")
+    sections = {}
+    for s in SECTIONS:
+        sec = d.get(s, {})
+        if not isinstance(sec, dict):
+            raise CosimError(f"{s}: expected a table, got {sec!r}")
+        sections[s] = _flatten(sec) if s in FLAT_SECTIONS else copy.deepcopy(sec)
+    events_raw = d.get("events", [])
+    if not isinstance(events_raw, list):
+        raise CosimError(f"events: expected an array of tables, got {events_raw!r}")
+    events = sorted((_parse_event(i, e) for i, e in enumerate(events_raw)), key=lambda e: e.t_ns)
+    return Scenario(name, str(d.get("description", "")), duration, seed, sections, events, source)
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name (`wet-patch`) or a TOML file by path."""
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        p = BUILTIN_DIR / f"{name_or_path}.toml"
+        if not p.exists():
+            raise CosimError(f"scenario {str(name_or_path)!r}: no such built-in scenario; "
+                             f"available: {', '.join(builtin_names())}")
+    if not p.is_file():
+        raise CosimError(f"scenario {str(p)!r}: file not found")
+    try:
+        d = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise CosimError(f"scenario {p.name}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise CosimError(f"scenario {p.name}: not a UTF-8 text file") from None
+    d.setdefault("name", p.stem)
+    return from_dict(d, str(p))
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def parse_value(text: str) -> Any:
+    """A --set value: TOML scalar syntax (numbers, true/false, "strings"), bare words as strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
+    """Apply `key=value` overrides (dotted paths into the sections or top-level fields)."""
+    d = sc.to_dict()
+    for item in overrides:
+        if "=" not in item:
+            raise CosimError(f"--set {item!r}: expected key=value, e.g. planner.a_max=6")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        value = parse_value(text.strip())
+        top, _, rest = key.partition(".")
+        if top in ("duration", "seed", "name", "description") and not rest:
+            d[top] = value
+        elif top in SECTIONS and rest:
+            # Plant/motor variable names contain dots themselves ("mu.c1"): keep the rest whole.
+            d.setdefault(top, {})[rest] = value
+        else:
+            raise CosimError(f"--set {key!r}: unknown key; use duration, seed, or SECTION.NAME "
+                             f"with SECTION one of {', '.join(SECTIONS)}")
+    return from_dict(d, sc.source)

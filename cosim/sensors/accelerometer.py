@@ -1,0 +1,28 @@
+"""Accelerometer: the plant's ideal specific force `acc.f` at the mount (sensor frame, gravity
+included) plus white noise and a constant per-axis bias drawn once per run (design.md 5).
+Defaults: a MEMS part of the ADXL-class, ~0.05 m/s^2 rms noise per 1 kHz sample, bias ~0.1 m/s^2."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AccelerometerParams:
+    noise_std: float = 0.05   # m/s^2 per sample, per axis
+    bias_std: float = 0.10    # m/s^2, std of the constant bias drawn per run
+
+
+class Accelerometer:
+    def __init__(self, rng: np.random.Generator, params: AccelerometerParams = AccelerometerParams()):
+        if params.noise_std < 0 or params.bias_std < 0:
+            raise ValueError(f"accelerometer: noise_std and bias_std must be >= 0, got {params}")
+        self.params = params
+        self._rng = rng
+        self.bias = rng.normal(0.0, params.bias_std, 3)
+
+    def sample(self, f_true) -> list[float]:
+        noise = self._rng.normal(0.0, self.params.noise_std, 3)
+        return [float(f_true[i] + self.bias[i] + noise[i]) for i in range(3)]
