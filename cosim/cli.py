@@ -17,6 +17,7 @@ from cosim.errors import CosimError
 # Modules that register a subcommand, in the order --help lists them.
 COMMAND_MODULES = [
     "cosim.build_fmus",
+    "cosim.info",
 ]
 
 

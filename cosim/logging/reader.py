@@ -1,0 +1,178 @@
+"""Reading run logs back: decoded messages, per-topic numpy arrays, and the log summary.
+
+Uses the official `mcap` reader (with chunk CRC validation). Times are returned as simulated time
+in ns (log_time minus the writer's fixed epoch). A missing, malformed or truncated file raises
+CosimError with a one-line message.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import orjson
+from mcap.reader import SeekingReader
+
+from cosim.errors import CosimError
+from cosim.logging._mcap import MAGIC
+from cosim.logging.topics import TOPICS
+from cosim.logging.writer import EPOCH_NS
+
+
+@contextmanager
+def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
+    """Open and check a log file; translate every failure into a one-line CosimError."""
+    path = Path(path)
+    try:
+        f = open(path, "rb")
+    except FileNotFoundError:
+        raise CosimError(f"log: no such file: {path}") from None
+    except OSError as exc:
+        raise CosimError(f"log: cannot open {path}: {exc.strerror or exc}") from None
+    with f:
+        size = os.fstat(f.fileno()).st_size
+        head = f.read(len(MAGIC))
+        if head != MAGIC[: len(head)] or size < len(MAGIC):
+            raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
+        f.seek(max(size - len(MAGIC), 0))
+        if size < 2 * len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
+            raise CosimError(f"log: {path} is truncated or was not finalized (no MCAP footer)")
+        f.seek(0)
+        try:
+            yield f, SeekingReader(f, validate_crcs=True)
+        except CosimError:
+            raise
+        except Exception as exc:  # mcap, zstd, struct and JSON errors alike: the file is corrupt
+            raise CosimError(f"log: {path} is corrupt: {type(exc).__name__}: {exc}") from None
+
+
+def read_messages(path: str | Path, topics: Iterable[str] | None = None
+                  ) -> Iterator[tuple[str, int, dict]]:
+    """Yield (topic, t_ns, payload) for every message (or those of `topics`), in time order.
+
+    t_ns is the simulated time in ns; payload is the decoded JSON (null -> None).
+    """
+    wanted = None if topics is None else list(topics)
+    with _open_log(path) as (_, reader):
+        if reader.get_summary() is None:
+            raise CosimError(f"log: {path} has no summary section")
+        loads = orjson.loads
+        for _, channel, message in reader.iter_messages(topics=wanted):
+            yield channel.topic, message.log_time - EPOCH_NS, loads(message.data)
+
+
+def _flatten(payload: dict, prefix: str = "") -> dict[str, Any]:
+    # Nested objects (e.g. /tf's translation) become dotted names: "translation.x".
+    flat: dict[str, Any] = {}
+    for key, value in payload.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _column(values: list) -> np.ndarray:
+    """A numpy column: float (None -> nan), bool, 2-D float for equal-length arrays, else object."""
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, bool) for v in present):
+        if len(present) == len(values):
+            return np.array(values, dtype=bool)
+        return np.array([np.nan if v is None else float(v) for v in values])
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return np.array([np.nan if v is None else v for v in values], dtype=float)
+    if all(isinstance(v, list) for v in present) and present:
+        sizes = {len(v) for v in present}
+        numeric = all(x is None or (isinstance(x, (int, float)) and not isinstance(x, bool))
+                      for v in present for x in v)
+        if len(sizes) == 1 and numeric:
+            n = sizes.pop()
+            return np.array([[np.nan] * n if v is None else [np.nan if x is None else x for x in v]
+                             for v in values], dtype=float).reshape(len(values), n)
+    return np.array(values, dtype=object)
+
+
+def read_topic_arrays(path: str | Path, topic: str) -> dict[str, np.ndarray]:
+    """All messages of one topic as columns: {"t_ns": int64 ns, "t": float s, field: array, ...}.
+
+    Scalars give 1-D arrays (null -> nan; booleans stay bool unless a null occurs), arrays of n give
+    shape (len, n), strings give object arrays; nested objects give dotted names ("translation.x").
+    Catalogue fields come first, in catalogue order. A catalogue topic with no messages gives empty
+    columns; a topic neither in the log nor in the catalogue is an error.
+    """
+    times: list[int] = []
+    rows: list[dict] = []
+    for _, t_ns, payload in read_messages(path, [topic]):
+        times.append(t_ns)
+        rows.append(_flatten(payload))
+    entry = TOPICS.get(topic)
+    if not rows and entry is None:
+        raise CosimError(f"topic: {topic!r} is not in {path} nor in the topic catalogue")
+    names = list(entry.field_names()) if entry is not None else []
+    for row in rows:
+        names.extend(k for k in row if k not in names)
+    t_ns = np.array(times, dtype=np.int64)
+    columns: dict[str, np.ndarray] = {"t_ns": t_ns, "t": t_ns * 1e-9}
+    for name in names:
+        columns[name] = _column([row.get(name) for row in rows])
+    return columns
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic of a log: schema, message count and mean rate over the log's duration."""
+
+    topic: str
+    schema_name: str
+    message_encoding: str
+    count: int
+    rate_hz: float
+
+
+@dataclass(frozen=True)
+class LogSummary:
+    """What `cosim info` prints: times are simulated (ns since the run's start epoch)."""
+
+    path: str
+    library: str
+    profile: str
+    start_ns: int
+    end_ns: int
+    message_count: int
+    chunk_count: int
+    file_size: int
+    topics: tuple[TopicSummary, ...]
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) * 1e-9
+
+
+def log_summary(path: str | Path) -> LogSummary:
+    """Read the summary section of a log: duration, per-topic schema/count/rate, metadata."""
+    with _open_log(path) as (f, reader):
+        header = reader.get_header()
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None:
+            raise CosimError(f"log: {path} has no summary statistics")
+        stats = summary.statistics
+        start = stats.message_start_time - EPOCH_NS if stats.message_count else 0
+        end = stats.message_end_time - EPOCH_NS if stats.message_count else 0
+        duration = (end - start) * 1e-9
+        topics = []
+        for channel_id, channel in sorted(summary.channels.items(), key=lambda kv: kv[1].topic):
+            schema = summary.schemas.get(channel.schema_id)
+            count = stats.channel_message_counts.get(channel_id, 0)
+            topics.append(TopicSummary(channel.topic, schema.name if schema else "",
+                                       channel.message_encoding, count,
+                                       count / duration if duration > 0 else 0.0))
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        size = os.fstat(f.fileno()).st_size
+    return LogSummary(str(path), header.library, header.profile, start, end, stats.message_count,
+                      stats.chunk_count, size, tuple(topics), metadata)

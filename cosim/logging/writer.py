@@ -1,0 +1,255 @@
+"""`McapLog`: the run's MCAP log (design.md section 6).
+
+Time: `t_ns` is the integer simulated time in ns. Each message gets
+log_time = publish_time = EPOCH_NS + t_ns, with the fixed epoch 2026-01-01T00:00:00Z, so Foxglove
+shows a run starting at that date and every run of a scenario has identical timestamps. Messages
+must come in non-decreasing time; going backwards is an error.
+
+Encoding: JSON (orjson) with the catalogue's JSON Schemas (cosim.logging.topics). NaN and +/-inf
+are not valid JSON and are written as null. numpy arrays and scalars are accepted.
+
+Robustness: the file is finalized (last chunk, summary, footer) by `close()`, which is idempotent and
+runs when the `with` block ends for any reason, an exception or Ctrl-C included; an /events error
+message records why a run ended early. Memory stays bounded: chunks of `chunk_size` bytes are
+compressed and written as they fill.
+"""
+
+from __future__ import annotations
+
+import numbers
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import orjson
+
+from cosim import __version__
+from cosim.errors import CosimError
+from cosim.logging import foxglove
+from cosim.logging._mcap import McapStreamWriter
+from cosim.logging.topics import TOPICS, Topic, get_topic
+
+EPOCH_NS = 1_767_225_600 * 1_000_000_000  # 2026-01-01T00:00:00Z in ns since the Unix epoch
+EPOCH_ISO = "2026-01-01T00:00:00Z"
+SCENE_PERIOD_NS = 100_000_000  # /scene at 10 Hz (and on change of the target)
+
+_DUMPS_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+
+
+def _as_time_ns(t_ns: Any) -> int:
+    # Integer time is a design rule: a float here means time was accumulated somewhere.
+    if isinstance(t_ns, bool) or not hasattr(t_ns, "__index__"):
+        raise CosimError(f"t_ns: expected an integer number of nanoseconds, got {t_ns!r}")
+    value = int(t_ns)
+    if value < 0:
+        raise CosimError(f"t_ns: expected a time >= 0 ns, got {value}")
+    return value
+
+
+def _check_metadata(metadata: dict) -> dict[str, dict[str, str]]:
+    if not isinstance(metadata, dict):
+        raise CosimError(f"metadata: expected a dict of records, got {type(metadata).__name__}")
+    for name, record in metadata.items():
+        if not isinstance(name, str) or not name:
+            raise CosimError(f"metadata: record names must be non-empty strings, got {name!r}")
+        if not isinstance(record, dict):
+            raise CosimError(f"metadata[{name!r}]: expected a dict of str -> str, got {record!r}")
+        for key, value in record.items():
+            if not isinstance(key, str) or not isinstance(value, str):
+                raise CosimError(f"metadata[{name!r}][{key!r}]: keys and values must be strings, "
+                                 f"got {value!r}")
+    return metadata
+
+
+class McapLog:
+    """A run's MCAP log file; use as a context manager.
+
+    path: the .mcap file to create (parent folders are created). metadata: MCAP metadata records,
+    name -> {key: value} with string values (scenario, parameters, seed, FMU hashes, version...).
+    validate: check every custom payload against the catalogue (for tests; costs time).
+    """
+
+    def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None, *,
+                 validate: bool = False, chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        metadata = _check_metadata(metadata or {})
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise CosimError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
+        self._writer: McapStreamWriter | None = McapStreamWriter(
+            self._file, profile="", library=f"turtle-cosim {__version__}", chunk_size=chunk_size)
+        self._add = self._writer.add_message
+        self._channels: dict[str, int] = {}
+        self._validate = validate
+        self._last_ns = 0
+        self._last_scene_ns: int | None = None
+        self._last_target: tuple | None = None
+        self._field = foxglove.field_entity(0)
+        for name, record in metadata.items():
+            self._writer.add_metadata(name, record)
+
+    # ------------------------------------------------------------------ core
+    def write(self, topic: str, t_ns: int, payload: dict) -> None:
+        """Log one message: payload (a dict of the topic's fields) at simulated time t_ns (int ns)."""
+        if type(t_ns) is not int:
+            t_ns = _as_time_ns(t_ns)
+        if t_ns < self._last_ns:
+            raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
+                             f"({self._last_ns} ns); messages must be written in time order")
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._register(topic)
+        if self._validate:
+            validate_payload(topic, payload)
+        try:
+            data = orjson.dumps(payload, option=_DUMPS_OPTIONS)
+        except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
+            raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
+        log_time = EPOCH_NS + t_ns
+        self._add(channel, log_time, data, log_time)
+        self._last_ns = t_ns
+
+    def _register(self, topic: str) -> int:
+        if self._writer is None:
+            raise CosimError(f"log: {self.path} is closed; cannot write {topic}")
+        entry = get_topic(topic)
+        schema_id = self._writer.register_schema(
+            entry.schema_name, "jsonschema", orjson.dumps(entry.json_schema()))
+        channel = self._writer.register_channel(topic, "json", schema_id)
+        self._channels[topic] = channel
+        return channel
+
+    # ------------------------------------------------------------------ helpers for foxglove topics
+    def write_tf(self, t_ns: int, parent: str, child: str, x: float, y: float, phi: float) -> None:
+        """Log a planar transform on /tf (e.g. "world" -> "robot" or -> "robot_estimate")."""
+        t_ns = _as_time_ns(t_ns)
+        self.write("/tf", t_ns, foxglove.frame_transform(EPOCH_NS + t_ns, parent, child, x, y, phi))
+
+    def write_scene(self, t_ns: int, target: tuple[float, ...] | None = None, *,
+                    with_estimate: bool = True, force: bool = False) -> bool:
+        """Log /scene (field, robot, estimate outline, target) if due; returns True if written.
+
+        Call it every tick: it writes at SCENE_PERIOD_NS (10 Hz), on the first call, when the target
+        (x, y) or (x, y, phi) changes, or when force is true. The robot is drawn in the `robot` frame
+        (and the outline in `robot_estimate`), so it moves with /tf between scene messages.
+        """
+        t_ns = _as_time_ns(t_ns)
+        target = None if target is None else tuple(float(v) for v in target)
+        if target is not None and len(target) not in (2, 3):
+            raise CosimError(f"target: expected (x, y) or (x, y, phi), got {target!r}")
+        due = (force or self._last_scene_ns is None or target != self._last_target
+               or t_ns - self._last_scene_ns >= SCENE_PERIOD_NS)
+        if not due:
+            return False
+        time = EPOCH_NS + t_ns
+        entities = [{**self._field, "timestamp": foxglove.stamp(time)}, foxglove.robot_entity(time)]
+        if with_estimate:
+            entities.append(foxglove.robot_entity(time, "robot_estimate", estimate=True))
+        if target is not None:
+            phi = target[2] if len(target) == 3 else None
+            entities.append(foxglove.target_entity(time, target[0], target[1], phi))
+        self.write("/scene", t_ns, {"deletions": [], "entities": entities})
+        self._last_scene_ns, self._last_target = t_ns, target
+        return True
+
+    def write_event(self, t_ns: int, level: str | int, message: str, name: str = "cosim") -> None:
+        """Log a foxglove.Log event on /events; level is debug|info|warning|error|fatal or 0..5."""
+        if isinstance(level, str) and level.lower() in foxglove.LOG_LEVELS:
+            level = foxglove.LOG_LEVELS[level.lower()]
+        elif not (isinstance(level, int) and not isinstance(level, bool) and 0 <= level <= 5):
+            raise CosimError(f"level: expected one of {', '.join(foxglove.LOG_LEVELS)} or 0..5, "
+                             f"got {level!r}")
+        t_ns = _as_time_ns(t_ns)
+        self.write("/events", t_ns, foxglove.log_message(EPOCH_NS + t_ns, level, str(message), name))
+
+    # ------------------------------------------------------------------ lifecycle
+    @property
+    def closed(self) -> bool:
+        return self._writer is None
+
+    @property
+    def last_time_ns(self) -> int:
+        """Simulated time of the latest message written (0 before any)."""
+        return self._last_ns
+
+    def close(self) -> None:
+        """Finalize the file (last chunk, summary, footer) and close it. Safe to call twice."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        self._add = _closed_add
+        try:
+            writer.finish()
+        except OSError as exc:
+            raise CosimError(f"log: cannot finalize {self.path}: {exc.strerror or exc}") from None
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is not None and self._writer is not None:
+            try:  # record why the run stopped; never mask the original exception
+                text = f"{exc_type.__name__}: {exc}" if str(exc) else exc_type.__name__
+                self.write_event(self._last_ns, "error", f"run aborted: {text}")
+            except Exception:  # noqa: BLE001
+                pass
+        self.close()
+        return False
+
+
+def _closed_add(*_args) -> None:
+    raise CosimError("log: the log is closed; no more messages can be written")
+
+
+# ---------------------------------------------------------------------- validation (tests)
+def validate_payload(topic: str, payload: dict) -> None:
+    """Check a payload against the catalogue: every field present, no unknown field, right JSON
+    types and array sizes. Raises CosimError naming topic.field and the value. Foxglove topics
+    are only checked to be dicts."""
+    entry: Topic = get_topic(topic)
+    if not isinstance(payload, dict):
+        raise CosimError(f"{topic}: payload must be a dict, got {type(payload).__name__}")
+    if not entry.is_custom:
+        return
+    names = entry.field_names()
+    missing = [n for n in names if n not in payload]
+    unknown = [k for k in payload if k not in names]
+    if missing:
+        raise CosimError(f"{topic}: missing field(s) {', '.join(missing)}")
+    if unknown:
+        raise CosimError(f"{topic}: unknown field(s) {', '.join(map(str, unknown))} "
+                         f"(add them to cosim/logging/topics.py)")
+    for f in entry.fields:
+        value = payload[f.name]
+        if f.size is None:
+            _check_value(f"{topic}.{f.name}", f.type, value)
+            continue
+        try:
+            items = list(value)
+        except TypeError:
+            raise CosimError(f"{topic}.{f.name}: expected an array of {f.size}, got {value!r}") from None
+        if len(items) != f.size:
+            raise CosimError(f"{topic}.{f.name}: expected {f.size} elements, got {len(items)}")
+        for i, item in enumerate(items):
+            _check_value(f"{topic}.{f.name}[{i}]", f.type, item)
+
+
+def _check_value(where: str, kind: str, value: Any) -> None:
+    # numbers and integers may be None or non-finite (both are written as null)
+    if kind == "boolean":
+        ok = isinstance(value, (bool, np.bool_))
+    elif kind == "string":
+        ok = isinstance(value, str)
+    elif kind == "integer":
+        ok = value is None or (isinstance(value, numbers.Integral) and not isinstance(value, bool))
+    else:
+        ok = value is None or (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)))
+    if not ok:
+        raise CosimError(f"{where}: expected a {kind}, got {value!r}")
+
+
+__all__ = ["EPOCH_NS", "EPOCH_ISO", "McapLog", "validate_payload", "TOPICS"]
