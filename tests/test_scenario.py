@@ -1,0 +1,68 @@
+"""Scenario files: the built-ins load, bad input gets an error naming the field, --set overrides."""
+
+import pytest
+
+from cosim import scenario
+from cosim.errors import CosimError
+
+
+def test_all_builtins_load_and_are_ordered():
+    names = scenario.builtin_names()
+    for required in ("x-move", "xy-move", "deviation", "traction-error", "traction-vmax", "keeper",
+                     "sprint", "wet-patch"):
+        assert required in names
+    for n in names:
+        sc = scenario.load(n)
+        assert sc.name == n and sc.duration_s > 0 and sc.description
+        ts = [e.t_ns for e in sc.events]
+        assert ts == sorted(ts)
+        assert any(e.kind == "target" for e in sc.events)
+
+
+@pytest.mark.parametrize(
+    "d, message",
+    [
+        ({"duration": -1}, "duration: must be in"),
+        ({"duration": "long"}, "duration: expected a finite number"),
+        ({"seed": 1.5}, "seed: expected a non-negative integer"),
+        ({"bogus": 1}, "unknown top-level field"),
+        ({"events": [{"target": {"x": 1}}]}, r"events\[0\].t: missing"),
+        ({"events": [{"t": 0, "teleport": {}}]}, r"events\[0\]: expected exactly one of"),
+        ({"events": [{"t": 0, "target": {"z": 1}}]}, r"events\[0\].target: unknown field"),
+        ({"events": [{"t": 0, "surface": {"wheels": [4], "mu_scale": 0.3}}]}, "wheel numbers 1..3"),
+        ({"events": [{"t": 0, "surface": {"wheels": [1], "mu_scale": -1}}]}, "mu_scale: must be >= 0"),
+        ({"events": [{"t": 0, "force": {"Fx": float("nan")}}]}, r"events\[0\].force.Fx: expected a finite"),
+        ({"planner": 3}, "planner: expected a table"),
+    ],
+)
+def test_bad_scenarios_name_the_field(d, message):
+    with pytest.raises(CosimError, match=message):
+        scenario.from_dict({"name": "t", **d})
+
+
+def test_overrides_and_flattened_plant_names(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('duration = 1.0\n[plant]\nmu.c1 = 0.5\n[[events]]\nt = 0\ntarget = { x = 1.0 }\n')
+    sc = scenario.load(p)
+    assert sc.section("plant") == {"mu.c1": 0.5}
+    sc2 = scenario.apply_overrides(sc, ["planner.a_max=6", "traction.enabled=false", "plant.mu.c2=20",
+                                        "duration=2.5", 'planner.mode="fixed"'])
+    assert sc2.section("planner") == {"a_max": 6, "mode": "fixed"}
+    assert sc2.section("traction") == {"enabled": False}
+    assert sc2.section("plant") == {"mu.c1": 0.5, "mu.c2": 20}
+    assert sc2.duration_s == 2.5
+    with pytest.raises(CosimError, match="expected key=value"):
+        scenario.apply_overrides(sc, ["planner.a_max"])
+    with pytest.raises(CosimError, match="unknown key"):
+        scenario.apply_overrides(sc, ["warp.speed=9"])
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(CosimError, match="no such built-in scenario"):
+        scenario.load("no-such-scenario")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = = 3")
+    with pytest.raises(CosimError, match="invalid TOML"):
+        scenario.load(bad)
+    with pytest.raises(CosimError, match="file not found"):
+        scenario.load(tmp_path / "nope.toml")
