@@ -239,3 +239,23 @@ def get_topic(name: str) -> Topic:
         return TOPICS[name]
     except KeyError:
         raise CosimError(f"topic: unknown topic {name!r} (known: {', '.join(TOPICS)})") from None
+
+
+def example_payload(name: str, value: float = 0.0) -> dict:
+    """A complete payload for a custom topic, every number set from `value` (tests, benchmarks,
+    and a template for the master: shows the exact keys and array sizes a topic expects)."""
+    entry = get_topic(name)
+    if not entry.is_custom:
+        raise ValueError(f"{name} uses a Foxglove schema; build it with cosim.logging.foxglove")
+    out: dict = {}
+    for i, f in enumerate(entry.fields):
+        def scalar(j: int):
+            if f.type == "boolean":
+                return (int(value) + i + j) % 2 == 0
+            if f.type == "string":
+                return "report"
+            if f.type == "integer":
+                return int(value) + i + j
+            return value + 0.25 * i + 0.125 * j
+        out[f.name] = scalar(0) if f.size is None else [scalar(j) for j in range(f.size)]
+    return out

@@ -96,6 +96,7 @@ class McapLog:
         if type(t_ns) is not int:
             t_ns = _as_time_ns(t_ns)
         if t_ns < self._last_ns:
+            _as_time_ns(t_ns)  # a negative time gets its own message
             raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
                              f"({self._last_ns} ns); messages must be written in time order")
         channel = self._channels.get(topic)
