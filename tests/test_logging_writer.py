@@ -258,3 +258,30 @@ def test_scene_rate_change_and_content(tmp_path):
     disc = entities["target"]["cylinders"][0]["pose"]["position"]
     assert (disc["x"], disc["y"]) == (-2.0, 4.0)
     assert yaw(entities["target"]["arrows"][0]["pose"]["orientation"]) == pytest.approx(0.5)
+
+
+def test_streams_to_disk_while_running_and_stops_its_thread(tmp_path):
+    import threading
+
+    path = tmp_path / "stream.mcap"
+    before = set(threading.enumerate())
+    with McapLog(path, chunk_size=8 * 1024) as log:
+        for k in range(2000):
+            log.write("/plant/truth", k * MS, example_payload("/plant/truth", float(k)))
+        # chunks are compressed and written as they fill, not held until close
+        on_disk = path.stat().st_size
+        assert on_disk > 50 * 1024
+        ours = [t for t in set(threading.enumerate()) - before if t.name.startswith("mcap-zstd")]
+        assert ours
+    assert path.stat().st_size > on_disk
+    assert not any(t.is_alive() for t in ours)
+
+
+def test_scene_target_is_checked(tmp_path):
+    with McapLog(tmp_path / "t.mcap") as log:
+        with pytest.raises(CosimError, match="target"):
+            log.write_scene(0, (1.0,))
+        with pytest.raises(CosimError, match="target\\[1\\]"):
+            log.write_scene(0, (1.0, math.nan))
+        assert log.write_scene(0, np.array([1.0, 2.0])) is True
+        assert log.write_scene(MS, np.array([1.0, 2.0])) is False

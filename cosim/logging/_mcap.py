@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from typing import BinaryIO
 
 import zstandard
@@ -26,7 +27,7 @@ OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 
 _RECORD_HEAD = struct.Struct("<BQ")
 # opcode, record length, channel id, sequence, log time, publish time; the data follows.
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_pack_message_head = struct.Struct("<BQHIQQ").pack
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
 
 
@@ -59,7 +60,8 @@ class McapStreamWriter:
         self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self._chunk = bytearray()
         self._chunk_start = self._chunk_end = 0
-        self._chunk_messages = 0
+        self._compressor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-zstd")
+        self._pending: tuple | None = None
         self._chunk_index: dict[int, list[int]] = {}  # channel -> flat [log_time, offset, ...]
         self._schemas: list[bytes] = []
         self._channels: list[bytes] = []
@@ -99,23 +101,25 @@ class McapStreamWriter:
         """Append one Message record to the open chunk (log_time must not decrease)."""
         chunk = self._chunk
         offset = len(chunk)
-        chunk += _MESSAGE_HEAD.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0,
+        chunk += _pack_message_head(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0,
                                     log_time, publish_time)
         chunk += data
         index = self._chunk_index.get(channel_id)
         if index is None:
-            self._chunk_index[channel_id] = [log_time, offset]
+            self._first_in_chunk(channel_id, log_time, offset)
         else:
             index += (log_time, offset)
-        self._counts[channel_id] += 1
-        if self._chunk_messages == 0:
+        self._chunk_end = log_time
+        if len(chunk) >= self._chunk_size:
+            self.flush_chunk()
+
+    def _first_in_chunk(self, channel_id: int, log_time: int, offset: int) -> None:
+        # The first message of a channel in this chunk (and maybe the chunk's first message).
+        if not self._chunk_index:
             self._chunk_start = log_time
             if self._first_time is None:
                 self._first_time = log_time
-        self._chunk_messages += 1
-        self._chunk_end = self._last_time = log_time
-        if len(chunk) >= self._chunk_size:
-            self.flush_chunk()
+        self._chunk_index[channel_id] = [log_time, offset]
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write a Metadata record (outside chunks, as the spec requires) and index it."""
@@ -125,34 +129,51 @@ class McapStreamWriter:
         self._write(rec)
 
     def flush_chunk(self) -> None:
-        """Compress and write the open chunk, then its message indexes."""
+        """Close the open chunk and hand it to the compression thread.
+
+        zstd releases the GIL, so compression overlaps the simulation; at most one chunk is being
+        compressed while the next one fills (memory stays bounded by about two chunks).
+        """
         if not self._chunk:
             return
-        if self._chunk_messages == 0:  # only schema/channel records: no time range
+        self._write_pending()
+        index, self._chunk_index = self._chunk_index, {}
+        for channel_id, entries in index.items():
+            self._counts[channel_id] += len(entries) // 2
+        if index:
+            self._last_time = self._chunk_end
+        else:  # only schema/channel records: no time range
             self._chunk_start = self._chunk_end = 0
         raw = bytes(self._chunk)
-        compressed = self._zstd.compress(raw)
+        self._chunk = bytearray()
+        self._pending = (self._compressor.submit(self._zstd.compress, raw), raw,
+                         self._chunk_start, self._chunk_end, index)
+
+    def _write_pending(self) -> None:
+        """Write the chunk being compressed (if any), then its message indexes."""
+        if self._pending is None:
+            return
+        future, raw, start, end, index = self._pending
+        self._pending = None
+        compressed = future.result()
         chunk_offset = self._pos
-        head = (struct.pack("<QQQI", self._chunk_start, self._chunk_end, len(raw), zlib.crc32(raw))
+        head = (struct.pack("<QQQI", start, end, len(raw), zlib.crc32(raw))
                 + _string("zstd") + struct.pack("<Q", len(compressed)))
         self._write(_RECORD_HEAD.pack(OP_CHUNK, len(head) + len(compressed)) + head)
         self._write(compressed)
         chunk_length = self._pos - chunk_offset
         index_start = self._pos
         offsets = bytearray()
-        for channel_id in sorted(self._chunk_index):
-            entries = self._chunk_index[channel_id]
+        for channel_id in sorted(index):
+            entries = index[channel_id]
             body = struct.pack(f"<{len(entries)}Q", *entries)
             offsets += struct.pack("<HQ", channel_id, self._pos)
             self._write(_record(OP_MESSAGE_INDEX, struct.pack("<HI", channel_id, len(body)) + body))
         self._chunk_indexes.append(_record(OP_CHUNK_INDEX, (
-            struct.pack("<QQQQ", self._chunk_start, self._chunk_end, chunk_offset, chunk_length)
+            struct.pack("<QQQQ", start, end, chunk_offset, chunk_length)
             + struct.pack("<I", len(offsets)) + bytes(offsets)
             + struct.pack("<Q", self._pos - index_start) + _string("zstd")
             + struct.pack("<QQ", len(compressed), len(raw)))))
-        self._chunk = bytearray()
-        self._chunk_index = {}
-        self._chunk_messages = 0
         self._stream.flush()
 
     def finish(self) -> None:
@@ -160,7 +181,11 @@ class McapStreamWriter:
         if self._finished:
             return
         self._finished = True
-        self.flush_chunk()
+        try:
+            self.flush_chunk()
+            self._write_pending()
+        finally:
+            self._compressor.shutdown(wait=True)
         self._write(_record(OP_DATA_END, struct.pack("<I", 0)))  # 0: no data-section CRC
         summary_start = self._pos
         summary = bytearray()

@@ -24,7 +24,7 @@ import numpy as np
 import orjson
 
 from cosim import __version__
-from cosim.errors import CosimError
+from cosim.errors import CosimError, require_finite
 from cosim.logging import foxglove
 from cosim.logging._mcap import McapStreamWriter
 from cosim.logging.topics import TOPICS, Topic, get_topic
@@ -125,7 +125,8 @@ class McapLog:
     # ------------------------------------------------------------------ helpers for foxglove topics
     def write_tf(self, t_ns: int, parent: str, child: str, x: float, y: float, phi: float) -> None:
         """Log a planar transform on /tf (e.g. "world" -> "robot" or -> "robot_estimate")."""
-        t_ns = _as_time_ns(t_ns)
+        if type(t_ns) is not int:
+            t_ns = _as_time_ns(t_ns)
         self.write("/tf", t_ns, foxglove.frame_transform(EPOCH_NS + t_ns, parent, child, x, y, phi))
 
     def write_scene(self, t_ns: int, target: tuple[float, ...] | None = None, *,
@@ -136,14 +137,17 @@ class McapLog:
         (x, y) or (x, y, phi) changes, or when force is true. The robot is drawn in the `robot` frame
         (and the outline in `robot_estimate`), so it moves with /tf between scene messages.
         """
-        t_ns = _as_time_ns(t_ns)
-        target = None if target is None else tuple(float(v) for v in target)
-        if target is not None and len(target) not in (2, 3):
-            raise CosimError(f"target: expected (x, y) or (x, y, phi), got {target!r}")
-        due = (force or self._last_scene_ns is None or target != self._last_target
-               or t_ns - self._last_scene_ns >= SCENE_PERIOD_NS)
-        if not due:
-            return False
+        if type(t_ns) is not int:
+            t_ns = _as_time_ns(t_ns)
+        if target is not None:
+            target = tuple(target)
+        if (not force and self._last_scene_ns is not None and target == self._last_target
+                and t_ns - self._last_scene_ns < SCENE_PERIOD_NS):
+            return False  # the common, cheap case: called every tick, writes at 10 Hz
+        if target is not None:
+            if len(target) not in (2, 3):
+                raise CosimError(f"target: expected (x, y) or (x, y, phi), got {target!r}")
+            target = tuple(require_finite(f"target[{i}]", v) for i, v in enumerate(target))
         time = EPOCH_NS + t_ns
         entities = [{**self._field, "timestamp": foxglove.stamp(time)}, foxglove.robot_entity(time)]
         if with_estimate:
