@@ -151,3 +151,9 @@ def test_bad_input_is_named():
         p.step(1, 0, 0, 0, 0, 0, 0, 0, 1, 0.0)
     with pytest.raises(CosimError, match="planner.x_ref"):
         p.step(float("inf"), 0, 0, 0, 0, 0, 0, 0, 1, 1)
+
+
+def test_snapped_final_velocity_above_a_small_v_max_stays_defined():
+    # v_max 0.3: the 0.3 m/s snap of a 0.2 m/s final velocity reaches v_max (the C: acos(1), then /0)
+    o = TrajectoryPlanner().step(1.0, 0.5, 0.2, 0.0, 0, 0, 0, 0, 0.3, 1.0)
+    assert math.isfinite(o.ax) and math.isfinite(o.ay) and o.eta > 0

@@ -11,8 +11,9 @@ the fixes are named options (cosim.motion.options). Where the listings are ambig
     In branch 4 both calls are made first, so the corrected a_max reaches every sub-branch (keeper,
     not syncable, bisection): "the same a_max is used for both directions" (section 7.4.3). The x
     overshootflag of the first synchronised estimate is zeroed when the x call corrected, as 7.7 does.
-  * acos/asin of the final-velocity limits get their argument clipped to [0, 1]: after the 0.3 m/s
-    snap a final velocity can exceed v_max, where the C computes NaN.
+  * The final velocities are scaled to 0.8 v_max again after the 0.3 m/s snap: for v_max < 0.375
+    m/s the snap pushes them to or past v_max, where the C computes acos(>= 1) and then divides by
+    a_max_y = sin(0) * a_max = 0 (NaN/inf outputs). Where the C is defined nothing changes.
   * The bookkeeping copies tract.overshootflag* of listings 7.4-7.6 (which swap x and y in 7.6 and
     write -1 in 7.5) feed nothing and are not kept; the output's flags are povershootflag.
   * appendix C keeps `alpha` and `overshootflag` in C statics shared by every block instance; here
@@ -270,6 +271,10 @@ class TrajectoryPlanner:
             yfdot = yfdot * (0.8 * v_max) / v_max_d
         xfdot = _snap(xfdot, e_v2)
         yfdot = _snap(yfdot, e_v2)
+        v_max_d = math.sqrt(xfdot * xfdot + yfdot * yfdot)
+        if v_max_d > 0.8 * v_max:  # not in the C: the snap can exceed v_max (then acos -> NaN)
+            xfdot = xfdot * (0.8 * v_max) / v_max_d
+            yfdot = yfdot * (0.8 * v_max) / v_max_d
 
         alpha_min = 0.0
         alpha_max = _HALF_PI
