@@ -18,7 +18,7 @@ from pathlib import Path
 
 from mcap.writer import Writer
 
-from cosim.logging import EPOCH_NS, TOPICS, McapLog
+from cosim.logging import EPOCH_NS, TOPICS, McapLog, read_topic_arrays
 from cosim.logging.topics import example_payload
 
 MS = 1_000_000
@@ -90,6 +90,10 @@ def main() -> None:
         ours = Path(tmp) / "ours.mcap"
         t_ours = min(bench_mcaplog(ours, ticks, pool) for _ in range(3))
         size = ours.stat().st_size
+        start = time.perf_counter()
+        columns = read_topic_arrays(ours, "/plant/truth")
+        t_read = time.perf_counter() - start
+        assert len(columns["t"]) == ticks
         ref = Path(tmp) / "ref.mcap"
         t_ref = min(bench_reference(ref, ticks, pool) for _ in range(3))
     n_msgs = len(PER_TICK) + 2
@@ -98,6 +102,7 @@ def main() -> None:
           f"({t_ours / ticks / n_msgs * 1e6:.2f} us per message), best of 3")
     print(f"mcap.writer.Writer + json (custom only): {t_ref / ticks * 1e6:6.1f} us per tick "
           f"({t_ref / ticks / len(PER_TICK) * 1e6:.2f} us per message)")
+    print(f"read_topic_arrays(/plant/truth): {t_read:.2f} s for {ticks} messages")
     print(f"log size: {size / seconds / 1e6:.2f} MB per simulated second (zstd)")
     print("budget: 200 us per tick for the whole loop at 5x real time")
 

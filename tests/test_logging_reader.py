@@ -10,7 +10,7 @@ import pytest
 from cosim import cli
 from cosim.errors import CosimError
 from cosim.info import format_summary
-from cosim.logging import McapLog, log_summary, read_messages, read_topic_arrays
+from cosim.logging import McapLog, log_summary, read_messages, read_topic_arrays, read_topics_arrays
 from cosim.logging.topics import example_payload
 
 MS = 1_000_000
@@ -152,3 +152,13 @@ def test_cli_info(run_log, bad_files, capsys, tmp_path):
         assert cli.main(["info", str(bad_files[kind])]) == 2
         err = capsys.readouterr().err
         assert err.startswith("cosim: error: log:") and err.count("\n") == 1
+
+
+def test_read_several_topics_in_one_pass_matches_single_reads(run_log):
+    both = read_topics_arrays(run_log, ["/plant/wheels", "/sensors/vision", "/control"])
+    assert set(both) == {"/plant/wheels", "/sensors/vision", "/control"}
+    for topic, columns in both.items():
+        single = read_topic_arrays(run_log, topic)
+        assert list(columns) == list(single)
+        for name in columns:
+            np.testing.assert_array_equal(columns[name], single[name])

@@ -285,3 +285,10 @@ def test_scene_target_is_checked(tmp_path):
             log.write_scene(0, (1.0, math.nan))
         assert log.write_scene(0, np.array([1.0, 2.0])) is True
         assert log.write_scene(MS, np.array([1.0, 2.0])) is False
+
+
+def test_same_input_gives_byte_identical_logs(tmp_path):
+    # design.md: same scenario and seed -> same log; nothing wall-clock dependent goes in the file
+    write_all_topics(tmp_path / "a.mcap", 300, chunk_size=8 * 1024)
+    write_all_topics(tmp_path / "b.mcap", 300, chunk_size=8 * 1024)
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()

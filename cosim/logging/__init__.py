@@ -1,13 +1,16 @@
 """MCAP logging of a run (design.md section 6): topic catalogue, writer, reader, Foxglove schemas.
 
     from cosim.logging import McapLog, read_messages, read_topic_arrays, log_summary
+    from cosim.logging import read_topics_arrays  # several topics in one pass
 """
 
-from cosim.logging.reader import LogSummary, TopicSummary, log_summary, read_messages, read_topic_arrays
+from cosim.logging.reader import (LogSummary, TopicSummary, log_summary, read_messages, read_topic_arrays,
+                                  read_topics_arrays)
 from cosim.logging.topics import TOPICS, Field, Topic, get_topic
 from cosim.logging.writer import EPOCH_ISO, EPOCH_NS, McapLog, validate_payload
 
 __all__ = [
     "EPOCH_ISO", "EPOCH_NS", "Field", "LogSummary", "McapLog", "TOPICS", "Topic", "TopicSummary",
-    "get_topic", "log_summary", "read_messages", "read_topic_arrays", "validate_payload",
+    "get_topic", "log_summary", "read_messages", "read_topic_arrays", "read_topics_arrays",
+    "validate_payload",
 ]

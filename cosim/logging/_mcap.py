@@ -2,10 +2,11 @@
 
 Why not `mcap.writer.Writer`: it costs about 5 us per message (a dataclass and several struct calls
 per record); at ~14 messages per 1 ms tick that alone would eat a third of the real-time budget of
-the closed loop. This writer packs a message with one struct call into the open chunk (about 0.5 us)
-and otherwise writes the same file layout as the reference writer: zstd chunks with uncompressed CRC,
-message indexes after each chunk, and a summary (schemas, channels, statistics, chunk and metadata
-indexes, summary offsets, summary CRC). The tests read every file back with the official reader.
+the closed loop. This writer packs a message with one struct call into the open chunk (about 0.7 us
+including the amortized chunk hand-off; zstd runs in a background thread) and otherwise writes the
+same file layout as the reference writer: zstd chunks with uncompressed CRC, message indexes after
+each chunk, and a summary (schemas, channels, statistics, chunk and metadata indexes, summary
+offsets, summary CRC). The tests read every file back with the official reader.
 
 Messages must be added in non-decreasing log_time (the caller, `McapLog`, enforces it), so a chunk's
 time range is its first and last message.

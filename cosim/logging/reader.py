@@ -105,11 +105,21 @@ def read_topic_arrays(path: str | Path, topic: str) -> dict[str, np.ndarray]:
     Catalogue fields come first, in catalogue order. A catalogue topic with no messages gives empty
     columns; a topic neither in the log nor in the catalogue is an error.
     """
-    times: list[int] = []
-    rows: list[dict] = []
-    for _, t_ns, payload in read_messages(path, [topic]):
-        times.append(t_ns)
-        rows.append(_flatten(payload))
+    return read_topics_arrays(path, [topic])[topic]
+
+
+def read_topics_arrays(path: str | Path, topics: Iterable[str]) -> dict[str, dict[str, np.ndarray]]:
+    """`read_topic_arrays` for several topics in one pass over the file: {topic: columns}."""
+    topics = list(dict.fromkeys(topics))
+    times: dict[str, list[int]] = {t: [] for t in topics}
+    rows: dict[str, list[dict]] = {t: [] for t in topics}
+    for topic, t_ns, payload in read_messages(path, topics):
+        times[topic].append(t_ns)
+        rows[topic].append(_flatten(payload))
+    return {topic: _columns(path, topic, times[topic], rows[topic]) for topic in topics}
+
+
+def _columns(path, topic: str, times: list[int], rows: list[dict]) -> dict[str, np.ndarray]:
     entry = TOPICS.get(topic)
     if not rows and entry is None:
         raise CosimError(f"topic: {topic!r} is not in {path} nor in the topic catalogue")

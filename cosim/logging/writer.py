@@ -11,7 +11,9 @@ are not valid JSON and are written as null. numpy arrays and scalars are accepte
 Robustness: the file is finalized (last chunk, summary, footer) by `close()`, which is idempotent and
 runs when the `with` block ends for any reason, an exception or Ctrl-C included; an /events error
 message records why a run ended early. Memory stays bounded: chunks of `chunk_size` bytes are
-compressed and written as they fill.
+compressed (in a background thread: zstd releases the GIL) and written as they fill.
+
+Cost: about 2 us per message, 26 us per 1 kHz tick of all topics (benchmarks/bench_logging.py).
 """
 
 from __future__ import annotations
