@@ -1,0 +1,518 @@
+"""Kalman observer: 1 kHz encoder odometry fused with late, sometimes missing, 30 Hz vision poses.
+
+Model, per axis x, y, phi (global frame), state (o, v, a, b):
+    o        odometry pose: what the integrated encoders say
+    v, a     its velocity and acceleration (white-jerk model): what the wheels say the body did
+    b        odometry offset, o - p with p the true pose: accumulated slip and heading drift (random walk)
+    o' = o + v dt + a dt^2/2 (+ jerk noise),  v' = v + a dt,  a' = a (+ jerk),  b' = b (+ walk)
+Encoders measure o (noise: count quantization through T_out); vision measures p = o - b.
+The offset's walk is kept out of o on purpose: then the encoder-rate part (o, v, a) is exactly the
+steady-state design of `steady_state_design`, sharp enough for slip detection, and vision corrects
+the pose through b. v and a are the wheels' story by construction, which is what slip detection
+compares with the accelerometer; the pose estimate p = o - b is the one vision keeps honest.
+Using o rather than p as a state also keeps P well conditioned: o is known to micrometres, p and b
+to millimetres, and a (p, b) state would carry a correlation of -1 + 1e-7.
+The axes decouple because the heading used to rotate the odometry increments is an input (the
+filter's own heading estimate); heading errors and slip both land in b.
+
+Vision delay: buffer and re-propagate. Every tick's posterior and its odometry measurement are kept
+for `buffer_time`; a frame taken at t_taken updates the stored tick just before t_taken (measurement
+predicted forward by the remaining fraction of a tick) and the filter is re-run to now, re-applying
+other frames stored on the way. For this linear filter that is exactly the filter that had the frame
+on time, for any latency, for dropped frames and for frames arriving out of order. State augmentation
+would need a clone per frame in flight, taken at a camera instant the observer does not know (frames are
+dropped), so it was not chosen. Cost: ~70 extra ticks per frame, measured in benchmarks/bench_observer.py.
+
+Backends: "lean" (numpy, the three axes as one batch; the default, per-tick path) and "filterpy"
+(three filterpy KalmanFilter objects, the reference). Both run the same equations; tests check that
+they agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, NamedTuple
+
+import control
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from cosim.errors import CosimError, require_finite
+from observers.noise_models import (ObserverTuning, SensorModel, jerk_q, offset_q, odometry_pose_var,
+                                    vision_var)
+from observers.odometry import check_counts, local_increment, rotate_increment
+
+AXES = ("x", "y", "phi")
+_O, _V, _A, _B = range(4)
+
+
+class VisionSample(NamedTuple):
+    """One camera pose (global frame) and the integer time (ns) the frame was taken.
+
+    Any object with attributes x, y, phi, t_taken_ns (e.g. cosim.sensors.VisionSample) is accepted.
+    """
+
+    x: float
+    y: float
+    phi: float
+    t_taken_ns: int
+
+
+@dataclass(frozen=True)
+class ObserverParams:
+    """Everything the observer needs; defaults are the sensor models of design.md 5."""
+
+    model: SensorModel = field(default_factory=SensorModel)
+    tuning: ObserverTuning = field(default_factory=ObserverTuning)
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)          # m, m, rad
+    initial_pose_std: tuple[float, float, float] = (0.05, 0.05, math.radians(5.0))
+    initial_vel_std: tuple[float, float, float] = (0.05, 0.05, 0.1)     # robot starts at rest
+    initial_acc_std: tuple[float, float, float] = (0.5, 0.5, 2.0)
+    buffer_time: float = 0.3          # s of history kept for late vision (latency is ~0.07 s)
+    backend: str = "lean"             # "lean" or "filterpy"
+
+    def __post_init__(self):
+        if not isinstance(self.model, SensorModel):
+            raise CosimError(f"model: expected a SensorModel, got {self.model!r}")
+        if not isinstance(self.tuning, ObserverTuning):
+            raise CosimError(f"tuning: expected an ObserverTuning, got {self.tuning!r}")
+        for name in ("initial_pose", "initial_pose_std", "initial_vel_std", "initial_acc_std"):
+            v = getattr(self, name)
+            try:
+                vals = tuple(require_finite(f"{name}[{i + 1}]", x) for i, x in enumerate(v))
+            except TypeError:
+                raise CosimError(f"{name}: expected three numbers, got {v!r}") from None
+            if len(vals) != 3 or (name != "initial_pose" and min(vals) <= 0.0):
+                raise CosimError(f"{name}: expected three numbers (stds > 0), got {v!r}")
+            object.__setattr__(self, name, vals)
+        bt = require_finite("buffer_time", self.buffer_time)
+        if bt < self.model.dt:
+            raise CosimError(f"buffer_time: expected >= dt ({self.model.dt} s), got {bt!r}")
+        if self.backend not in ("lean", "filterpy"):
+            raise CosimError(f"backend: expected 'lean' or 'filterpy', got {self.backend!r}")
+
+    @property
+    def dt_ns(self) -> int:
+        return round(self.model.dt * 1e9)
+
+
+@dataclass(slots=True)
+class Estimate:
+    """The observer's output at one tick (global frame unless named local)."""
+
+    t_ns: int
+    x: float
+    y: float
+    phi: float
+    vx: float
+    vy: float
+    phidot: float
+    ax: float
+    ay: float
+    phiddot: float
+    var: np.ndarray        # (9,) variances of x, y, phi, vx, vy, phidot, ax, ay, phiddot
+    a_local: np.ndarray    # (2,) ax, ay in the local frame = Rot(phi)^T (ax, ay)
+    var_a_local: np.ndarray  # (2,) their variances
+    offset: np.ndarray     # (3,) odometry minus estimated pose (x, y, phi): accumulated slip + drift
+
+
+# ---------------------------------------------------------------------------------------------------
+# Model matrices
+
+
+def transition(dt: float) -> np.ndarray:
+    """State transition of one axis, state (o, v, a, b)."""
+    return np.array([[1.0, dt, 0.5 * dt * dt, 0.0],
+                     [0.0, 1.0, dt, 0.0],
+                     [0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
+def process_noise(model: SensorModel, tuning: ObserverTuning) -> np.ndarray:
+    """(3, 4, 4) per-axis Q: white jerk on (o, v, a), the offset's random walk on b."""
+    qb = offset_q(model, tuning)
+    Q = np.zeros((3, 4, 4))
+    for k in range(3):
+        Q[k, :3, :3] = jerk_q(model.dt, tuning.jerk_psd[k])
+        Q[k, _B, _B] = qb[k]
+    return Q
+
+
+def initial_covariance(params: ObserverParams) -> np.ndarray:
+    r_enc = odometry_pose_var(params.model)
+    P = np.zeros((3, 4, 4))
+    for k in range(3):
+        # The odometry starts exactly at the initial pose; all doubt about the pose is in b.
+        P[k] = np.diag([r_enc[k], params.initial_vel_std[k] ** 2, params.initial_acc_std[k] ** 2,
+                        params.initial_pose_std[k] ** 2])
+    return P
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# ---------------------------------------------------------------------------------------------------
+# Steady-state design (python-control)
+
+
+@dataclass(frozen=True)
+class SteadyStateDesign:
+    """Steady-state encoder-rate filter per axis on the observable part (o, v, a), via control.dlqe.
+
+    K: (3, 3) posterior gains per axis; P: (3, 3, 3) posterior covariances; F: 3x3 transition.
+    Between vision frames the full filter converges to this one (tests check it).
+    """
+
+    F: np.ndarray
+    K: np.ndarray
+    P: np.ndarray
+    R: np.ndarray
+    quant_half_step: np.ndarray   # (3,) worst odometry error per axis from quantization (m, m, rad)
+
+    def accel_quantization_bound(self, axis: int) -> float:
+        """Hard bound of the acceleration error caused by count quantization on `axis`.
+
+        Each wheel's rim error lies in [-q/2, q/2] whatever its pattern in time; through T_out (any
+        heading) and the filter's impulse response h_a this bounds |a error| <= sum|h_a| * half-step.
+        """
+        h = self.impulse(axis, 0)[:, 2]
+        return float(np.abs(h).sum() * self.quant_half_step[axis])
+
+    def accel_noise_std(self, axis: int) -> float:
+        """Std of the acceleration estimate caused by the encoder quantization alone (white)."""
+        h = self.impulse(axis, 0)[:, 2]
+        return float(math.sqrt(self.R[axis] * np.sum(h * h)))
+
+    def impulse(self, axis: int, which: int, n: int = 2000) -> np.ndarray:
+        """Response (n, 3) of the estimate (o, v, a) to a unit impulse on measurement `which` = 0."""
+        K = self.K[axis]
+        A = (np.eye(3) - np.outer(K, [1.0, 0.0, 0.0])) @ self.F
+        out = np.empty((n, 3))
+        x = K.copy()
+        for i in range(n):
+            out[i] = x
+            x = A @ x
+        return out
+
+    def accel_step_lag(self, axis: int) -> float:
+        """Time (s) for the acceleration estimate to reach 63 % of a step of the true acceleration."""
+        dt = self.F[0, 1]
+        K = self.K[axis]
+        A = (np.eye(3) - np.outer(K, [1.0, 0.0, 0.0])) @ self.F
+        truth = np.array([0.0, 0.0, 1.0])
+        est = np.zeros(3)
+        for i in range(1, 10000):
+            truth = self.F @ truth
+            est = A @ est + K * truth[0]
+            if est[2] >= 1.0 - math.exp(-1.0):
+                return i * dt
+        return math.inf
+
+
+def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadyStateDesign:
+    """Solve the encoder-rate filter's Riccati equation per axis with python-control's dlqe."""
+    F4 = transition(model.dt)
+    Q4 = process_noise(model, tuning)
+    R = odometry_pose_var(model)
+    F = F4[:3, :3]
+    H = np.array([[1.0, 0.0, 0.0]])
+    Ks, Ps = [], []
+    for k in range(3):
+        # dlqe gives the predictor gain L = F P- H^T / S and the prior P-; turn them into the
+        # filter (posterior) gain K = P- H^T / S and covariance P+ = (I - K H) P-.
+        L, P_prior, _ = control.dlqe(F, np.eye(3), H, Q4[k, :3, :3], np.array([[R[k]]]))
+        K = np.linalg.solve(F, np.asarray(L)).reshape(3)
+        Ks.append(K)
+        Ps.append((np.eye(3) - np.outer(K, H)) @ np.asarray(P_prior))
+    T = model.kinematics.M_inv
+    half = 0.5 * model.rim_step
+    # Any-heading bound for x, y: sum over wheels of |column i of T_out (x, y rows)|.
+    bound_xy = half * float(np.hypot(T[0], T[1]).sum())
+    quant = np.array([bound_xy, bound_xy, half * float(np.abs(T[2]).sum())])
+    return SteadyStateDesign(F=F, K=np.array(Ks), P=np.array(Ps), R=R, quant_half_step=quant)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Filter cores: same equations, two implementations. State per axis (o, v, a, b).
+
+
+class _LeanCore:
+    """All three axes as one numpy batch: X (3, 4), P (3, 4, 4)."""
+
+    def __init__(self, F, Q, X0, P0):
+        self.F, self.FT, self.Q = F, F.T.copy(), Q
+        self.X, self.P = X0.copy(), P0.copy()
+
+    def predict(self):
+        self.X = self.X @ self.FT
+        self.P = self.F @ self.P @ self.FT + self.Q
+
+    def update_odometry(self, z, r):
+        # Scalar measurement of o per axis: c = P h, h = e_o.
+        P = self.P
+        c = P[:, :, 0]
+        K = c / (c[:, 0] + r)[:, None]
+        self.X = self.X + K * (z - self.X[:, 0])[:, None]
+        P = P - K[:, :, None] * c[:, None, :]
+        self.P = 0.5 * (P + P.transpose(0, 2, 1))
+
+    def update_axis(self, k, h, z, r, wrap=False):
+        P = self.P[k]
+        c = P @ h
+        s = float(h @ c) + r
+        innov = z - float(h @ self.X[k])
+        if wrap:
+            innov = _wrap(innov)
+        K = c / s
+        self.X[k] = self.X[k] + K * innov
+        P = P - np.outer(K, c)
+        self.P[k] = 0.5 * (P + P.T)
+
+    def get(self):
+        return self.X.copy(), self.P.copy()
+
+    def set(self, X, P):
+        self.X, self.P = X.copy(), P.copy()
+
+
+class _FilterpyCore:
+    """Three filterpy KalmanFilter objects (dim_x 4, dim_z 1): the reference implementation."""
+
+    def __init__(self, F, Q, X0, P0):
+        self.kfs = []
+        for k in range(3):
+            kf = KalmanFilter(dim_x=4, dim_z=1)
+            kf.F = F.copy()
+            kf.Q = Q[k].copy()
+            kf.H = np.array([[1.0, 0.0, 0.0, 0.0]])
+            kf.x = X0[k].reshape(4, 1).copy()
+            kf.P = P0[k].copy()
+            self.kfs.append(kf)
+
+    def predict(self):
+        for kf in self.kfs:
+            kf.predict()
+
+    def update_odometry(self, z, r):
+        for k, kf in enumerate(self.kfs):
+            kf.update(np.array([[z[k]]]), R=np.array([[r[k]]]))
+
+    def update_axis(self, k, h, z, r, wrap=False):
+        kf = self.kfs[k]
+        H = h.reshape(1, 4)
+        pred = float(H @ kf.x)
+        innov = z - pred
+        if wrap:
+            innov = _wrap(innov)
+        kf.update(np.array([[pred + innov]]), R=np.array([[r]]), H=H)
+
+    def get(self):
+        X = np.array([kf.x.reshape(4) for kf in self.kfs])
+        P = np.array([kf.P for kf in self.kfs])
+        return X, P
+
+    def set(self, X, P):
+        for k, kf in enumerate(self.kfs):
+            kf.x = X[k].reshape(4, 1).copy()
+            kf.P = P[k].copy()
+
+
+# ---------------------------------------------------------------------------------------------------
+
+
+class KalmanObserver:
+    """Per-tick observer. Call `step` once per 1 ms tick with that tick's counts and the vision
+    samples that arrived during it; it returns the `Estimate` for the tick.
+
+    The first call sets the odometry reference (the robot is at `params.initial_pose`).
+    """
+
+    def __init__(self, params: ObserverParams | None = None):
+        self.params = params = params if params is not None else ObserverParams()
+        m = params.model
+        self._dt = m.dt
+        self._dt_ns = params.dt_ns
+        self._r_enc = odometry_pose_var(m)
+        self._r_vis = vision_var(m)
+        self._M_inv_step = m.kinematics.M_inv * m.rim_step   # counts increment -> local displacement
+        X0 = np.zeros((3, 4))
+        X0[:, _O] = params.initial_pose
+        core_cls = _LeanCore if params.backend == "lean" else _FilterpyCore
+        self._core = core_cls(transition(m.dt), process_noise(m, params.tuning), X0,
+                              initial_covariance(params))
+        n = max(2, int(math.ceil(params.buffer_time / m.dt)) + 1)
+        self._n = n
+        self._hist_X = np.zeros((n, 3, 4))
+        self._hist_P = np.zeros((n, 3, 4, 4))
+        self._hist_z = np.zeros((n, 3))
+        self._hist_vis: list[list] = [[] for _ in range(n)]
+        self._tick = -1              # index of the last tick
+        self._t0_ns = 0
+        self._counts = None
+        self._odo = np.array(params.initial_pose, dtype=float)
+        #: Frames that could not be used (older than the buffer, or taken before the first tick).
+        self.vision_rejected = 0
+        self.vision_used = 0
+
+    # -- public -----------------------------------------------------------------------------------
+
+    def step(self, t_ns: int, encoder_counts, vision=None) -> Estimate:
+        """Advance one tick to t_ns (int ns) with the wheels' counts; vision: None, one sample or an
+        iterable of samples (x, y, phi, t_taken_ns) that arrived in this tick."""
+        counts = check_counts(encoder_counts)
+        t_ns = int(t_ns)
+        if self._tick < 0:
+            self._t0_ns = t_ns
+            self._counts = counts
+            self._tick = 0
+            self._store(0, self._odo.copy())
+        else:
+            expected = self._t0_ns + (self._tick + 1) * self._dt_ns
+            if t_ns != expected:
+                raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
+            d_local = self._M_inv_step @ (counts - self._counts)
+            self._counts = counts
+            phi_est = self._phi_estimate()
+            dx, dy, dphi = rotate_increment(d_local, phi_est)
+            self._odo = self._odo + (dx, dy, dphi)
+            self._tick += 1
+            self._core.predict()
+            self._core.update_odometry(self._odo, self._r_enc)
+            self._store(self._tick, self._odo.copy())
+        if vision is not None:
+            samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
+            for s in samples:
+                self._add_vision(s, t_ns)
+        return self._estimate(t_ns)
+
+    # -- internals --------------------------------------------------------------------------------
+
+    def _phi_estimate(self) -> float:
+        if isinstance(self._core, _LeanCore):
+            X = self._core.X
+            return float(X[2, _O] - X[2, _B])
+        X, _ = self._core.get()
+        return float(X[2, _O] - X[2, _B])
+
+    def _store(self, tick: int, z) -> None:
+        i = tick % self._n
+        X, P = self._core.get()
+        self._hist_X[i], self._hist_P[i], self._hist_z[i] = X, P, z
+        self._hist_vis[i] = []
+
+    def _add_vision(self, s, t_now_ns: int) -> None:
+        try:
+            z = (require_finite("vision.x", s.x), require_finite("vision.y", s.y),
+                 require_finite("vision.phi", s.phi))
+            t_taken = int(s.t_taken_ns)
+        except AttributeError:
+            raise CosimError(f"vision: expected a sample with x, y, phi, t_taken_ns, got {s!r}") from None
+        if t_taken > t_now_ns:
+            raise CosimError(f"vision.t_taken_ns: {t_taken} ns is after the current tick {t_now_ns} ns")
+        j = (t_taken - self._t0_ns) // self._dt_ns          # stored tick at or just before t_taken
+        if j < 0 or j <= self._tick - self._n:
+            self.vision_rejected += 1                        # too old: keep running without it
+            return
+        tau = (t_taken - self._t0_ns - j * self._dt_ns) * 1e-9
+        entry = (z, tau)
+        i = j % self._n
+        self._hist_vis[i].append(entry)
+        # Roll back to tick j, apply the frame there, re-run to now.
+        self._core.set(self._hist_X[i], self._hist_P[i])
+        self._apply_vision(entry)
+        X, P = self._core.get()
+        self._hist_X[i], self._hist_P[i] = X, P
+        for k in range(j + 1, self._tick + 1):
+            ik = k % self._n
+            self._core.predict()
+            self._core.update_odometry(self._hist_z[ik], self._r_enc)
+            for e in self._hist_vis[ik]:
+                self._apply_vision(e)
+            X, P = self._core.get()
+            self._hist_X[ik], self._hist_P[ik] = X, P
+        self.vision_used += 1
+
+    def _apply_vision(self, entry) -> None:
+        z, tau = entry
+        h = np.array([1.0, tau, 0.5 * tau * tau, -1.0])      # p(t_taken) = o + v tau + a tau^2/2 - b
+        for k in range(3):
+            self._core.update_axis(k, h, z[k], self._r_vis[k], wrap=(k == 2))
+
+    def _estimate(self, t_ns: int) -> Estimate:
+        X, P = (self._core.X, self._core.P) if isinstance(self._core, _LeanCore) else self._core.get()
+        pos = X[:, _O] - X[:, _B]
+        var_pos = P[:, _O, _O] + P[:, _B, _B] - 2.0 * P[:, _O, _B]
+        var = np.concatenate([var_pos, P[:, _V, _V], P[:, _A, _A]])
+        phi = float(pos[2])
+        c, s = math.cos(phi), math.sin(phi)
+        ax, ay = float(X[0, _A]), float(X[1, _A])
+        vxx, vyy = P[0, _A, _A], P[1, _A, _A]
+        return Estimate(
+            t_ns=t_ns, x=float(pos[0]), y=float(pos[1]), phi=phi,
+            vx=float(X[0, _V]), vy=float(X[1, _V]), phidot=float(X[2, _V]),
+            ax=ax, ay=ay, phiddot=float(X[2, _A]), var=var,
+            a_local=np.array([c * ax + s * ay, -s * ax + c * ay]),
+            var_a_local=np.array([c * c * vxx + s * s * vyy, s * s * vxx + c * c * vyy]),
+            offset=X[:, _B].copy(),
+        )
+
+
+# ---------------------------------------------------------------------------------------------------
+# Offline
+
+
+@dataclass(frozen=True)
+class ObserverRun:
+    """Arrays (n, ...) of what the observer said in real time at each tick (not smoothed)."""
+
+    t_ns: np.ndarray        # (n,) int64
+    pose: np.ndarray        # (n, 3) x, y, phi
+    vel: np.ndarray         # (n, 3) vx, vy, phidot
+    acc: np.ndarray         # (n, 3) ax, ay, phiddot
+    var: np.ndarray         # (n, 9) as Estimate.var
+    a_local: np.ndarray     # (n, 2)
+    var_a_local: np.ndarray  # (n, 2)
+    offset: np.ndarray      # (n, 3)
+
+
+def run_observer(t_ns, counts, vision: Iterable = (), params: ObserverParams | None = None,
+                 vision_arrival_ns=None) -> ObserverRun:
+    """Run the observer offline over logged arrays, exactly as the master runs it per tick.
+
+    t_ns: (n,) integer tick times, 1 ms apart; counts: (n, 3); vision: samples with t_taken_ns;
+    vision_arrival_ns: when each arrived (a log's log_time); default t_taken + the nominal latency.
+    """
+    params = params if params is not None else ObserverParams()
+    t_ns = np.asarray(t_ns)
+    counts = np.asarray(counts, dtype=float)
+    if t_ns.ndim != 1 or counts.shape != (len(t_ns), 3):
+        raise CosimError(f"counts: expected shape ({len(t_ns)}, 3) to match t_ns, got {counts.shape}")
+    vision = list(vision)
+    if vision_arrival_ns is None:
+        lat = round(params.model.vision_latency * 1e9)
+        arrival = np.array([int(v.t_taken_ns) + lat for v in vision], dtype=np.int64)
+    else:
+        arrival = np.asarray(vision_arrival_ns, dtype=np.int64)
+        if arrival.shape != (len(vision),):
+            raise CosimError(f"vision_arrival_ns: expected {len(vision)} times, got shape {arrival.shape}")
+    order = np.argsort(arrival, kind="stable")
+    obs = KalmanObserver(params)
+    n = len(t_ns)
+    pose, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    var, a_loc, var_al, off = np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 3))
+    vi = 0
+    for k in range(n):
+        tk = int(t_ns[k])
+        arrived = []
+        while vi < len(order) and arrival[order[vi]] <= tk:
+            arrived.append(vision[order[vi]])
+            vi += 1
+        e = obs.step(tk, counts[k], arrived or None)
+        pose[k] = (e.x, e.y, e.phi)
+        vel[k] = (e.vx, e.vy, e.phidot)
+        acc[k] = (e.ax, e.ay, e.phiddot)
+        var[k], a_loc[k], var_al[k], off[k] = e.var, e.a_local, e.var_a_local, e.offset
+    return ObserverRun(t_ns=t_ns.astype(np.int64), pose=pose, vel=vel, acc=acc, var=var,
+                       a_local=a_loc, var_a_local=var_al, offset=off)

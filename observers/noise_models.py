@@ -1,0 +1,161 @@
+"""Sensor models (design.md 5) and the Kalman noise matrices derived from them.
+
+Measurement noise comes from the sensors, not from tuning:
+  * encoders: counts = floor(angle * N / 2pi). Reading a count back at the middle of its bin
+    (counts + 1/2) removes the floor's half-count bias and leaves a uniform error of one step q, i.e.
+    a variance q^2 / 12 per wheel angle, white once the wheel moves more than a count per tick. Through
+    T_out this gives the variance of the odometry pose (x, y, phi).
+  * vision: Gaussian, the stated std.
+Process noise is a motion model (white jerk) whose spectral density, and the random walk of the
+odometry offset, are set from two stated design figures (see `ObserverTuning`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.common import Q_continuous_white_noise
+
+from cosim.errors import CosimError, require_finite
+from cosim.motion.kinematics import Kinematics
+
+#: Default accelerometer mount: 0.12 m forward, 0.05 m right, 0.10 m up. As on the real robot
+#: (report ch. 3) the sensor's x axis points along the body's z axis: pitch = -90 deg puts sensor x on
+#: body +z; the 30 deg yaw then turns the sensor's y/z axes about body z. At pitch = -90 deg roll and
+#: yaw are not separable (gimbal lock), so compare mounts by their DCM, not by rpy.
+DEFAULT_ACC_R = (0.12, -0.05, 0.10)
+DEFAULT_ACC_RPY = (0.0, -math.pi / 2.0, math.radians(30.0))
+
+
+def _positive(name: str, value) -> float:
+    v = require_finite(name, value)
+    if v <= 0.0:
+        raise CosimError(f"{name}: expected a value > 0, got {value!r}")
+    return v
+
+
+def _nonneg(name: str, value) -> float:
+    v = require_finite(name, value)
+    if v < 0.0:
+        raise CosimError(f"{name}: expected a value >= 0, got {value!r}")
+    return v
+
+
+def _vec3(name: str, value) -> tuple[float, float, float]:
+    try:
+        items = list(value)
+    except TypeError:
+        raise CosimError(f"{name}: expected three numbers, got {value!r}") from None
+    if len(items) != 3:
+        raise CosimError(f"{name}: expected three numbers, got {value!r}")
+    return tuple(require_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(items))
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """The sensor models of design.md 5, with their defaults. Validated on construction."""
+
+    dt: float = 1e-3                        # s, encoder / accelerometer / observer period
+    counts_per_rev: float = 24000.0         # encoder counts per wheel turn (2000 per motor turn x 12)
+    r_wheel: float = 0.05                   # m
+    R: tuple[float, float, float] = (0.20, 0.20, 0.20)   # m, wheel distances to the centre
+    vision_std_xy: float = 0.010            # m
+    vision_std_phi: float = math.radians(0.5)   # rad
+    vision_latency: float = 0.070           # s (nominal; each sample carries its own t_taken)
+    vision_rate: float = 30.0               # Hz
+    acc_noise_std: float = 0.05             # m/s^2 per sample, per axis
+    acc_bias_std: float = 0.10              # m/s^2, std of the constant per-axis bias
+    acc_r: tuple[float, float, float] = DEFAULT_ACC_R      # m, mount position in the local frame
+    acc_rpy: tuple[float, float, float] = DEFAULT_ACC_RPY  # rad, mount rotation (roll, pitch, yaw)
+    g: float = 9.81                         # m/s^2
+
+    def __post_init__(self):
+        for name in ("dt", "counts_per_rev", "r_wheel", "vision_std_xy", "vision_std_phi",
+                     "vision_rate", "g"):
+            _positive(name, getattr(self, name))
+        for name in ("vision_latency", "acc_noise_std", "acc_bias_std"):
+            _nonneg(name, getattr(self, name))
+        R = _vec3("R", self.R)
+        if min(R) <= 0.0:
+            raise CosimError(f"R: expected three wheel distances > 0 m, got {self.R!r}")
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "acc_r", _vec3("acc_r", self.acc_r))
+        object.__setattr__(self, "acc_rpy", _vec3("acc_rpy", self.acc_rpy))
+
+    @property
+    def rim_step(self) -> float:
+        """Rim travel of one encoder count (m)."""
+        return 2.0 * math.pi * self.r_wheel / self.counts_per_rev
+
+    @property
+    def kinematics(self) -> Kinematics:
+        return Kinematics(self.R)
+
+
+def odometry_pose_var(model: SensorModel) -> np.ndarray:
+    """Variance of the encoder pose (x, y, phi) from count quantization: T_out diag(q^2/12) T_out^T.
+
+    The x/y part is rotated into the global frame by the heading; both axes get the larger eigenvalue
+    of the local 2x2 block (exact for equal R, where the block is isotropic; conservative otherwise).
+    """
+    var_rim = model.rim_step**2 / 12.0
+    T = model.kinematics.M_inv
+    cov = var_rim * (T @ T.T)
+    xy = float(np.linalg.eigvalsh(cov[:2, :2]).max())
+    return np.array([xy, xy, cov[2, 2]])
+
+
+def vision_var(model: SensorModel) -> np.ndarray:
+    """Variance of a vision pose sample (x, y, phi)."""
+    return np.array([model.vision_std_xy**2, model.vision_std_xy**2, model.vision_std_phi**2])
+
+
+@dataclass(frozen=True)
+class ObserverTuning:
+    """The two motion-model figures (everything else follows from `SensorModel`).
+
+    jerk_psd: spectral density q of the white jerk per axis (x, y in m^2/s^5, phi in rad^2/s^5).
+        It trades the encoder quantization noise against lag. With the default encoders:
+            q      1      3      10     30   m^2/s^5
+            lag    11     10     8      7    ms (63 % of an acceleration step)
+            noise  0.039  0.062  0.10   0.16 m/s^2 (white-quantization model)
+            bound  0.67   0.97   1.44   2.11 m/s^2 (worst case of the real, correlated quantization)
+        q = 1 is the default: the bound is what the slip threshold must clear (a wheel turning at a
+        near-integer count rate makes a slow sawtooth that the white model does not cover), and 11 ms
+        lag still leaves slip detection well inside 20 ms (see `steady_state_design`).
+        Phi uses q scaled by its larger quantization variance (x12.5), which gives the same lag.
+    offset_recovery_time: time (s) within which vision pulls a jump of the odometry offset (slip)
+        back to under 5 % (three time constants). Sets the offset's random walk; see `offset_q`.
+    """
+
+    jerk_psd: tuple[float, float, float] = (1.0, 1.0, 12.5)
+    offset_recovery_time: float = 0.5
+
+    def __post_init__(self):
+        q = _vec3("jerk_psd", self.jerk_psd)
+        if min(q) <= 0.0:
+            raise CosimError(f"jerk_psd: expected three values > 0, got {self.jerk_psd!r}")
+        object.__setattr__(self, "jerk_psd", q)
+        _positive("offset_recovery_time", self.offset_recovery_time)
+
+
+def jerk_q(dt: float, q: float) -> np.ndarray:
+    """3x3 discrete process noise of (position, velocity, acceleration) for white jerk of density q
+    (filterpy's Q_continuous_white_noise: [[dt^5/20, dt^4/8, dt^3/6], ...] * q)."""
+    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
+
+
+def offset_q(model: SensorModel, tuning: ObserverTuning) -> np.ndarray:
+    """Per-tick random-walk variance of the odometry offset (x, y, phi), from the vision noise.
+
+    A random walk of variance Qv per frame observed with variance Rv has the steady-state gain K with
+    K^2 / (1 - K) = Qv / Rv. Choosing the time constant tau = recovery_time / 3 fixes
+    K = 1 - exp(-T_frame / tau), hence Qv, and Q per tick = Qv * dt / T_frame.
+    """
+    t_frame = 1.0 / model.vision_rate
+    tau = tuning.offset_recovery_time / 3.0
+    K = 1.0 - math.exp(-t_frame / tau)
+    ratio = K * K / (1.0 - K)
+    return vision_var(model) * ratio * model.dt / t_frame

@@ -1,0 +1,130 @@
+"""Slip detection: what the wheels say the body did (the observer) against what the accelerometer
+felt, per local axis, with a threshold derived from the two estimates' uncertainties.
+
+Like with like: the observer's acceleration is the encoder pose passed through the filter, so it lags
+a true step by ~8 ms. Comparing it with the raw accelerometer would flag every planner step as slip.
+Instead the accelerometer's mount-point specific force is passed through the same filter (the
+steady-state gain, as an error recursion driven by the accelerometer's change, see `_MatchedFilter`),
+then the lever-arm terms are removed with the observer's phidot and phiddot (which have that same
+lag). Without slip the two then differ by
+    * the encoders' quantization as seen in the observer's acceleration. It is deterministic and
+      correlated (a wheel at a near-integer count rate makes a slow sawtooth), so the white model's
+      std underestimates its tails several-fold; it enters as its hard bound B_q
+      (`SteadyStateDesign.accel_quantization_bound`), for a and, through the lever arm, for phiddot;
+    * Gaussian terms: the accelerometer noise after the same filter, the doubt about its bias, the
+      centripetal term's doubt through the observer's phidot variance, and `extra_std` (model error
+      the user knows of, e.g. the tyres' small slip on the real plant).
+Slip is flagged on a local axis when |residual| > B_q + k_sigma * std(Gaussian terms), k_sigma = 5 by
+default (~6e-7 false alarms per test).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.errors import CosimError, require_finite
+from observers.accel_compensation import AccelCompensator, AccelMount
+from observers.kalman import Estimate, SteadyStateDesign, steady_state_design
+from observers.noise_models import ObserverTuning, SensorModel
+
+
+class _MatchedFilter:
+    """The observer's steady-state acceleration response, applied to a measured acceleration.
+
+    With truth t = (p, v, a) and the filter's estimate of it from positions, the error e = t - est obeys
+    e' = (I - K H)(F e + g da), g = (0, 0, 1), da the change of a. The filtered acceleration is a - e_a.
+    Two global axes (x, y) share the gain (their designs are identical).
+    """
+
+    def __init__(self, design: SteadyStateDesign):
+        K = design.K[0]
+        self.AT = ((np.eye(3) - np.outer(K, [1.0, 0.0, 0.0])) @ design.F).T
+        self.e = np.zeros((2, 3))
+        self.a_prev = None
+
+    def step(self, a) -> np.ndarray:
+        a = np.asarray(a, dtype=float)
+        if self.a_prev is None:
+            self.a_prev = a            # start converged: as if a had always been this value
+        e = self.e @ self.AT
+        e[:, 2] += a - self.a_prev     # (I - K H) g = g because H g = 0
+        self.e, self.a_prev = e, a
+        return a - e[:, 2]
+
+    def white_noise_gain(self, n: int = 4000) -> float:
+        """Std of the output for unit white noise on the input."""
+        # Impulse on a at step 0 and its removal at step 1 (a is a level, the recursion sees changes).
+        e = np.zeros(3)
+        out = []
+        a_prev = 0.0
+        for i in range(n):
+            a = 1.0 if i == 0 else 0.0
+            e = self.AT.T @ e
+            e[2] += a - a_prev
+            a_prev = a
+            out.append(a - e[2])
+        return float(math.sqrt(np.sum(np.square(out))))
+
+
+@dataclass(slots=True)
+class SlipResult:
+    flags: np.ndarray          # (2,) bool, slip in local x, y
+    residual: np.ndarray       # (2,) observer minus matched accelerometer, local (m/s^2)
+    threshold: np.ndarray      # (2,) m/s^2
+    a_acc_local: np.ndarray    # (2,) compensated accelerometer (unfiltered), local: for /sensors/accelerometer
+    a_acc_matched: np.ndarray  # (2,) the same through the observer's filter
+
+
+class SlipDetector:
+    """Per-tick slip detector. `step(estimate, f_sensor)` with the observer's Estimate of this tick and
+    the raw accelerometer sample (sensor frame, m/s^2)."""
+
+    def __init__(self, model: SensorModel | None = None, tuning: ObserverTuning | None = None,
+                 mount: AccelMount | None = None, k_sigma: float = 5.0, extra_std: float = 0.0,
+                 design: SteadyStateDesign | None = None):
+        self.model = model if model is not None else SensorModel()
+        tuning = tuning if tuning is not None else ObserverTuning()
+        if mount is None:
+            mount = AccelMount(r=self.model.acc_r, rpy=self.model.acc_rpy, bias_std=self.model.acc_bias_std)
+        self.k_sigma = require_finite("k_sigma", k_sigma)
+        if self.k_sigma <= 0.0:
+            raise CosimError(f"k_sigma: expected a value > 0, got {k_sigma!r}")
+        self.extra_std = require_finite("extra_std", extra_std)
+        if self.extra_std < 0.0:
+            raise CosimError(f"extra_std: expected a value >= 0, got {extra_std!r}")
+        self.design = design if design is not None else steady_state_design(self.model, tuning)
+        self.comp = AccelCompensator(mount, self.model.g)
+        self._mf = _MatchedFilter(self.design)
+        self.s_acc = self.model.acc_noise_std * self._mf.white_noise_gain()
+        r = self.comp.r
+        self._rxy2 = float(r[0] ** 2 + r[1] ** 2)
+        #: Quantization bound on the residual (m/s^2): the observer's a, plus |r| times its phiddot's.
+        self.quant_bound = (self.design.accel_quantization_bound(0)
+                            + math.sqrt(self._rxy2) * self.design.accel_quantization_bound(2))
+        self._gauss_var = self.s_acc**2 + mount.bias_std**2 + self.extra_std**2
+
+    def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0) -> float:
+        """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term."""
+        var = self._gauss_var + self._rxy2 * (2.0 * phidot) ** 2 * var_phidot
+        return self.quant_bound + self.k_sigma * math.sqrt(var)
+
+    def step(self, est: Estimate, f_sensor) -> SlipResult:
+        f = np.asarray(f_sensor, dtype=float)
+        if f.shape != (3,) or not np.isfinite(f).all():
+            raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")
+        C, r = self.comp.C, self.comp.r
+        fb = C @ (f - self.comp.bias)                       # body-frame specific force at the mount
+        w, al = est.phidot, est.phiddot
+        lever = np.array([-al * r[1] - w * w * r[0], al * r[0] - w * w * r[1]])
+        c, s = math.cos(est.phi), math.sin(est.phi)
+        fg = np.array([c * fb[0] - s * fb[1], s * fb[0] + c * fb[1]])   # local -> global
+        mg = self._mf.step(fg)
+        matched = np.array([c * mg[0] + s * mg[1], -s * mg[0] + c * mg[1]]) - lever
+        residual = est.a_local - matched
+        thr = self.threshold(w, float(est.var[5]))
+        return SlipResult(flags=np.abs(residual) > thr, residual=residual,
+                          threshold=np.array([thr, thr]), a_acc_local=fb[:2] - lever,
+                          a_acc_matched=matched)
