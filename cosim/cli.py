@@ -18,6 +18,7 @@ from cosim.errors import CosimError
 COMMAND_MODULES = [
     "cosim.build_fmus",
     "cosim.info",
+    "cosim.report_figures",
 ]
 
 
