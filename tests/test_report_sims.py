@@ -178,3 +178,14 @@ def test_7_4_4_slip_while_cruising_is_ignored():
     assert r["safety_factor"][k + 1] < 1.0  # controlled as soon as case 3 is left
     assert np.min(r["safety_factor"][err]) == pytest.approx(0.1)
     _converged_at_end(r, (1.0, 0.0))
+
+
+def test_report_figures_command_writes_pngs(tmp_path, capsys):
+    from cosim.cli import main
+
+    assert main(["report-figures", "--out", str(tmp_path), "--only", "4.4.1,7.4.2"]) == 0
+    for name in ("sim_4_4_1.png", "sim_7_4_2.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert main(["report-figures", "--out", str(tmp_path), "--only", "9.9"]) == 2
+    assert "9.9" in capsys.readouterr().err
