@@ -1,0 +1,11 @@
+"""Shared pytest fixtures. Others add theirs here too."""
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    """{model: path} of the built FMUs; builds once per session, only if their sources changed."""
+    from cosim.build_fmus import ensure_fmus
+
+    return ensure_fmus()
