@@ -196,6 +196,23 @@ class SteadyStateDesign:
             x = A @ x
         return out
 
+    def accel_step_response(self, axis: int, n: int = 3000) -> np.ndarray:
+        """Acceleration estimate (n,) after the true acceleration steps from 0 to 1 at tick 0."""
+        K = self.K[axis]
+        A = (np.eye(3) - np.outer(K, [1.0, 0.0, 0.0])) @ self.F
+        truth, est = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+        out = np.empty(n)
+        for i in range(n):
+            truth = self.F @ truth
+            est = A @ est + K * truth[0]
+            out[i] = est[2]
+        return out
+
+    def accel_group_delay(self, axis: int) -> float:
+        """Low-frequency delay (s) of the acceleration estimate behind the true acceleration."""
+        h = np.diff(self.accel_step_response(axis), prepend=0.0)
+        return float((np.arange(1, len(h) + 1) * h).sum() / h.sum()) * self.F[0, 1]
+
     def accel_step_lag(self, axis: int) -> float:
         """Time (s) for the acceleration estimate to reach 63 % of a step of the true acceleration."""
         dt = self.F[0, 1]
