@@ -319,7 +319,7 @@ class _FilterpyCore:
     def update_axis(self, k, h, z, r, wrap=False):
         kf = self.kfs[k]
         H = h.reshape(1, 4)
-        pred = float(H @ kf.x)
+        pred = (H @ kf.x).item()
         innov = z - pred
         if wrap:
             innov = _wrap(innov)
@@ -363,7 +363,8 @@ class KalmanObserver:
         self._n = n
         self._hist_X = np.zeros((n, 3, 4))
         self._hist_P = np.zeros((n, 3, 4, 4))
-        self._hist_z = np.zeros((n, 3))
+        self._hist_z = np.zeros((n, 3))        # odometry pose o fed to the filter at each tick
+        self._hist_d = np.zeros((n, 3))        # the tick's local increment (to re-rotate on replay)
         self._hist_vis: list[list] = [[] for _ in range(n)]
         self._tick = -1              # index of the last tick
         self._t0_ns = 0
@@ -384,7 +385,7 @@ class KalmanObserver:
             self._t0_ns = t_ns
             self._counts = counts
             self._tick = 0
-            self._store(0, self._odo.copy())
+            self._store(0, self._odo.copy(), np.zeros(3))
         else:
             expected = self._t0_ns + (self._tick + 1) * self._dt_ns
             if t_ns != expected:
@@ -397,7 +398,7 @@ class KalmanObserver:
             self._tick += 1
             self._core.predict()
             self._core.update_odometry(self._odo, self._r_enc)
-            self._store(self._tick, self._odo.copy())
+            self._store(self._tick, self._odo.copy(), d_local)
         if vision is not None:
             samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
             for s in samples:
@@ -413,10 +414,10 @@ class KalmanObserver:
         X, _ = self._core.get()
         return float(X[2, _O] - X[2, _B])
 
-    def _store(self, tick: int, z) -> None:
+    def _store(self, tick: int, z, d_local) -> None:
         i = tick % self._n
         X, P = self._core.get()
-        self._hist_X[i], self._hist_P[i], self._hist_z[i] = X, P, z
+        self._hist_X[i], self._hist_P[i], self._hist_z[i], self._hist_d[i] = X, P, z, d_local
         self._hist_vis[i] = []
 
     def _add_vision(self, s, t_now_ns: int) -> None:
@@ -441,14 +442,20 @@ class KalmanObserver:
         self._apply_vision(entry)
         X, P = self._core.get()
         self._hist_X[i], self._hist_P[i] = X, P
+        odo = self._hist_z[i].copy()
         for k in range(j + 1, self._tick + 1):
             ik = k % self._n
+            # The frame changed the heading: rotate the stored local increments again with it,
+            # so that the replay is the filter that had the frame on time.
+            odo = odo + rotate_increment(self._hist_d[ik], self._phi_estimate())
+            self._hist_z[ik] = odo
             self._core.predict()
-            self._core.update_odometry(self._hist_z[ik], self._r_enc)
+            self._core.update_odometry(odo, self._r_enc)
             for e in self._hist_vis[ik]:
                 self._apply_vision(e)
             X, P = self._core.get()
             self._hist_X[ik], self._hist_P[ik] = X, P
+        self._odo = odo
         self.vision_used += 1
 
     def _apply_vision(self, entry) -> None:
