@@ -1,0 +1,128 @@
+"""Observer figures on synthetic signals: cost per 1 ms tick, and the quality figures of issue 5.
+
+    .venv/bin/python benchmarks/bench_observer.py
+
+Prints; asserts nothing (the tests hold the tolerances). Timings depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from observers.accel_compensation import AccelMount
+from observers.kalman import KalmanObserver, ObserverParams, run_observer, steady_state_design
+from observers.noise_models import ObserverTuning, SensorModel
+from observers.odometry import double_difference
+from observers.slip_detection import SlipDetector
+from observers.synthetic import STABLE_SLIP, piecewise, simulate
+
+M = SensorModel()
+
+
+def scenarios():
+    const = lambda t: piecewise(t, [0.5, 2.0], [[0, 0, 0], [1.0, -0.6, 0.0], [0, 0, 0]])
+    turn = lambda t: piecewise(t, [0.3, 1.3, 2.3], [[0, 0, 0], [1.5, -1.0, 4.0], [-1.5, 1.0, -4.0], [0, 0, 0]])
+    return {"constant acceleration": simulate(M, 2.5, const, rng=np.random.default_rng(11)),
+            "turn": simulate(M, 3.0, turn, rng=np.random.default_rng(12))}
+
+
+def slip_run(v0, seed=21):
+    kin = M.kinematics
+
+    def slip_speed(t):
+        dv = np.where(t < 1.0, 0.0, np.where(t < 1.2, 5.0 * (t - 1.0), np.maximum(0.0, 1.0 - 10.0 * (t - 1.2))))
+        return kin.t_in(np.column_stack([dv, 0 * dv, 0 * dv]))
+
+    return simulate(M, 2.0, lambda t: np.zeros((len(t), 3)), slip_speed, vel0=(v0, 0, 0),
+                    rng=np.random.default_rng(seed))
+
+
+def timed_loop(run, params, detector=None):
+    obs = KalmanObserver(params)
+    costs = np.empty(len(run.t_ns))
+    vi = 0
+    for k, t in enumerate(run.t_ns):
+        batch = []
+        while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
+            batch.append(run.vision[vi])
+            vi += 1
+        t0 = time.perf_counter()
+        e = obs.step(int(t), run.counts[k], batch or None)
+        if detector is not None:
+            detector.step(e, run.f_sensor[k])
+        costs[k] = time.perf_counter() - t0
+    return costs
+
+
+def main():
+    runs = scenarios()
+    turn = runs["turn"]
+    print("== cost per 1 ms tick (us), 'turn' run, 30 Hz vision 70 ms late, 5 % dropped")
+    for label, params, det in [("lean", ObserverParams(), None),
+                               ("lean + slip detector", ObserverParams(), SlipDetector(M)),
+                               ("filterpy backend", ObserverParams(backend="filterpy"), None)]:
+        c = timed_loop(turn, params, det) * 1e6
+        print(f"  {label:22s} mean {c.mean():7.1f}  median {np.median(c):7.1f}  "
+              f"p99 {np.percentile(c, 99):7.1f}  max {c.max():8.1f}")
+
+    print("\n== steady-state design (python-control dlqe) vs jerk PSD q, x axis")
+    for q in (0.3, 1.0, 3.0, 10.0, 30.0):
+        d = steady_state_design(M, ObserverTuning(jerk_psd=(q, q, 12.5 * q)))
+        print(f"  q {q:5.1f}: 63% step lag {d.accel_step_lag(0) * 1e3:4.1f} ms, group delay "
+              f"{d.accel_group_delay(0) * 1e3:4.1f} ms, white-quantization noise {d.accel_noise_std(0):.3f}, "
+              f"quantization bound {d.accel_quantization_bound(0):.3f} m/s^2")
+
+    print("\n== acceleration RMS error (after 0.1 s): observer vs double differencing of the encoder pose")
+    for name, run in runs.items():
+        obs = run_observer(run.t_ns, run.counts, run.vision, None, run.vision_arrival_ns)
+        dd, _ = double_difference(M, run.counts)
+        e_o = np.sqrt(np.mean((obs.acc - run.acc)[100:] ** 2, axis=0))
+        e_d = np.sqrt(np.mean((dd - run.acc)[100:] ** 2, axis=0))
+        p_o = np.abs(obs.acc - run.acc)[100:].max(axis=0)
+        for i, ax in enumerate(("ax", "ay", "phiddot")):
+            print(f"  {name:22s} {ax:8s} observer {e_o[i]:6.3f} (peak {p_o[i]:5.2f})  double diff "
+                  f"{e_d[i]:7.2f}  ratio {e_d[i] / e_o[i]:5.1f}x")
+        pe = obs.pose - run.pose
+        rms = np.sqrt(np.mean(pe[300:] ** 2, axis=0))
+        pk = np.abs(pe[300:]).max(axis=0)
+        print(f"  {name:22s} position RMS x {rms[0] * 1e3:.1f} mm, y {rms[1] * 1e3:.1f} mm (peak "
+              f"{pk[0] * 1e3:.1f}, {pk[1] * 1e3:.1f}), phi {np.degrees(rms[2]):.2f} deg; vision noise "
+              f"{M.vision_std_xy * 1e3:.0f} mm, {np.degrees(M.vision_std_phi):.1f} deg")
+
+    print("\n== slip detection (wheels spin up 5 m/s^2 ahead of the body for 0.2 s)")
+    for v0, label in ((0.5, "driving 0.5 m/s"), (0.0, "pushing (body at rest)")):
+        run = slip_run(v0)
+        for cal, mount in (("calibrated bias", AccelMount(bias=tuple(run.acc_bias), bias_std=0.005)),
+                           ("unknown bias", AccelMount(bias_std=0.1))):
+            det, obs = SlipDetector(M, mount=mount), KalmanObserver()
+            flags, vi = [], 0
+            for k, t in enumerate(run.t_ns):
+                batch = []
+                while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
+                    batch.append(run.vision[vi])
+                    vi += 1
+                flags.append(det.step(obs.step(int(t), run.counts[k], batch or None), run.f_sensor[k]).flags)
+            flags = np.array(flags)
+            k_true = int(np.argmax(np.abs(run.slip).max(axis=1) > STABLE_SLIP))
+            k_det = int(np.argmax(flags[:, 0]))
+            print(f"  {label:24s} {cal:16s} threshold {det.threshold():.2f} m/s^2: detected "
+                  f"{k_det - k_true:+d} ms from |slip| > {STABLE_SLIP:.2f} (slip onset +{k_det - 1000} ms), "
+                  f"y flags {int(flags[:, 1].sum())}")
+    for name, run in runs.items():
+        det, obs = SlipDetector(M, mount=AccelMount(bias_std=0.1)), KalmanObserver()
+        n_fa, vi, worst = 0, 0, 0.0
+        for k, t in enumerate(run.t_ns):
+            batch = []
+            while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
+                batch.append(run.vision[vi])
+                vi += 1
+            r = det.step(obs.step(int(t), run.counts[k], batch or None), run.f_sensor[k])
+            n_fa += int(r.flags.any())
+            worst = max(worst, float(np.abs(r.residual).max() / r.threshold[0]))
+        print(f"  no slip, {name:22s}: false alarms {n_fa}, worst |residual| / threshold {worst:.2f}")
+
+
+if __name__ == "__main__":
+    main()
