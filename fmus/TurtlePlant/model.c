@@ -31,13 +31,15 @@
  * A negative N_i (the robot would tip over) is clipped at 0 with a warning: outside the model.
  *
  * Integration: the tyre law is stiff near zero speed (mu slope c1 c2 ~ 21 over v_eps, against the small
- * J_wheel), so each doStep takes n_substeps equal internal steps per 1 ms (default 10), each a linearly
- * implicit Euler step in the six velocities (local frame frozen over the step): (M + h K) dv = h f, with
- * K = sum_i kF_i g_i g_i^T + kG_i e_i e_i^T the positive part of the contact damping (the slopes of the
- * friction laws; the falling branch beyond the peak stays explicit, it is the physical instability),
- * then positions with the new velocities (semi-implicit Euler). L-stable for the stiff contact, first
- * order; halving the step changes a 2 s full-torque sprint by far less than 0.1 % (tested).
- *
+ * J_wheel: eigenvalues up to ~1e5 1/s), so each doStep takes n_substeps equal internal steps per 1 ms
+ * (default 10), each a step of the ROS2 W-method (Verwer et al. 1999: second order for any Jacobian
+ * approximation, L-stable) with W = M + gamma h K on the six velocities, K = sum_i kF_i g_i g_i^T +
+ * kG_i e_i e_i^T the positive part of the contact damping (the friction laws' slopes; the falling branch
+ * beyond the peak is a physical instability and stays explicit: putting it into W made results worse).
+ * Measured (benchmarks/bench_fmus.py, tests/test_fmu_plant.py): second order in smooth driving; in a
+ * full-torque sprint where the wheels spin out the kinks of the slip law make it first order, and
+ * halving the internal step moves the 2 s end position by 0.015 % (y sprint) to 0.085 % (x sprint, the
+ * robot spins), within the 0.1 % asked.
  * Outputs: accelerations (ax, ay, phiddot), contact forces, loads and slips are evaluated at the end of
  * the step with the current inputs (F_ext, M_ext and mu_scale feed through directly; the torques act
  * through the wheel speeds only). acc.f is the ideal specific force at the mount point acc.r (local
@@ -275,50 +277,93 @@ static int solve6(double A[NV][NV], double b[NV]) {
     return 0;
 }
 
-/* One linearly implicit Euler step of length h. Returns 0 if ok. */
-static int substep(ModelData *d, double h, int *lifted) {
-    const double cp = cos(d->phi), sp = sin(d->phi);
-    const double ux = cp * d->vx + sp * d->vy, uy = -sp * d->vx + cp * d->vy;
-    const double fex = cp * d->F_ext[0] + sp * d->F_ext[1], fey = -sp * d->F_ext[0] + cp * d->F_ext[1];
-    const double r = d->r_wheel;
-    double A[NV][NV] = {{0}}, b[NV], nux, nuy;
+/* Generalized forces in the local frame of heading phi at the given state: Q = (fx, fy, mz, tau_i - r F_i),
+ * with the contact damping K (positive part) if K is not NULL. */
+static void gen_forces(const ModelData *d, double phi, double vx, double vy, double phidot, const double w[3],
+                       double Q[NV], double K[NV][NV], int *lifted) {
+    const double cp = cos(phi), sp = sin(phi);
+    const double ux = cp * vx + sp * vy, uy = -sp * vx + cp * vy;
     Contact c;
     int i, j, k;
-
-    contact(d, ux, uy, d->phidot, d->w, &c);
+    contact(d, ux, uy, phidot, w, &c);
     *lifted |= c.lifted;
-    b[0] = h * (c.fx + fex);
-    b[1] = h * (c.fy + fey);
-    b[2] = h * (c.mz + d->M_ext);
-    A[0][0] = A[1][1] = d->m;
-    A[2][2] = d->J_z;
+    Q[0] = c.fx + cp * d->F_ext[0] + sp * d->F_ext[1];
+    Q[1] = c.fy - sp * d->F_ext[0] + cp * d->F_ext[1];
+    Q[2] = c.mz + d->M_ext;
+    for (i = 0; i < 3; i++) Q[3 + i] = d->tau[i] - d->r_wheel * c.F[i];
+    if (!K) return;
+    for (j = 0; j < NV; j++)
+        for (k = 0; k < NV; k++) K[j][k] = 0.0;
     for (i = 0; i < 3; i++) {
         /* slip speed r w_i - v_i = g . (ux, uy, phidot, w): g = (-d_ix, -d_iy, -R_i, r e_i) */
         double g[NV] = {-DX[i], -DY[i], -d->R[i], 0.0, 0.0, 0.0};
         const double ex = -DY[i], ey = DX[i];
-        g[3 + i] = r;
-        b[3 + i] = h * (d->tau[i] - r * c.F[i]);
-        A[3 + i][3 + i] += d->J_wheel;
+        g[3 + i] = d->r_wheel;
         for (j = 0; j < NV; j++)
-            for (k = 0; k < NV; k++) A[j][k] += h * c.kF[i] * g[j] * g[k];
-        A[0][0] += h * c.kG[i] * ex * ex;
-        A[0][1] += h * c.kG[i] * ex * ey;
-        A[1][0] += h * c.kG[i] * ey * ex;
-        A[1][1] += h * c.kG[i] * ey * ey;
+            for (k = 0; k < NV; k++) K[j][k] += c.kF[i] * g[j] * g[k];
+        K[0][0] += c.kG[i] * ex * ex;
+        K[0][1] += c.kG[i] * ex * ey;
+        K[1][0] += c.kG[i] * ey * ex;
+        K[1][1] += c.kG[i] * ey * ey;
     }
-    if (solve6(A, b) != 0) return 1;
-    nux = ux + b[0];
-    nuy = uy + b[1];
-    d->vx = cp * nux - sp * nuy; /* back to the global frame with the frame of the step start */
-    d->vy = sp * nux + cp * nuy;
-    d->phidot += b[2];
-    d->x += h * d->vx;
-    d->y += h * d->vy;
-    d->phi += h * d->phidot;
-    for (i = 0; i < 3; i++) {
-        d->w[i] += b[3 + i];
-        d->angle[i] += h * d->w[i];
+}
+
+/* One step of length h of the ROS2 W-method (Verwer et al. 1999; second order and L-stable for any
+ * approximate Jacobian): W k1 = f(y), W k2 = f(y + h k1) - 2 k1, y += h (3/2 k1 + 1/2 k2), with
+ * W = I - gamma h J and J the contact damping acting on the six velocities (in the local frame of the
+ * step start; positions and angles are not stiff and get W = I). Returns 0 if ok. */
+static int substep(ModelData *d, double h, int *lifted) {
+    const double gamma = 1.0 + 0.70710678118654752440;
+    const double phi = d->phi, cp = cos(phi), sp = sin(phi);
+    double M[NV] = {d->m, d->m, d->J_z, d->J_wheel, d->J_wheel, d->J_wheel};
+    double K[NV][NV], A[NV][NV], Q[NV], k1[NV], k2[NV], w2[3], c2, s2, qx, qy;
+    double v1x, v1y, v2x, v2y, a1x, a1y, a2x, a2y;
+    int i, j;
+
+    /* stage 1: (M + gamma h K) k1 = Q(y_n); k are accelerations in the local frame of phi_n */
+    gen_forces(d, phi, d->vx, d->vy, d->phidot, d->w, Q, K, lifted);
+    for (i = 0; i < NV; i++) {
+        for (j = 0; j < NV; j++) A[i][j] = gamma * h * K[i][j];
+        A[i][i] += M[i];
+        k1[i] = Q[i];
     }
+    {
+        double A1[NV][NV];
+        for (i = 0; i < NV; i++)
+            for (j = 0; j < NV; j++) A1[i][j] = A[i][j];
+        if (solve6(A1, k1) != 0) return 1;
+    }
+    a1x = cp * k1[0] - sp * k1[1]; /* global acceleration of stage 1 */
+    a1y = sp * k1[0] + cp * k1[1];
+
+    /* stage 2 at y_n + h k1 (positions advance with the velocities of y_n) */
+    v1x = d->vx + h * a1x;
+    v1y = d->vy + h * a1y;
+    for (i = 0; i < 3; i++) w2[i] = d->w[i] + h * k1[3 + i];
+    gen_forces(d, phi + h * d->phidot, v1x, v1y, d->phidot + h * k1[2], w2, Q, NULL, lifted);
+    c2 = cos(phi + h * d->phidot);
+    s2 = sin(phi + h * d->phidot);
+    qx = c2 * Q[0] - s2 * Q[1]; /* to the global frame, then to the frame of phi_n */
+    qy = s2 * Q[0] + c2 * Q[1];
+    k2[0] = cp * qx + sp * qy - 2.0 * M[0] * k1[0];
+    k2[1] = -sp * qx + cp * qy - 2.0 * M[1] * k1[1];
+    for (i = 2; i < NV; i++) k2[i] = Q[i] - 2.0 * M[i] * k1[i];
+    if (solve6(A, k2) != 0) return 1;
+    a2x = cp * k2[0] - sp * k2[1];
+    a2y = sp * k2[0] + cp * k2[1];
+
+    /* y_{n+1} = y_n + h (3/2 k1 + 1/2 k2); for a position the stage slopes are the velocities
+     * v_n and (v_n + h k1_v) - 2 v_n */
+    v2x = v1x - 2.0 * d->vx;
+    v2y = v1y - 2.0 * d->vy;
+    d->x += h * (1.5 * d->vx + 0.5 * v2x);
+    d->y += h * (1.5 * d->vy + 0.5 * v2y);
+    d->phi += h * (1.5 * d->phidot + 0.5 * (h * k1[2] - d->phidot));
+    for (i = 0; i < 3; i++) d->angle[i] += h * (1.5 * d->w[i] + 0.5 * (h * k1[3 + i] - d->w[i]));
+    d->vx += h * (1.5 * a1x + 0.5 * a2x);
+    d->vy += h * (1.5 * a1y + 0.5 * a2y);
+    d->phidot += h * (1.5 * k1[2] + 0.5 * k2[2]);
+    for (i = 0; i < 3; i++) d->w[i] += h * (1.5 * k1[3 + i] + 0.5 * k2[3 + i]);
     return 0;
 }
 
