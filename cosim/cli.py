@@ -18,6 +18,8 @@ from cosim.errors import CosimError
 COMMAND_MODULES = [
     "cosim.build_fmus",
     "cosim.info",
+    "cosim.run_cli",
+    "cosim.plot",
     "cosim.report_figures",
 ]
 

@@ -20,7 +20,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from cosim.control.local_controller import wrap_angle
-from cosim.motion.kinematics import t_out_matrix
+from observers.noise_models import SensorModel
+from observers.odometry import local_increment, rotate_increment
 
 
 @dataclass
@@ -36,6 +37,9 @@ class StateEstimate:
     ay: float = 0.0
     phiddot: float = 0.0
     var: list[float] = field(default_factory=lambda: [float("nan")] * 9)
+    #: odometry pose minus the estimated pose (x, y, phi): accumulated slip and drift that vision
+    #: has revealed. The controller works on the smooth odometry pose, drift control on this offset.
+    offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 class OdometryEstimator:
@@ -46,8 +50,7 @@ class OdometryEstimator:
         self.ts = ts
         self.n = int(velocity_window)
         self.gain = vision_gain
-        self._m = [list(map(float, row)) for row in t_out_matrix(R)]
-        self._ds = r_wheel * 2.0 * math.pi / counts_per_wheel_rev   # metres of rim per count
+        self._model = SensorModel(r_wheel=r_wheel, R=tuple(R), counts_per_rev=counts_per_wheel_rev)
         self._last_counts: list[int] | None = None
         self._pose = [float(x0), float(y0), float(phi0)]
         self._hist: deque[tuple[int, float, float, float]] = deque(maxlen=400)   # (t_ns, x, y, phi)
@@ -57,14 +60,11 @@ class OdometryEstimator:
     def step(self, t_ns: int, counts, vision_samples=()) -> StateEstimate:
         if self._last_counts is None:
             self._last_counts = list(counts)
-        ds = [(c - l) * self._ds for c, l in zip(counts, self._last_counts)]
+        d_counts = [c - l for c, l in zip(counts, self._last_counts)]
         self._last_counts = list(counts)
-        m = self._m
-        dx, dy, dphi = (m[i][0] * ds[0] + m[i][1] * ds[1] + m[i][2] * ds[2] for i in range(3))
         x, y, phi = self._pose
-        ph = phi + 0.5 * dphi
-        c, s = math.cos(ph), math.sin(ph)
-        x, y, phi = x + c * dx - s * dy, y + s * dx + c * dy, phi + dphi
+        dx, dy, dphi = rotate_increment(local_increment(self._model, d_counts), phi)
+        x, y, phi = x + dx, y + dy, phi + dphi
         self._hist.append((t_ns, x, y, phi))
         for v in vision_samples:
             ref = self._pose_at(v.t_taken_ns)
@@ -75,6 +75,8 @@ class OdometryEstimator:
                 self._hist = deque(((t, hx + cx, hy + cy, hp + cphi) for t, hx, hy, hp in self._hist),
                                    maxlen=self._hist.maxlen)
                 x, y, phi = x + cx, y + cy, phi + cphi
+                off = self.est.offset
+                off[0], off[1], off[2] = off[0] - cx, off[1] - cy, off[2] - cphi
         self._pose = [x, y, phi]
         # Velocity and acceleration from finite differences over the window.
         h = self._hist

@@ -66,7 +66,7 @@ def loop_transfer(gains: ControllerGains, tau_e: float):
     return ctrl, plant
 
 
-def design(natural_frequency_hz: float = 8.0, zeta: float = 0.8, ki_ratio: float = 0.2,
+def design(natural_frequency_hz: float = 5.0, zeta: float = 0.8, ki_ratio: float = 0.2,
            velocity_window: int = 4, tau_e: float = 0.082e-3 / 0.299, ts: float = 1e-3) -> ControllerDesign:
     """Gains for the given natural frequency and damping, with the discrete loop's margins."""
     import control as ct

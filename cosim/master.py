@@ -1,0 +1,554 @@
+"""The co-simulation master: three DCMotor FMUs and the TurtlePlant FMU at 1 kHz, closed by the
+report's motion scheme (figure 3.1) running on sensor data, every signal logged to MCAP.
+
+Per tick k (t_k = k * 1 ms, integer ns):
+  1. read the plant's outputs at t_k (one batched get);
+  2. sensors (encoders, vision, accelerometer) -> state estimate;
+  3. scenario events due at t_k act through `Manipulators` (targets, surface, forces, imposed errors);
+  4. preprocessor -> slip detection -> planner (with traction controller) -> parking brake, phimaker;
+  5. reference integration with drift control -> local controller C -> T_in -> motor voltages;
+  6. log the tick; then Gauss-Seidel stepping: motors first (U, w_wheel at t_k), their torques at
+     t_k+1 into the plant, plant step. Every FMI status is checked by `cosim.fmu`.
+
+The motion stack and the estimators are plain Python objects (no fmpy); this module only wires them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from cosim import __version__
+from cosim.control.allocation import Allocation, AllocationParams
+from cosim.control.design import design as design_controller
+from cosim.control.local_controller import LocalController, wrap_angle
+from cosim.errors import CosimError
+from cosim.estimator import OdometryEstimator
+from cosim.manipulators import Manipulators, RunInputs
+from cosim.motion.options import MotionOptions, apply_overrides
+from cosim.motion.parking_brake import parking_brake
+from cosim.motion.phimaker import PhiMaker
+from cosim.motion.planner import TrajectoryPlanner
+from cosim.motion.preprocessor import DRIVING, DRIBBLING, MotionLimits, TrajectoryPreprocessor
+from cosim.motion.traction import detect_slip
+from cosim.scenario import Scenario
+from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, Vision, VisionParams
+
+TICK_NS = 1_000_000
+TS = 1e-3
+
+PLANT_OUTPUTS = (
+    ["x", "y", "phi", "vx", "vy", "phidot", "ax", "ay", "phiddot"]
+    + [f"wheel[{i}].{v}" for v in ("angle", "w", "slip", "F", "N") for i in (1, 2, 3)]
+    + ["acc.f[1]", "acc.f[2]", "acc.f[3]"]
+)
+PLANT_INPUTS = ([f"wheel[{i}].tau" for i in (1, 2, 3)] + [f"wheel[{i}].mu_scale" for i in (1, 2, 3)]
+                + ["F_ext[1]", "F_ext[2]", "M_ext"])
+MOTOR_INPUTS = ["U_cmd", "w_wheel"]
+MOTOR_OUTPUTS = ["tau_wheel", "i", "w_motor", "P_elec"]
+
+#: The declared connections between FMUs (source instance, output) -> (target instance, input).
+CONNECTIONS = (
+    [((f"motor{i}", "tau_wheel"), ("plant", f"wheel[{i}].tau")) for i in (1, 2, 3)]
+    + [(("plant", f"wheel[{i}].w"), (f"motor{i}", "w_wheel")) for i in (1, 2, 3)]
+)
+
+
+@dataclass
+class Summary:
+    scenario: str
+    seed: int
+    sim_time_s: float
+    wall_time_s: float
+    time_to_target_s: float | None
+    final_error_m: float
+    peak_wheel_slip: float
+    lowest_safety_factor: float
+    completed: bool
+    log_path: str | None
+    error: str | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float("inf")
+
+    def rows(self) -> list[tuple[str, str]]:
+        ttt = "not reached" if self.time_to_target_s is None else f"{self.time_to_target_s:.3f} s"
+        return [
+            ("scenario", f"{self.scenario} (seed {self.seed})"),
+            ("simulated", f"{self.sim_time_s:.3f} s" + ("" if self.completed else " (stopped early)")),
+            ("time to target", ttt),
+            ("final position error", f"{self.final_error_m * 1000:.1f} mm"),
+            ("peak wheel slip", f"{self.peak_wheel_slip:.3f}"),
+            ("lowest safety factor", f"{self.lowest_safety_factor:.2f}"),
+            ("real-time factor", f"{self.real_time_factor:.1f}x"),
+            ("log", self.log_path or "(none)"),
+        ]
+
+    def table(self) -> str:
+        w = max(len(k) for k, _ in self.rows())
+        return "\n".join(f"  {k:<{w}}  {v}" for k, v in self.rows())
+
+
+@dataclass
+class TickState:
+    """What the loop computed at one tick; handed to the per-tick callback of `run()`."""
+    k: int
+    t_ns: int
+    plant: dict[str, float]
+    estimate: object
+    planner: object
+    a_ref: tuple[float, float, float]
+    U: list[float]
+    log: dict[str, dict] = field(default_factory=dict)
+
+
+def _params_split(section: dict, known: set[str]) -> tuple[dict, dict]:
+    """The master's own keys of a section, and the rest (motion-stack options)."""
+    return ({k: v for k, v in section.items() if k in known},
+            {k: v for k, v in section.items() if k not in known})
+
+
+class Simulation:
+    """One run of a scenario. Build it, then `run()`; or drive it yourself with `start()`, `step()`
+    and `finish()` (what `run()` does), e.g. to change inputs from a script between ticks."""
+
+    def __init__(self, scenario: Scenario, log_path: str | Path | None = None,
+                 fmu_paths: dict[str, Path] | None = None, validate_log: bool = False):
+        from cosim.build_fmus import ensure_fmus, fmu_hashes
+
+        self.scenario = sc = scenario
+        self.log_path = Path(log_path) if log_path else None
+        self.validate_log = validate_log
+        self.fmu_paths = fmu_paths or ensure_fmus()
+        self.fmu_hashes = fmu_hashes()
+        self.rng = np.random.default_rng(sc.seed)
+        self.n_ticks = round(sc.duration_s * 1e9) // TICK_NS
+
+        robot = dict(sc.section("robot"))
+        self.robot_id = int(robot.pop("robot_id", 2))
+        if self.robot_id not in (1, 2, 3, 4, 5, 6):
+            raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {self.robot_id}")
+        pose0 = [float(robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0")]
+        if robot:
+            raise CosimError(f"robot: unknown field(s) {sorted(robot)}; allowed: robot_id, x0, y0, phi0")
+
+        # Motion stack options: [planner] and [traction] sections, minus the master's own keys.
+        planner_sec, planner_opts = _params_split(sc.section("planner"), {"a_max", "v_max", "mode", "dribbling"})
+        traction_sec, traction_opts = _params_split(sc.section("traction"),
+                                                    {"enabled", "slip_source", "compare", "filter_s"})
+        overrides = {"mode": planner_sec.get("mode", "report")}
+        overrides.update({f"planner.{k}": v for k, v in planner_opts.items()})
+        overrides.update({f"traction.{k}": v for k, v in traction_opts.items()})
+        self.motion_options = apply_overrides(MotionOptions(), overrides)
+        enabled = traction_sec.get("enabled", False)
+        if not isinstance(enabled, bool):
+            raise CosimError(f"traction.enabled: expected true or false, got {enabled!r}")
+        self.traction_enabled = enabled
+        self.slip_source = str(traction_sec.get("slip_source", "report"))
+        if self.slip_source not in ("report", "observer"):
+            raise CosimError(f"traction.slip_source: expected 'report' or 'observer', got {self.slip_source!r}")
+        # The report's slip test (listing 7.2) compares the measured acceleration with a_in, the
+        # planner's (parking brake's) output. Closed-loop, the robot's acceleration also carries the
+        # controller's corrections and the sensor noise, so two named fixes ("fixed" mode defaults):
+        # compare with what the controller commanded (a_ff + feedback), and low-pass both signals
+        # with the same filter (equal filters keep a steady slip difference intact).
+        fixed = self.motion_options.mode == "fixed"
+        self.slip_compare = str(traction_sec.get("compare", "command" if fixed else "reference"))
+        if self.slip_compare not in ("reference", "command"):
+            raise CosimError(f"traction.compare: expected 'reference' or 'command', got {self.slip_compare!r}")
+        self.slip_filter_s = float(traction_sec.get("filter_s", 0.02 if fixed else 0.0))
+        if not 0.0 <= self.slip_filter_s <= 1.0:
+            raise CosimError(f"traction.filter_s: expected 0..1 s, got {self.slip_filter_s!r}")
+        # The scenario's a_max / v_max replace the driving limits of the preprocessor.
+        lim = {k: float(planner_sec[k]) for k in ("a_max", "v_max") if k in planner_sec}
+        driving = MotionLimits(lim.get("v_max", DRIVING.v_max), lim.get("a_max", DRIVING.a_max),
+                               DRIVING.w_max, DRIVING.dw_max)
+        self.preprocessor = TrajectoryPreprocessor(driving, DRIBBLING)
+        self.dribbling = bool(planner_sec.get("dribbling", False))
+        self.planner = TrajectoryPlanner(self.motion_options.planner, self.motion_options.traction)
+        self.phimaker = PhiMaker(self.motion_options.planner)
+
+        # Parameters: defaults are the FMUs' own start values; the scenario overrides by name.
+        from cosim.fmu import FmuInstance
+
+        self._FmuInstance = FmuInstance
+        self.plant_params = {"x0": pose0[0], "y0": pose0[1], "phi0": pose0[2], **sc.section("plant")}
+        self.motor_params = dict(sc.section("motor"))
+        self.plant_defaults = FmuInstance.default_parameters(self.fmu_paths["TurtlePlant"])
+        self.motor_defaults = FmuInstance.default_parameters(self.fmu_paths["DCMotor"])
+        for name, value in self.plant_params.items():
+            if name not in self.plant_defaults:
+                raise CosimError(f"plant.{name}: not a TurtlePlant parameter "
+                                 f"(known: {', '.join(sorted(self.plant_defaults))})")
+        for name in self.motor_params:
+            if name not in self.motor_defaults:
+                raise CosimError(f"motor.{name}: not a DCMotor parameter "
+                                 f"(known: {', '.join(sorted(self.motor_defaults))})")
+        pp = {**self.plant_defaults, **self.plant_params}
+        mp = {**self.motor_defaults, **self.motor_params}
+        self.R = (pp["R[1]"], pp["R[2]"], pp["R[3]"])
+        self.r_wheel = pp["r_wheel"]
+
+        # Sensors (one seeded generator for the whole run, design.md 3).
+        sens = dict(sc.section("sensors"))
+        vis_p = VisionParams(**{k[len("vision."):]: float(sens.pop(k)) for k in list(sens)
+                                if k.startswith("vision.")})
+        acc_p = AccelerometerParams(**{k[len("accelerometer."):]: float(sens.pop(k)) for k in list(sens)
+                                       if k.startswith("accelerometer.")})
+        if sens:
+            raise CosimError(f"sensors: unknown field(s) {sorted(sens)}; use vision.* or accelerometer.*")
+        self.encoders = Encoders()
+        self.vision = Vision(self.rng, vis_p)
+        self.accelerometer = Accelerometer(self.rng, acc_p)
+
+        # Controller C, designed with python-control (cosim/control/design.py).
+        ctl = dict(sc.section("control"))
+        bw = float(ctl.pop("natural_frequency_hz", 5.0))
+        zeta = float(ctl.pop("zeta", 0.8))
+        self.drift_deadband = float(ctl.pop("drift_deadband_m", 0.02))
+        self.drift_tau = float(ctl.pop("drift_tau_s", 0.05))
+        self.offset_tau = float(ctl.pop("offset_tau_s", 1.0))
+        if ctl:
+            raise CosimError(f"control: unknown field(s) {sorted(ctl)}")
+        self.controller_design = design_controller(bw, zeta, tau_e=mp["L"] / mp["R"])
+        alloc = Allocation(AllocationParams(
+            m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
+            R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
+            gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"]))
+        self.controller = LocalController(self.controller_design.gains, alloc)
+
+        est = dict(sc.section("estimator"))
+        kind = est.pop("kind", "observer")
+        if est:
+            raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
+        self.estimator_kind = kind
+        if kind == "observer":
+            from observers.kalman import KalmanObserver, ObserverParams
+            from observers.noise_models import SensorModel
+
+            model = SensorModel(
+                counts_per_rev=self.encoders.params.counts_per_wheel_rev, r_wheel=self.r_wheel, R=self.R,
+                vision_std_xy=vis_p.sigma_xy, vision_std_phi=vis_p.sigma_phi, vision_latency=vis_p.latency_s,
+                vision_rate=vis_p.rate_hz, acc_noise_std=acc_p.noise_std, acc_bias_std=acc_p.bias_std,
+                acc_r=tuple(pp[f"acc.r[{i}]"] for i in (1, 2, 3)),
+                acc_rpy=tuple(pp[f"acc.rpy[{i}]"] for i in (1, 2, 3)), g=pp["g"])
+            self.estimator = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(pose0)))
+            from observers.slip_detection import SlipDetector
+
+            self.slip_detector = SlipDetector(model)
+        elif kind == "odometry":
+            self.slip_detector = None
+            if self.slip_source == "observer":
+                raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
+            self.estimator = OdometryEstimator(
+                self.r_wheel, self.R, self.encoders.params.counts_per_wheel_rev, *pose0,
+                velocity_window=self.controller_design.gains.velocity_window)
+        else:
+            raise CosimError(f"estimator.kind: expected 'observer' or 'odometry', got {kind!r}")
+        self.manipulators = Manipulators(sc.events)
+        self.inputs = RunInputs(target=(pose0[0], pose0[1], pose0[2], 0.0, 0.0))
+        self._pose0 = pose0
+        self._acc_mount = (
+            [pp[f"acc.r[{i}]"] for i in (1, 2, 3)], [pp[f"acc.rpy[{i}]"] for i in (1, 2, 3)], pp["g"])
+
+    # ------------------------------------------------------------------ set-up
+    def metadata(self) -> dict[str, dict[str, str]]:
+        import json
+
+        return {
+            "scenario": {"name": self.scenario.name, "source": str(self.scenario.source),
+                         "toml": json.dumps(self.scenario.to_dict())},
+            "run": {"seed": str(self.scenario.seed), "duration_s": repr(self.scenario.duration_s),
+                    "version": __version__, "step_s": repr(TS)},
+            "parameters.plant": {k: repr(v) for k, v in {**self.plant_defaults, **self.plant_params}.items()},
+            "parameters.motor": {k: repr(v) for k, v in {**self.motor_defaults, **self.motor_params}.items()},
+            "parameters.motion": {k: str(v) for k, v in self.motion_options.as_dict().items()},
+            "parameters.control": {"design": self.controller_design.summary(),
+                                   "drift_deadband_m": repr(self.drift_deadband),
+                                   "drift_tau_s": repr(self.drift_tau)},
+            "fmu_hashes": dict(self.fmu_hashes),
+        }
+
+    def start(self) -> None:
+        F = self._FmuInstance
+        self.plant = F(self.fmu_paths["TurtlePlant"], "plant", self.plant_params)
+        self.motors = [F(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params) for i in (1, 2, 3)]
+        self._vr_plant_out = self.plant.vrs(PLANT_OUTPUTS)
+        self._vr_plant_in = self.plant.vrs(PLANT_INPUTS)
+        self._vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
+        self._vr_motor_out = [m.vrs(MOTOR_OUTPUTS) for m in self.motors]
+        # Initialization: start values propagated through the connections before the first step.
+        for f in (self.plant, *self.motors):
+            f.enter_initialization()
+        self.plant.set(self._vr_plant_in, [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+        out = self.plant.get(self._vr_plant_out)
+        w = out[12:15]
+        for i, m in enumerate(self.motors):
+            m.set(self._vr_motor_in[i], [0.0, w[i]])
+        self._motor_out = [m.get(self._vr_motor_out[i]) for i, m in enumerate(self.motors)]
+        self.plant.set(self._vr_plant_in[:3], [mo[0] for mo in self._motor_out])
+        for f in (self.plant, *self.motors):
+            f.exit_initialization()
+        self.k = 0
+        self._ref_p = list(self._pose0)
+        self._ref_v = [0.0, 0.0, 0.0]
+        self._offset_f = [0.0, 0.0, 0.0]
+        self._f_meas = [0.0, 0.0]
+        self._f_in = [0.0, 0.0]
+        self._a_in = (0.0, 0.0)
+        self._slip = (False, False)
+        self._peak_slip = 0.0
+        self._min_sf = 1.0
+        self._t_target: int | None = None
+        self._last_target = None
+        self._wall0 = time.perf_counter()
+        self.log = None
+        if self.log_path:
+            from cosim.logging.writer import McapLog
+
+            self.log = McapLog(self.log_path, self.metadata(), validate=self.validate_log)
+            self.log.write_event(0, "info", f"run start: {self.scenario.name}, seed {self.scenario.seed}")
+
+    # ------------------------------------------------------------------ one tick
+    def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState:
+        k = self.k
+        t_ns = k * TICK_NS
+        out = self.plant.get(self._vr_plant_out)
+        x, y, phi, vx, vy, phidot, ax, ay, phiddot = out[0:9]
+        angles, w, slip, Fw, Nw, f_acc = out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27]
+
+        # Manipulators: scenario events acting on the run's inputs.
+        for ev_text in self.manipulators.apply_due(t_ns, self.inputs):
+            if self.log:
+                self.log.write_event(t_ns, "info", ev_text)
+
+        # Sensors and state estimate.
+        counts = self.encoders.sample(angles)
+        vision = self.vision.step(t_ns, x, y, phi)
+        f_meas = self.accelerometer.sample(f_acc)
+        est = self.estimator.step(t_ns, counts, vision)
+        # Drift control, part 1: the odometry offset that vision reveals, low-passed, so that the
+        # controller can work on the smooth odometry pose (no 30 Hz steps reach the motors).
+        off, boff = est.offset, self._offset_f
+        g_off = TS / self.offset_tau
+        for i in range(3):
+            boff[i] += g_off * (off[i] - boff[i])
+
+        # Slip sources. Measured body acceleration at the centre (compensated accelerometer), global.
+        a_meas_local = self._compensate(f_meas, est.phidot, est.phiddot)
+        c, s = math.cos(est.phi), math.sin(est.phi)
+        ex, ey = self.inputs.accel_error   # the report's imposed "error + 1"
+        a_meas = ((c * a_meas_local[0] - s * a_meas_local[1]) * ex, (s * a_meas_local[0] + c * a_meas_local[1]) * ey)
+        obs_slip = None
+        if self.slip_detector is not None:
+            r = self.slip_detector.step(est, f_meas)
+            res = (r.residual[0] * ex, r.residual[1] * ey)
+            rg = (abs(c * res[0] - s * res[1]), abs(s * res[0] + c * res[1]))
+            obs_slip = (bool(rg[0] > r.threshold[0]), bool(rg[1] > r.threshold[1]))
+        if self.slip_filter_s > 0.0:
+            g = TS / (self.slip_filter_s + TS)
+            fm, fi = self._f_meas, self._f_in
+            for i in range(2):
+                fm[i] += g * (a_meas[i] - fm[i])
+                fi[i] += g * (self._a_in[i] - fi[i])
+            a_cmp, a_in = fm, fi
+        else:
+            a_cmp, a_in = a_meas, self._a_in
+        if not self.traction_enabled:
+            slip_raw = (False, False)
+        elif self.slip_source == "observer":
+            slip_raw = obs_slip
+        else:
+            eps = self.motion_options.traction.eps_slip
+            slip_raw = (detect_slip(a_cmp[0], a_in[0], eps), detect_slip(a_cmp[1], a_in[1], eps))
+
+        # Trajectory preprocessor -> planner (+ traction) -> parking brake; phimaker.
+        tx, ty, tphi, tvx, tvy = self.inputs.target
+        lim = self.preprocessor.limits(self.dribbling)
+        a_max, v_max = lim.a_max, lim.v_max
+        rp, rv = self._ref_p, self._ref_v
+        po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
+                               self.robot_id, slip_raw)
+        pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
+                                     self.motion_options.planner.parking_gain)
+        ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
+        a_ref = (pb_ax, pb_ay, ph.phiddot)
+
+        # Reference integration with drift control: the reference follows the planner exactly while
+        # the robot tracks it; beyond the dead band it is pulled back toward the estimate, so that a
+        # robot that slips or is pushed does not leave its reference running away.
+        est_p = (est.x, est.y, est.phi)
+        est_v = (est.vx, est.vy, est.phidot)
+        for i in range(3):
+            rv[i] += a_ref[i] * TS
+            rp[i] += rv[i] * TS
+        err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
+        if err > self.drift_deadband:
+            g = min(1.0, TS / self.drift_tau) * (1.0 - self.drift_deadband / err)
+            for i in range(2):
+                rp[i] += g * (est_p[i] - rp[i])
+                rv[i] += g * (est_v[i] - rv[i])
+        # The controller compares the odometry pose (estimate + offset) with the reference moved by
+        # the filtered offset: the error is reference minus estimate, without the estimate's steps.
+        odo_p = (est.x + off[0], est.y + off[1], est.phi + off[2])
+        ref_c = (rp[0] + boff[0], rp[1] + boff[1], rp[2] + boff[2])
+        ctl = self.controller.step(ref_c, rv, a_ref, odo_p, est_v)
+        U = ctl.U
+        if self.slip_compare == "reference":
+            self._a_in = (pb_ax, pb_ay)
+        else:   # the acceleration the controller asked for (feedforward + feedback), global
+            ac = [ctl.a_ff_local[i] + ctl.u_fb_local[i] for i in range(2)]
+            c2, s2 = math.cos(est.phi), math.sin(est.phi)
+            self._a_in = (c2 * ac[0] - s2 * ac[1], s2 * ac[0] + c2 * ac[1])
+
+        # Bookkeeping for the summary.
+        self._peak_slip = max(self._peak_slip, max(abs(v) for v in slip))
+        self._min_sf = min(self._min_sf, po.safety_factor)
+        on_target = math.hypot(x - tx, y - ty) < 0.01 and math.hypot(vx, vy) < 0.05
+        if on_target and self._t_target is None:
+            self._t_target = t_ns
+        elif not on_target:
+            self._t_target = None
+
+        state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
+        if self.log:
+            self._log_tick(t_ns, out, counts, vision, f_meas, a_meas_local, est, po, (pb_ax, pb_ay),
+                           ph, ctl, a_max, v_max, obs_slip)
+        if on_tick:
+            on_tick(state)
+
+        # Co-simulation step: motors (Gauss-Seidel, first), then the plant with their torques.
+        h = TS
+        t = t_ns * 1e-9
+        for i, m in enumerate(self.motors):
+            m.set(self._vr_motor_in[i], [U[i], w[i]])
+            m.do_step(t, h)
+            self._motor_out[i] = m.get(self._vr_motor_out[i])
+        mu = self.inputs.mu_scale
+        F = self.inputs.force
+        self.plant.set(self._vr_plant_in, [self._motor_out[0][0], self._motor_out[1][0], self._motor_out[2][0],
+                                           mu[0], mu[1], mu[2], F[0], F[1], F[2]])
+        self.plant.do_step(t, h)
+        self._last_U = U
+        self.k += 1
+        return state
+
+    def _compensate(self, f_meas, phidot, phiddot):
+        from observers.accel_compensation import AccelCompensator, AccelMount
+
+        comp = getattr(self, "_comp", None)
+        if comp is None:
+            r, rpy, g = self._acc_mount
+            comp = self._comp = AccelCompensator(AccelMount(r=tuple(r), rpy=tuple(rpy),
+                                                            bias=tuple(self.accelerometer.bias)), g=g)
+        a = comp.compensate(f_meas, phidot, phiddot)
+        return float(a[0]), float(a[1])
+
+    def _log_tick(self, t_ns, out, counts, vision, f_meas, a_meas_local, est, po, pb, ph, ctl,
+                  a_max, v_max, obs_slip):
+        L = self.log
+        x, y, phi, vx, vy, phidot, ax, ay, phiddot = out[0:9]
+        c, s = math.cos(phi), math.sin(phi)
+        L.write("/plant/truth", t_ns, {
+            "x": x, "y": y, "phi": phi, "vx": vx, "vy": vy, "phidot": phidot, "ax": ax, "ay": ay,
+            "phiddot": phiddot, "vx_local": c * vx + s * vy, "vy_local": -s * vx + c * vy,
+            "ax_local": c * ax + s * ay, "ay_local": -s * ax + c * ay})
+        w = out[12:15]
+        r = self.r_wheel
+        L.write("/plant/wheels", t_ns, {
+            "w": w, "rim_speed": [wi * r for wi in w], "slip": out[15:18], "F": out[18:21], "N": out[21:24],
+            "angle": out[9:12], "mu_scale": list(self.inputs.mu_scale)})
+        mo = self._motor_out
+        L.write("/motors", t_ns, {
+            "U_cmd": list(getattr(self, "_last_U", [0.0, 0.0, 0.0])), "i": [m[1] for m in mo],
+            "tau_wheel": [m[0] for m in mo], "w_motor": [m[2] for m in mo], "P_elec": [m[3] for m in mo]})
+        L.write("/sensors/encoders", t_ns, {"counts": counts})
+        for v in vision:
+            L.write("/sensors/vision", t_ns, {"x": v.x, "y": v.y, "phi": v.phi, "t_taken": v.t_taken_ns * 1e-9,
+                                              "latency": v.latency_ns * 1e-9})
+        L.write("/sensors/accelerometer", t_ns, {"f": f_meas, "a_body_x": a_meas_local[0],
+                                                 "a_body_y": a_meas_local[1]})
+        tx, ty, tphi, tvx, tvy = self.inputs.target
+        L.write("/planner", t_ns, {
+            "target_x": tx, "target_y": ty, "target_vx": tvx, "target_vy": tvy, "ax": po.ax, "ay": po.ay,
+            "eta": po.eta, "alpha": po.alpha, "case_x": po.case_x, "case_y": po.case_y,
+            "overshoot_x": po.overshoot_x, "overshoot_y": po.overshoot_y, "a_max": a_max, "v_max": v_max})
+        L.write("/parking_brake", t_ns, {"ax": pb[0], "ay": pb[1]})
+        L.write("/phimaker", t_ns, {"target_phi": tphi, "phi_ref": self._ref_p[2], "phidot_ref": self._ref_v[2],
+                                    "phiddot": ph.phiddot, "case": ph.case})
+        L.write("/traction", t_ns, {
+            "slip_x": po.slip_x, "slip_y": po.slip_y, "safety_factor": po.safety_factor,
+            "d_safety_factor": po.d_safety_factor, "a_max": po.a_max, "roundmax_x": po.roundmax_x,
+            "roundmax_y": po.roundmax_y, "source": self.slip_source})
+        rp, rv = self._ref_p, self._ref_v
+        L.write("/control", t_ns, {
+            "ref_x": rp[0], "ref_y": rp[1], "ref_phi": rp[2], "ref_vx": rv[0], "ref_vy": rv[1],
+            "ref_phidot": rv[2], "err_x": ctl.err_local[0], "err_y": ctl.err_local[1],
+            "err_phi": ctl.err_local[2], "a_ff_local": ctl.a_ff_local, "u_fb_local": ctl.u_fb_local,
+            "w_ref": ctl.w_ref, "U": ctl.U})
+        if self.estimator_kind == "observer":
+            L.write("/observer", t_ns, {
+                "x": est.x, "y": est.y, "phi": est.phi, "vx": est.vx, "vy": est.vy, "phidot": est.phidot,
+                "ax": est.ax, "ay": est.ay, "phiddot": est.phiddot, "var": est.var, "a_local": est.a_local,
+                "slip_x": obs_slip[0], "slip_y": obs_slip[1]})
+        L.write_tf(t_ns, "world", "robot", x, y, phi)
+        L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
+        L.write_scene(t_ns, (tx, ty, tphi))
+
+    # ------------------------------------------------------------------ whole run
+    def finish(self, error: str | None = None) -> Summary:
+        wall = time.perf_counter() - self._wall0
+        tx, ty = self.inputs.target[0], self.inputs.target[1]
+        try:
+            out = self.plant.get(self._vr_plant_out)
+            final_err = math.hypot(out[0] - tx, out[1] - ty)
+        except Exception:  # noqa: BLE001 - the plant may be the reason we stop
+            final_err = float("nan")
+        summary = Summary(self.scenario.name, self.scenario.seed, self.k * TS, wall,
+                          None if self._t_target is None else self._t_target * 1e-9, final_err,
+                          self._peak_slip, self._min_sf, self.k >= self.n_ticks and error is None,
+                          str(self.log_path) if self.log_path else None, error)
+        if self.log:
+            try:
+                level = "info" if error is None else "error"
+                self.log.write_event(self.log.last_time_ns, level,
+                                     f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
+            finally:
+                self.log.close()
+        for f in (self.plant, *self.motors):
+            f.free()
+        return summary
+
+    def run(self, on_tick: Callable[[TickState], None] | None = None,
+            progress: Callable[[int, int], None] | None = None) -> Summary:
+        """Run the whole scenario. A CosimError (e.g. an FMU error) or Ctrl-C ends the run early with
+        a finalized log; the error is in the summary (and re-raised for Ctrl-C)."""
+        self.start()
+        error = None
+        try:
+            n = self.n_ticks
+            every = max(1, n // 100)
+            for _ in range(n):
+                self.step(on_tick)
+                if progress and self.k % every == 0:
+                    progress(self.k, n)
+        except CosimError as exc:
+            error = str(exc)
+        except KeyboardInterrupt:
+            self.finish("interrupted")
+            raise
+        except BaseException as exc:
+            self.finish(f"{type(exc).__name__}: {exc}")
+            raise
+        return self.finish(error)
+
+
+def run_scenario(scenario: Scenario, log_path: str | Path | None = None, **kw) -> Summary:
+    """Convenience: build a Simulation and run it."""
+    return Simulation(scenario, log_path, **kw).run()
