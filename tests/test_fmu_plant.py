@@ -249,3 +249,14 @@ def test_motor_wheel_loop_is_stable_and_accurate_at_1_ms(fmus, mu_scale, T, tol_
         v_ref = np.array([ref[t][1] for t in run])
         v_run = np.array([run[t][1] for t in run])
         assert np.abs(v_run - v_ref).max() < tol_v * np.abs(v_ref).max()
+
+
+def test_tipping_is_reported_once_and_the_run_goes_on(fmus):
+    # A centre of mass at 0.5 m over a support of inradius R/2 = 0.1 m tips under hard acceleration:
+    # the load on the unloaded wheel is clipped at 0 and the FMU warns (once), the step succeeds.
+    with Plant(fmus, h_cog=0.5, mu_roller=0.0) as p:
+        p.step([-4.4, 0.0, 4.4], n=300)
+        N = p.read(N_LOAD)
+        warnings = [m for m in p.fmu.messages if m.status == 1]
+    assert min(N) == 0.0 and sum(N) > 0
+    assert len(warnings) == 1 and "tip over" in warnings[0].text and "h_cog = 0.5" in warnings[0].text
