@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from observers.accel_compensation import AccelMount
+from observers.accel_compensation import AccelCompensator, AccelMount
 from observers.kalman import KalmanObserver, ObserverParams, run_observer, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
 from observers.odometry import double_difference
@@ -39,33 +39,46 @@ def slip_run(v0, seed=21):
                     rng=np.random.default_rng(seed))
 
 
-def timed_loop(run, params, detector=None):
+def timed_loop(run, params, detector=None, compensator=None):
+    """Per-tick cost (s) of observer (+ slip detector, + compensation of the raw sample), and which
+    ticks had a vision frame arrive (those replay the buffer)."""
     obs = KalmanObserver(params)
     costs = np.empty(len(run.t_ns))
+    vis = np.zeros(len(run.t_ns), dtype=bool)
+    f_list = run.f_sensor.tolist()          # the master's sample is a list of floats
     vi = 0
     for k, t in enumerate(run.t_ns):
         batch = []
         while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
             batch.append(run.vision[vi])
             vi += 1
+        vis[k] = bool(batch)
         t0 = time.perf_counter()
         e = obs.step(int(t), run.counts[k], batch or None)
+        if compensator is not None:
+            compensator(e, f_list[k])
         if detector is not None:
-            detector.step(e, run.f_sensor[k])
+            detector.step(e, f_list[k])
         costs[k] = time.perf_counter() - t0
-    return costs
+    return costs, vis
 
 
 def main():
     runs = scenarios()
     turn = runs["turn"]
     print("== cost per 1 ms tick (us), 'turn' run, 30 Hz vision 70 ms late, 5 % dropped")
-    for label, params, det in [("lean", ObserverParams(), None),
-                               ("lean + slip detector", ObserverParams(), SlipDetector(M)),
-                               ("filterpy backend", ObserverParams(backend="filterpy"), None)]:
-        c = timed_loop(turn, params, det) * 1e6
-        print(f"  {label:22s} mean {c.mean():7.1f}  median {np.median(c):7.1f}  "
-              f"p99 {np.percentile(c, 99):7.1f}  max {c.max():8.1f}")
+    comp = AccelCompensator(AccelMount())
+    comp_float = lambda e, f: comp.compensate_one(f, e.phidot, e.phiddot)
+    comp_numpy = lambda e, f: comp.compensate(np.asarray(f), np.float64(e.phidot), np.float64(e.phiddot))
+    for label, params, det, cmp_ in [
+            ("observer (lean)", ObserverParams(), None, None),
+            ("+ slip (float) + comp (float)", ObserverParams(), SlipDetector(M), comp_float),
+            ("+ slip (numpy) + comp (numpy)", ObserverParams(), SlipDetector(M, backend="numpy"), comp_numpy),
+            ("filterpy backend", ObserverParams(backend="filterpy"), None, None)]:
+        c, vis = timed_loop(turn, params, det, cmp_)
+        c *= 1e6
+        print(f"  {label:30s} mean {c.mean():7.1f}  median {np.median(c):6.1f}  no-vision ticks "
+              f"{c[~vis].mean():6.1f}  vision ticks {c[vis].mean():7.1f}  p99 {np.percentile(c, 99):7.1f}")
 
     print("\n== steady-state design (python-control dlqe) vs jerk PSD q, x axis")
     for q in (0.3, 1.0, 3.0, 10.0, 30.0):

@@ -106,9 +106,34 @@ class AccelCompensator:
         self.bias = np.array(self.mount.bias)
         self.r = np.array(self.mount.r)
         self.g = g
+        # The same numbers as floats for `compensate_one`: numpy costs ~1 us a call on 3-vectors.
+        self._Cf = tuple(tuple(float(v) for v in row) for row in self.C)
+        self._bf = tuple(float(v) for v in self.bias)
+        self._rf = tuple(float(v) for v in self.r)
+
+    def compensate_one(self, f_sensor, phidot: float, phiddot: float) -> tuple[float, float, float]:
+        """One sample (three numbers) -> (ax_l, ay_l, vertical residual) as floats: the per-tick path,
+        the same arithmetic as `compensate` without numpy."""
+        try:
+            f0, f1, f2 = (float(f_sensor[0]) - self._bf[0], float(f_sensor[1]) - self._bf[1],
+                          float(f_sensor[2]) - self._bf[2])
+            ok = len(f_sensor) == 3 and math.isfinite(f0 + f1 + f2)
+        except (TypeError, ValueError, IndexError):
+            ok = False
+        if not ok:
+            raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self._Cf
+        rx, ry, _ = self._rf
+        w2 = phidot * phidot
+        return (c00 * f0 + c01 * f1 + c02 * f2 - (-phiddot * ry - w2 * rx),
+                c10 * f0 + c11 * f1 + c12 * f2 - (phiddot * rx - w2 * ry),
+                c20 * f0 + c21 * f1 + c22 * f2 - self.g)
 
     def compensate(self, f_sensor, phidot, phiddot) -> np.ndarray:
         """(..., 3) raw samples -> (..., 3): ax_l, ay_l at the centre and the vertical residual."""
+        if (isinstance(f_sensor, (list, tuple)) and len(f_sensor) == 3 and np.ndim(f_sensor[0]) == 0
+                and np.ndim(phidot) == 0 and np.ndim(phiddot) == 0):
+            return np.array(self.compensate_one(f_sensor, float(phidot), float(phiddot)))
         f = np.asarray(f_sensor, dtype=float)
         if f.shape[-1:] != (3,) or not np.isfinite(f).all():
             raise CosimError(f"f_sensor: expected finite samples of shape (..., 3), got shape {f.shape}")

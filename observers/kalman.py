@@ -23,7 +23,7 @@ on time, for any latency, for dropped frames and for frames arriving out of orde
 would need a clone per frame in flight, taken at a camera instant the observer does not know (frames are
 dropped), so it was not chosen. Cost: ~70 extra ticks per frame, measured in benchmarks/bench_observer.py.
 
-Backends: "lean" (numpy, the three axes as one batch; the default, per-tick path) and "filterpy"
+Backends: "lean" (plain Python floats, the upper triangle of P; the default, per-tick path) and "filterpy"
 (three filterpy KalmanFilter objects, the reference). Both run the same equations; tests check that
 they agree.
 """
@@ -255,43 +255,79 @@ def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadySta
 # Filter cores: same equations, two implementations. State per axis (o, v, a, b).
 
 
+_UPPER = tuple((i, j) for i in range(4) for j in range(i, 4))   # P's upper triangle, row-major
+
+
 class _LeanCore:
-    """All three axes as one numpy batch: X (3, 4), P (3, 4, 4)."""
+    """All three axes in plain Python floats: cheaper than numpy on 4-vectors (a numpy call costs about
+    as much as the ~80 flops of one axis). X: 3 tuples (o, v, a, b); P: 3 tuples of the 10 upper-triangle
+    entries (oo, ov, oa, ob, vv, va, vb, aa, ab, bb). Tuples are never mutated, so a snapshot for the
+    replay buffer is just the two references."""
 
     def __init__(self, F, Q, X0, P0):
-        self.F, self.FT, self.Q = F, F.T.copy(), Q
-        self.X, self.P = X0.copy(), P0.copy()
+        self.dt, self.h = float(F[0, 1]), float(F[0, 2])
+        self.Q = tuple(tuple(float(q[i, j]) for i, j in _UPPER) for q in Q)
+        self.X = tuple(tuple(float(v) for v in x) for x in X0)
+        self.P = tuple(tuple(float(p[i, j]) for i, j in _UPPER) for p in P0)
 
     def predict(self):
-        self.X = self.X @ self.FT
-        self.P = self.F @ self.P @ self.FT + self.Q
+        T, h = self.dt, self.h
+        Xn, Pn = [], []
+        for (o, v, a, b), (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), q in zip(self.X, self.P, self.Q):
+            Xn.append((o + T * v + h * a, v + T * a, a, b))
+            # u_i = P f_i for the rows f_o = (1, T, h, 0), f_v = (0, 1, T, 0) of F; P' = F P F^T.
+            uo_o, uo_v, uo_a = oo + T * ov + h * oa, ov + T * vv + h * va, oa + T * va + h * aa
+            uv_o, uv_v, uv_a = ov + T * oa, vv + T * va, va + T * aa
+            Pn.append((uo_o + T * uo_v + h * uo_a + q[0], uv_o + T * uv_v + h * uv_a + q[1],
+                       oa + T * va + h * aa + q[2], ob + T * vb + h * ab + q[3],
+                       uv_v + T * uv_a + q[4], va + T * aa + q[5], vb + T * ab + q[6],
+                       aa + q[7], ab + q[8], bb + q[9]))
+        self.X, self.P = tuple(Xn), tuple(Pn)
 
     def update_odometry(self, z, r):
-        # Scalar measurement of o per axis: c = P h, h = e_o.
-        P = self.P
-        c = P[:, :, 0]
-        K = c / (c[:, 0] + r)[:, None]
-        self.X = self.X + K * (z - self.X[:, 0])[:, None]
-        P = P - K[:, :, None] * c[:, None, :]
-        self.P = 0.5 * (P + P.transpose(0, 2, 1))
+        # Scalar measurement of o per axis: c = P e_o, K = c / (c_o + r), P -= c c^T / s.
+        Xn, Pn = [], []
+        for (o, v, a, b), (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), zk, rk in zip(self.X, self.P, z, r):
+            s = oo + rk
+            g = (zk - o) / s
+            Xn.append((o + oo * g, v + ov * g, a + oa * g, b + ob * g))
+            ko, kv, ka, kb = oo / s, ov / s, oa / s, ob / s
+            Pn.append((oo - ko * oo, ov - ko * ov, oa - ko * oa, ob - ko * ob, vv - kv * ov, va - kv * oa,
+                       vb - kv * ob, aa - ka * oa, ab - ka * ob, bb - kb * ob))
+        self.X, self.P = tuple(Xn), tuple(Pn)
 
     def update_axis(self, k, h, z, r, wrap=False):
-        P = self.P[k]
-        c = P @ h
-        s = float(h @ c) + r
-        innov = z - float(h @ self.X[k])
+        oo, ov, oa, ob, vv, va, vb, aa, ab, bb = self.P[k]
+        h0, h1, h2, h3 = (float(v) for v in h)
+        c = (oo * h0 + ov * h1 + oa * h2 + ob * h3, ov * h0 + vv * h1 + va * h2 + vb * h3,
+             oa * h0 + va * h1 + aa * h2 + ab * h3, ob * h0 + vb * h1 + ab * h2 + bb * h3)
+        s = h0 * c[0] + h1 * c[1] + h2 * c[2] + h3 * c[3] + r
+        x = self.X[k]
+        innov = z - (h0 * x[0] + h1 * x[1] + h2 * x[2] + h3 * x[3])
         if wrap:
             innov = _wrap(innov)
-        K = c / s
-        self.X[k] = self.X[k] + K * innov
-        P = P - np.outer(K, c)
-        self.P[k] = 0.5 * (P + P.T)
+        g = innov / s
+        X, P = list(self.X), list(self.P)
+        X[k] = (x[0] + c[0] * g, x[1] + c[1] * g, x[2] + c[2] * g, x[3] + c[3] * g)
+        P[k] = tuple(self.P[k][n] - c[i] * c[j] / s for n, (i, j) in enumerate(_UPPER))
+        self.X, self.P = tuple(X), tuple(P)
+
+    def snapshot(self):
+        return self.X, self.P
+
+    def restore(self, snap):
+        self.X, self.P = snap
 
     def get(self):
-        return self.X.copy(), self.P.copy()
+        P = np.empty((3, 4, 4))
+        for k, p in enumerate(self.P):
+            for n, (i, j) in enumerate(_UPPER):
+                P[k, i, j] = P[k, j, i] = p[n]
+        return np.array(self.X), P
 
     def set(self, X, P):
-        self.X, self.P = X.copy(), P.copy()
+        self.X = tuple(tuple(float(v) for v in x) for x in X)
+        self.P = tuple(tuple(float(p[i, j]) for i, j in _UPPER) for p in P)
 
 
 class _FilterpyCore:
@@ -318,7 +354,7 @@ class _FilterpyCore:
 
     def update_axis(self, k, h, z, r, wrap=False):
         kf = self.kfs[k]
-        H = h.reshape(1, 4)
+        H = np.asarray(h, dtype=float).reshape(1, 4)
         pred = (H @ kf.x).item()
         innov = z - pred
         if wrap:
@@ -334,6 +370,12 @@ class _FilterpyCore:
         for k, kf in enumerate(self.kfs):
             kf.x = X[k].reshape(4, 1).copy()
             kf.P = P[k].copy()
+
+    def snapshot(self):
+        return self.get()
+
+    def restore(self, snap):
+        self.set(*snap)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -351,9 +393,10 @@ class KalmanObserver:
         m = params.model
         self._dt = m.dt
         self._dt_ns = params.dt_ns
-        self._r_enc = odometry_pose_var(m)
-        self._r_vis = vision_var(m)
-        self._M_inv_step = m.kinematics.M_inv * m.rim_step   # counts increment -> local displacement
+        self._r_enc = tuple(float(v) for v in odometry_pose_var(m))
+        self._r_vis = tuple(float(v) for v in vision_var(m))
+        # counts increment -> local displacement, as rows of floats (a 3x3 product in numpy costs more)
+        self._M_inv_step = tuple(tuple(float(v) for v in row) for row in m.kinematics.M_inv * m.rim_step)
         X0 = np.zeros((3, 4))
         X0[:, _O] = params.initial_pose
         core_cls = _LeanCore if params.backend == "lean" else _FilterpyCore
@@ -361,15 +404,16 @@ class KalmanObserver:
                               initial_covariance(params))
         n = max(2, int(math.ceil(params.buffer_time / m.dt)) + 1)
         self._n = n
-        self._hist_X = np.zeros((n, 3, 4))
-        self._hist_P = np.zeros((n, 3, 4, 4))
-        self._hist_z = np.zeros((n, 3))        # odometry pose o fed to the filter at each tick
-        self._hist_d = np.zeros((n, 3))        # the tick's local increment (to re-rotate on replay)
+        # Ring buffer per tick: the core's posterior snapshot, the odometry pose o fed to the filter,
+        # the tick's local increment (to re-rotate it on replay) and the frames applied at that tick.
+        self._hist_snap: list = [None] * n
+        self._hist_z: list = [None] * n
+        self._hist_d: list = [None] * n
         self._hist_vis: list[list] = [[] for _ in range(n)]
         self._tick = -1              # index of the last tick
         self._t0_ns = 0
         self._counts = None
-        self._odo = np.array(params.initial_pose, dtype=float)
+        self._odo = tuple(float(v) for v in params.initial_pose)
         #: Frames that could not be used (older than the buffer, or taken before the first tick).
         self.vision_rejected = 0
         self.vision_used = 0
@@ -379,26 +423,28 @@ class KalmanObserver:
     def step(self, t_ns: int, encoder_counts, vision=None) -> Estimate:
         """Advance one tick to t_ns (int ns) with the wheels' counts; vision: None, one sample or an
         iterable of samples (x, y, phi, t_taken_ns) that arrived in this tick."""
-        counts = check_counts(encoder_counts)
+        counts = _counts3(encoder_counts)
         t_ns = int(t_ns)
         if self._tick < 0:
             self._t0_ns = t_ns
             self._counts = counts
             self._tick = 0
-            self._store(0, self._odo.copy(), np.zeros(3))
+            self._store(0, self._odo, (0.0, 0.0, 0.0))
         else:
             expected = self._t0_ns + (self._tick + 1) * self._dt_ns
             if t_ns != expected:
                 raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
-            d_local = self._M_inv_step @ (counts - self._counts)
+            p = self._counts
+            d0, d1, d2 = counts[0] - p[0], counts[1] - p[1], counts[2] - p[2]
+            d_local = tuple(r0 * d0 + r1 * d1 + r2 * d2 for r0, r1, r2 in self._M_inv_step)
             self._counts = counts
-            phi_est = self._phi_estimate()
-            dx, dy, dphi = rotate_increment(d_local, phi_est)
-            self._odo = self._odo + (dx, dy, dphi)
+            dx, dy, dphi = rotate_increment(d_local, self._phi_estimate())
+            o = self._odo
+            self._odo = (o[0] + dx, o[1] + dy, o[2] + dphi)
             self._tick += 1
             self._core.predict()
             self._core.update_odometry(self._odo, self._r_enc)
-            self._store(self._tick, self._odo.copy(), d_local)
+            self._store(self._tick, self._odo, d_local)
         if vision is not None:
             samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
             for s in samples:
@@ -408,16 +454,12 @@ class KalmanObserver:
     # -- internals --------------------------------------------------------------------------------
 
     def _phi_estimate(self) -> float:
-        if isinstance(self._core, _LeanCore):
-            X = self._core.X
-            return float(X[2, _O] - X[2, _B])
-        X, _ = self._core.get()
-        return float(X[2, _O] - X[2, _B])
+        X = self._core.X if isinstance(self._core, _LeanCore) else self._core.get()[0]
+        return float(X[2][_O] - X[2][_B])
 
     def _store(self, tick: int, z, d_local) -> None:
         i = tick % self._n
-        X, P = self._core.get()
-        self._hist_X[i], self._hist_P[i], self._hist_z[i], self._hist_d[i] = X, P, z, d_local
+        self._hist_snap[i], self._hist_z[i], self._hist_d[i] = self._core.snapshot(), z, d_local
         self._hist_vis[i] = []
 
     def _add_vision(self, s, t_now_ns: int) -> None:
@@ -438,49 +480,71 @@ class KalmanObserver:
         i = j % self._n
         self._hist_vis[i].append(entry)
         # Roll back to tick j, apply the frame there, re-run to now.
-        self._core.set(self._hist_X[i], self._hist_P[i])
+        core, n = self._core, self._n
+        core.restore(self._hist_snap[i])
         self._apply_vision(entry)
-        X, P = self._core.get()
-        self._hist_X[i], self._hist_P[i] = X, P
-        odo = self._hist_z[i].copy()
+        self._hist_snap[i] = core.snapshot()
+        ox, oy, ophi = self._hist_z[i]
         for k in range(j + 1, self._tick + 1):
-            ik = k % self._n
+            ik = k % n
             # The frame changed the heading: rotate the stored local increments again with it,
             # so that the replay is the filter that had the frame on time.
-            odo = odo + rotate_increment(self._hist_d[ik], self._phi_estimate())
-            self._hist_z[ik] = odo
-            self._core.predict()
-            self._core.update_odometry(odo, self._r_enc)
+            dx, dy, dphi = rotate_increment(self._hist_d[ik], self._phi_estimate())
+            ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
+            self._hist_z[ik] = (ox, oy, ophi)
+            core.predict()
+            core.update_odometry(self._hist_z[ik], self._r_enc)
             for e in self._hist_vis[ik]:
                 self._apply_vision(e)
-            X, P = self._core.get()
-            self._hist_X[ik], self._hist_P[ik] = X, P
-        self._odo = odo
+            self._hist_snap[ik] = core.snapshot()
+        self._odo = (ox, oy, ophi)
         self.vision_used += 1
 
     def _apply_vision(self, entry) -> None:
         z, tau = entry
-        h = np.array([1.0, tau, 0.5 * tau * tau, -1.0])      # p(t_taken) = o + v tau + a tau^2/2 - b
+        h = (1.0, tau, 0.5 * tau * tau, -1.0)               # p(t_taken) = o + v tau + a tau^2/2 - b
         for k in range(3):
             self._core.update_axis(k, h, z[k], self._r_vis[k], wrap=(k == 2))
 
     def _estimate(self, t_ns: int) -> Estimate:
-        X, P = (self._core.X, self._core.P) if isinstance(self._core, _LeanCore) else self._core.get()
-        pos = X[:, _O] - X[:, _B]
-        var_pos = P[:, _O, _O] + P[:, _B, _B] - 2.0 * P[:, _O, _B]
-        var = np.concatenate([var_pos, P[:, _V, _V], P[:, _A, _A]])
+        if isinstance(self._core, _LeanCore):
+            X, P = self._core.X, self._core.P
+            # upper-triangle indices: oo 0, ob 3, vv 4, aa 7, bb 9
+            po, pv, pa = (X[k][_O] - X[k][_B] for k in range(3)), (p[4] for p in P), (p[7] for p in P)
+            var_pos = [p[0] + p[9] - 2.0 * p[3] for p in P]
+            pos = tuple(po)
+            var = np.array(var_pos + list(pv) + list(pa))
+        else:
+            Xa, Pa = self._core.get()
+            X = Xa
+            pos = tuple(float(v) for v in Xa[:, _O] - Xa[:, _B])
+            var = np.concatenate([Pa[:, _O, _O] + Pa[:, _B, _B] - 2.0 * Pa[:, _O, _B], Pa[:, _V, _V],
+                                  Pa[:, _A, _A]])
         phi = float(pos[2])
         c, s = math.cos(phi), math.sin(phi)
-        ax, ay = float(X[0, _A]), float(X[1, _A])
-        vxx, vyy = P[0, _A, _A], P[1, _A, _A]
+        ax, ay = float(X[0][_A]), float(X[1][_A])
+        vxx, vyy = float(var[6]), float(var[7])
         return Estimate(
             t_ns=t_ns, x=float(pos[0]), y=float(pos[1]), phi=phi,
-            vx=float(X[0, _V]), vy=float(X[1, _V]), phidot=float(X[2, _V]),
-            ax=ax, ay=ay, phiddot=float(X[2, _A]), var=var,
+            vx=float(X[0][_V]), vy=float(X[1][_V]), phidot=float(X[2][_V]),
+            ax=ax, ay=ay, phiddot=float(X[2][_A]), var=var,
             a_local=np.array([c * ax + s * ay, -s * ax + c * ay]),
             var_a_local=np.array([c * c * vxx + s * s * vyy, s * s * vxx + c * c * vyy]),
-            offset=X[:, _B].copy(),
+            offset=np.array([float(X[0][_B]), float(X[1][_B]), float(X[2][_B])]),
         )
+
+
+def _counts3(counts) -> tuple[float, float, float]:
+    """Three finite counts as floats, else CosimError naming the field (cheap for a list of ints)."""
+    try:
+        if len(counts) == 3:
+            c = (float(counts[0]), float(counts[1]), float(counts[2]))
+            if math.isfinite(c[0] + c[1] + c[2]):
+                return c
+    except (TypeError, ValueError):
+        pass
+    check_counts(counts)          # raises the one message for bad counts
+    raise CosimError(f"encoder_counts: expected three finite counts, got {counts!r}")
 
 
 # ---------------------------------------------------------------------------------------------------

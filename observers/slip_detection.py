@@ -84,7 +84,10 @@ class SlipDetector:
 
     def __init__(self, model: SensorModel | None = None, tuning: ObserverTuning | None = None,
                  mount: AccelMount | None = None, k_sigma: float = 5.0, extra_std: float = 0.0,
-                 design: SteadyStateDesign | None = None):
+                 design: SteadyStateDesign | None = None, backend: str = "float"):
+        if backend not in ("float", "numpy"):
+            raise CosimError(f"backend: expected 'float' or 'numpy', got {backend!r}")
+        self.backend = backend
         self.model = model if model is not None else SensorModel()
         tuning = tuning if tuning is not None else ObserverTuning()
         if mount is None:
@@ -105,6 +108,10 @@ class SlipDetector:
         self.quant_bound = (self.design.accel_quantization_bound(0)
                             + math.sqrt(self._rxy2) * self.design.accel_quantization_bound(2))
         self._gauss_var = self.s_acc**2 + mount.bias_std**2 + self.extra_std**2
+        # Float copies for the per-tick path: the matched filter's A = AT^T and its error state.
+        self._A = tuple(tuple(float(v) for v in row) for row in self._mf.AT.T)
+        self._ex = self._ey = (0.0, 0.0, 0.0)
+        self._a_prev = None
 
     def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0) -> float:
         """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term."""
@@ -112,6 +119,37 @@ class SlipDetector:
         return self.quant_bound + self.k_sigma * math.sqrt(var)
 
     def step(self, est: Estimate, f_sensor) -> SlipResult:
+        """One tick: the observer's Estimate and the raw accelerometer sample (sensor frame)."""
+        return self._step_float(est, f_sensor) if self.backend == "float" else self._step_numpy(est, f_sensor)
+
+    def _step_float(self, est: Estimate, f_sensor) -> SlipResult:
+        """`_step_numpy` in plain floats (numpy costs ~1 us per call on these 2- and 3-vectors)."""
+        fb0, fb1, _ = self.comp.compensate_one(f_sensor, 0.0, 0.0)   # C (f - bias), no lever arm yet
+        w, al = float(est.phidot), float(est.phiddot)
+        rx, ry, _ = self.comp._rf
+        l0, l1 = -al * ry - w * w * rx, al * rx - w * w * ry
+        c, s = math.cos(est.phi), math.sin(est.phi)
+        gx, gy = c * fb0 - s * fb1, s * fb0 + c * fb1                 # local -> global
+        if self._a_prev is None:
+            self._a_prev = (gx, gy)          # start converged: as if a had always been this value
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._A
+        ex, ey = self._ex, self._ey
+        ex = (a00 * ex[0] + a01 * ex[1] + a02 * ex[2], a10 * ex[0] + a11 * ex[1] + a12 * ex[2],
+              a20 * ex[0] + a21 * ex[1] + a22 * ex[2] + gx - self._a_prev[0])
+        ey = (a00 * ey[0] + a01 * ey[1] + a02 * ey[2], a10 * ey[0] + a11 * ey[1] + a12 * ey[2],
+              a20 * ey[0] + a21 * ey[1] + a22 * ey[2] + gy - self._a_prev[1])
+        self._ex, self._ey, self._a_prev = ex, ey, (gx, gy)
+        mx, my = gx - ex[2], gy - ey[2]
+        m0, m1 = c * mx + s * my - l0, -s * mx + c * my - l1
+        al0, al1 = float(est.a_local[0]), float(est.a_local[1])
+        r0, r1 = al0 - m0, al1 - m1
+        thr = self.threshold(w, float(est.var[5]))
+        return SlipResult(flags=np.array([abs(r0) > thr, abs(r1) > thr]), residual=np.array([r0, r1]),
+                          threshold=np.array([thr, thr]), a_acc_local=np.array([fb0 - l0, fb1 - l1]),
+                          a_acc_matched=np.array([m0, m1]))
+
+    def _step_numpy(self, est: Estimate, f_sensor) -> SlipResult:
+        """The reference: the same equations on numpy vectors."""
         f = np.asarray(f_sensor, dtype=float)
         if f.shape != (3,) or not np.isfinite(f).all():
             raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")

@@ -79,6 +79,25 @@ def test_compensation_vectorised_over_samples():
     assert np.allclose(out[:, :2], a, atol=1e-12)
 
 
+def test_float_path_equals_the_numpy_path():
+    """compensate_one (per tick, floats) and compensate (vectorised numpy) give the same numbers."""
+    rng = np.random.default_rng(2)
+    mount = AccelMount(r=(0.12, -0.07, 0.3), rpy=(0.2, -1.3, 0.6), bias=(0.05, -0.1, 0.2))
+    comp = AccelCompensator(mount)
+    f = rng.normal(0.0, 5.0, size=(200, 3))
+    w, al = rng.normal(0.0, 4.0, size=200), rng.normal(0.0, 20.0, size=200)
+    vec = comp.compensate(f, w, al)
+    one = np.array([comp.compensate_one(list(f[k]), float(w[k]), float(al[k])) for k in range(200)])
+    assert np.abs(one - vec).max() < 1e-12
+    assert np.abs(vec).max() > 1.0                         # not a trivial all-zero comparison
+    # A list of three numbers (the master's sample) takes the float path and returns the same array.
+    assert np.abs(comp.compensate(list(f[0]), w[0], al[0]) - vec[0]).max() < 1e-12
+    with pytest.raises(CosimError, match="f_sensor"):
+        comp.compensate_one([0.0, float("nan"), 9.81], 0.0, 0.0)
+    with pytest.raises(CosimError, match="f_sensor"):
+        comp.compensate_one([0.0, 9.81], 0.0, 0.0)
+
+
 def test_bias_at_rest_recovers_the_bias_within_its_standard_error():
     rng = np.random.default_rng(2)
     bias = np.array([0.08, -0.12, 0.05])

@@ -57,7 +57,7 @@ def test_steady_state_design_is_the_limit_of_the_full_filter():
     obs = KalmanObserver(P0)
     for k in range(3000):                            # encoders only, standing still
         obs.step(k * 1_000_000, [0, 0, 0])
-    P = obs._core.P
+    P = obs._core.get()[1]
     for ax in range(3):
         assert np.allclose(P[ax, :3, :3], design.P[ax], rtol=1e-4, atol=0)
     # And the gain: one more odometry update applies exactly the steady-state gain.
@@ -174,7 +174,7 @@ def test_late_missing_and_shuffled_vision_never_breaks_the_filter():
         assert np.all(np.isfinite([e.x, e.y, e.phi, e.vx, e.vy, e.phidot, e.ax, e.ay, e.phiddot]))
         assert np.all(e.var > 0)
         if k % 50 == 0:
-            for P in obs._core.P:
+            for P in obs._core.get()[1]:
                 np.linalg.cholesky(P)                    # positive definite, or this raises
     assert obs.vision_rejected > 0 and obs.vision_used > 0
     assert abs(e.x - run.pose[-1, 0]) < 0.03

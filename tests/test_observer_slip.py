@@ -60,6 +60,30 @@ def test_slip_is_detected_within_20_ms_of_leaving_the_stable_region(v0):
     assert not flags[:, 1].any()                         # slip along x only: y stays quiet
 
 
+def test_float_path_equals_the_numpy_path():
+    """The per-tick float detector and the numpy reference agree to 1e-12 through a slip episode."""
+    run = _slip_run(0.5, seed=23)
+    obs = KalmanObserver(ObserverParams(model=M))
+    mount = AccelMount(r=M.acc_r, rpy=M.acc_rpy, bias=(0.02, -0.03, 0.05), bias_std=0.01)
+    fast, ref = SlipDetector(M, mount=mount), SlipDetector(M, mount=mount, backend="numpy")
+    worst, n_flags, vi = 0.0, 0, 0
+    for k, t in enumerate(run.t_ns[:1400]):
+        batch = []
+        while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
+            batch.append(run.vision[vi])
+            vi += 1
+        e = obs.step(int(t), run.counts[k], batch or None)
+        a, b = fast.step(e, list(run.f_sensor[k])), ref.step(e, run.f_sensor[k])
+        for name in ("residual", "threshold", "a_acc_local", "a_acc_matched"):
+            worst = max(worst, float(np.abs(getattr(a, name) - getattr(b, name)).max()))
+        assert np.array_equal(a.flags, b.flags)
+        n_flags += int(a.flags.any())
+    assert worst < 1e-12
+    assert n_flags > 0                                     # the episode was flagged by both
+    with pytest.raises(CosimError, match="backend"):
+        SlipDetector(M, backend="fast")
+
+
 @pytest.mark.parametrize("calibrated", [True, False])
 def test_no_false_alarm_without_slip(calibrated):
     acc = lambda t: piecewise(t, [0.3, 1.3, 2.3, 2.8], [[0, 0, 0], [1.5, -1.0, 4.0], [-1.5, 1.0, -4.0],
