@@ -19,8 +19,9 @@ venv: $(STAMP)
 fmus: $(STAMP)
 	$(COSIM) build-fmus
 
+# The main job: the default scenario (a sprint across a wet patch), logged for Foxglove.
 run: fmus
-	$(PY) examples/open_loop.py
+	$(COSIM) run wet-patch --out logs/demo.mcap
 
 test: fmus
 	$(PY) -m pytest -q

@@ -141,7 +141,7 @@ class Simulation:
         # Motion stack options: [planner] and [traction] sections, minus the master's own keys.
         planner_sec, planner_opts = _params_split(sc.section("planner"), {"a_max", "v_max", "mode", "dribbling"})
         traction_sec, traction_opts = _params_split(sc.section("traction"),
-                                                    {"enabled", "slip_source", "compare", "filter_s"})
+                                                    {"enabled", "slip_source", "filter_s", "one_sided"})
         overrides = {"mode": planner_sec.get("mode", "report")}
         overrides.update({f"planner.{k}": v for k, v in planner_opts.items()})
         overrides.update({f"traction.{k}": v for k, v in traction_opts.items()})
@@ -154,14 +154,16 @@ class Simulation:
         if self.slip_source not in ("report", "observer"):
             raise CosimError(f"traction.slip_source: expected 'report' or 'observer', got {self.slip_source!r}")
         # The report's slip test (listing 7.2) compares the measured acceleration with a_in, the
-        # planner's (parking brake's) output. Closed-loop, the robot's acceleration also carries the
-        # controller's corrections and the sensor noise, so two named fixes ("fixed" mode defaults):
-        # compare with what the controller commanded (a_ff + feedback), and low-pass both signals
-        # with the same filter (equal filters keep a steady slip difference intact).
+        # commanded (parking brake's) acceleration, sample by sample. Closed-loop, the robot follows a
+        # step of a_in only within the controller's bandwidth and the accelerometer is noisy, so the
+        # raw test raises false alarms at every planner switch. Named fix ("fixed" mode default):
+        # low-pass both signals with the same first-order filter traction.filter_s (equal filters
+        # keep a lasting slip difference intact and delay its detection by about filter_s).
         fixed = self.motion_options.mode == "fixed"
-        self.slip_compare = str(traction_sec.get("compare", "command" if fixed else "reference"))
-        if self.slip_compare not in ("reference", "command"):
-            raise CosimError(f"traction.compare: expected 'reference' or 'command', got {self.slip_compare!r}")
+        # Second fix: a one-sided test (only a shortfall against the command is slip), see detect_slip.
+        self.slip_one_sided = traction_sec.get("one_sided", fixed)
+        if not isinstance(self.slip_one_sided, bool):
+            raise CosimError(f"traction.one_sided: expected true or false, got {self.slip_one_sided!r}")
         self.slip_filter_s = float(traction_sec.get("filter_s", 0.02 if fixed else 0.0))
         if not 0.0 <= self.slip_filter_s <= 1.0:
             raise CosimError(f"traction.filter_s: expected 0..1 s, got {self.slip_filter_s!r}")
@@ -366,7 +368,8 @@ class Simulation:
             slip_raw = obs_slip
         else:
             eps = self.motion_options.traction.eps_slip
-            slip_raw = (detect_slip(a_cmp[0], a_in[0], eps), detect_slip(a_cmp[1], a_in[1], eps))
+            one = self.slip_one_sided
+            slip_raw = (detect_slip(a_cmp[0], a_in[0], eps, one), detect_slip(a_cmp[1], a_in[1], eps, one))
 
         # Trajectory preprocessor -> planner (+ traction) -> parking brake; phimaker.
         tx, ty, tphi, tvx, tvy = self.inputs.target
@@ -381,31 +384,29 @@ class Simulation:
         a_ref = (pb_ax, pb_ay, ph.phiddot)
 
         # Reference integration with drift control: the reference follows the planner exactly while
-        # the robot tracks it; beyond the dead band it is pulled back toward the estimate, so that a
-        # robot that slips or is pushed does not leave its reference running away.
-        est_p = (est.x, est.y, est.phi)
+        # the robot tracks it; beyond the dead band it is pulled back toward the estimate (position
+        # directly, velocity through an added acceleration), so that a robot that slips or is pushed
+        # does not leave its reference running away. a_in, the acceleration after drift control, is
+        # the controller's feedforward and what the report's slip test compares with (ch. 5, 7.3.2).
+        # The pose the controller works on: the smooth odometry pose (estimate + offset) shifted back by
+        # the filtered offset. It meets the estimate wherever the offset is steady, without the
+        # estimate's vision steps, so drift control and controller see one and the same error.
+        odo_p = (est.x + off[0], est.y + off[1], est.phi + off[2])
+        est_p = (odo_p[0] - boff[0], odo_p[1] - boff[1], odo_p[2] - boff[2])
         est_v = (est.vx, est.vy, est.phidot)
-        for i in range(3):
-            rv[i] += a_ref[i] * TS
-            rp[i] += rv[i] * TS
         err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
+        a_in = list(a_ref)
         if err > self.drift_deadband:
             g = min(1.0, TS / self.drift_tau) * (1.0 - self.drift_deadband / err)
             for i in range(2):
                 rp[i] += g * (est_p[i] - rp[i])
-                rv[i] += g * (est_v[i] - rv[i])
-        # The controller compares the odometry pose (estimate + offset) with the reference moved by
-        # the filtered offset: the error is reference minus estimate, without the estimate's steps.
-        odo_p = (est.x + off[0], est.y + off[1], est.phi + off[2])
-        ref_c = (rp[0] + boff[0], rp[1] + boff[1], rp[2] + boff[2])
-        ctl = self.controller.step(ref_c, rv, a_ref, odo_p, est_v)
+                a_in[i] += g * (est_v[i] - rv[i]) / TS
+        for i in range(3):
+            rv[i] += a_in[i] * TS
+            rp[i] += rv[i] * TS
+        ctl = self.controller.step(rp, rv, a_in, est_p, est_v)
         U = ctl.U
-        if self.slip_compare == "reference":
-            self._a_in = (pb_ax, pb_ay)
-        else:   # the acceleration the controller asked for (feedforward + feedback), global
-            ac = [ctl.a_ff_local[i] + ctl.u_fb_local[i] for i in range(2)]
-            c2, s2 = math.cos(est.phi), math.sin(est.phi)
-            self._a_in = (c2 * ac[0] - s2 * ac[1], s2 * ac[0] + c2 * ac[1])
+        self._a_in = (a_in[0], a_in[1])
 
         # Bookkeeping for the summary.
         self._peak_slip = max(self._peak_slip, max(abs(v) for v in slip))

@@ -118,3 +118,35 @@ def test_planner_is_total_on_finite_input(ticks, clamp):
         assert 0.1 * a_max - 1e-12 <= o.a_max <= a_max
         if clamp:
             assert abs(o.ax) <= o.a_max and abs(o.ay) <= o.a_max
+
+
+def test_settle_paces_the_decrease_in_standard_steps():
+    from cosim.motion.options import TractionOptions
+    from cosim.motion.traction import TractionController
+
+    opt = TractionOptions(settle=True, settle_ticks=30)
+    tc = TractionController(opt)
+    sfs = []
+    for _ in range(200):   # slip on every tick
+        tc.control(1.0, True)
+        sfs.append(tc.sf_last)
+    sfs = sfs
+    steps = [i for i in range(1, len(sfs)) if sfs[i] != sfs[i - 1]]
+    # one standard decrement per settle period (no doubling), until sf_min
+    assert all(b - a == opt.settle_ticks + 1 for a, b in zip(steps, steps[1:]))
+    assert all(abs((sfs[i - 1] - sfs[i]) - opt.eps_stand_val) < 1e-12 for i in steps)
+    assert sfs[0] == 1.0 - opt.eps_stand_val and min(sfs) >= opt.sf_min
+    # without settle, the report's doubling reaches sf_min in four ticks
+    tc2 = TractionController(TractionOptions())
+    for _ in range(4):
+        tc2.control(1.0, True)
+    assert tc2.sf_last == opt.sf_min
+
+
+def test_one_sided_slip_test_ignores_a_body_that_accelerates_more_than_commanded():
+    from cosim.motion.traction import detect_slip
+
+    assert detect_slip(2.0, 1.0, 0.2) and not detect_slip(2.0, 1.0, 0.2, one_sided=True)
+    assert detect_slip(0.5, 1.0, 0.2, one_sided=True)          # shortfall while accelerating
+    assert detect_slip(-0.5, -1.0, 0.2, one_sided=True)        # shortfall while braking
+    assert not detect_slip(-1.5, -1.0, 0.2, one_sided=True)    # brakes harder than asked

@@ -19,6 +19,11 @@ Fixes of bugs found in appendix C / ch. 7 while porting (default off in report m
   planner.no_cruise_overshoot  a case-3 cruise correction with v just above v_max raises
                              overshootflag 3 (the next estimate step, case 4, never converges), so
                              the parking brake triples it; the fix raises no flag in case 3
+  traction.settle            closed-loop fix (ours): after a decrease of the safety factor, slip flags
+                             are ignored for traction.settle_ticks ticks, the time the measured
+                             acceleration needs to show the effect of the new a_max (slip filter +
+                             loop response); without it the report's doubling decrements run the
+                             factor to sf_min on the detection delay alone
   traction.merge_slip        listings 7.4-7.7 call traction_control for y only when the x call
                              returned 0, so y slip is ignored while the factor recovers; the fix makes
                              one call per tick with slip = slip_x or slip_y
@@ -70,6 +75,8 @@ class TractionOptions:
     hold: bool = False
     hold_ticks: int = 100  # ticks (100 ms at 1 kHz); chosen, untested on hardware like the rest
     merge_slip: bool = False
+    settle: bool = False
+    settle_ticks: int = 30  # ticks (30 ms): ~ traction.filter_s (20 ms) + the loop's response
 
 
 @dataclass
@@ -90,7 +97,7 @@ class MotionOptions:
             p, t = opts.planner, opts.traction
             p.clamp_accel = p.hysteresis = p.eta_unconverged = p.reset_overshoot = True
             p.no_cruise_overshoot = True
-            t.hold = t.merge_slip = True
+            t.hold = t.merge_slip = t.settle = True
         return opts
 
     def as_dict(self) -> dict:

@@ -15,8 +15,15 @@ from __future__ import annotations
 from cosim.motion.options import TractionOptions
 
 
-def detect_slip(a_meas: float, a_in: float, eps: float = 0.2) -> bool:
-    """Listing 7.2: slip when the measured and commanded accelerations (m/s^2) differ by >= eps."""
+def detect_slip(a_meas: float, a_in: float, eps: float = 0.2, one_sided: bool = False) -> bool:
+    """Listing 7.2: slip when the measured and commanded accelerations (m/s^2) differ by >= eps.
+
+    one_sided (named fix, closed loop): only a shortfall counts, i.e. the body accelerates less than
+    commanded in the commanded direction. A body accelerating *more* than a_in is the feedback
+    catching up an earlier lag, not a wheel losing grip; the symmetric test flags it as slip.
+    """
+    if one_sided:
+        return (a_in - a_meas if a_in >= 0.0 else a_meas - a_in) >= eps
     return abs(a_meas - a_in) >= eps
 
 
@@ -28,7 +35,8 @@ class TractionController:
     counters), hold (ticks left of the section 7.5 hold, only with options.hold).
     """
 
-    __slots__ = ("opt", "sf_last", "dif_sf_last", "a_max_last", "roundmax_x", "roundmax_y", "hold")
+    __slots__ = ("opt", "sf_last", "dif_sf_last", "a_max_last", "roundmax_x", "roundmax_y", "hold",
+                 "settle")
 
     def __init__(self, options: TractionOptions | None = None):
         self.opt = options if options is not None else TractionOptions()
@@ -42,6 +50,7 @@ class TractionController:
         self.roundmax_x = 0
         self.roundmax_y = 0
         self.hold = 0
+        self.settle = 0
 
     def mask_slip(self, slip_x: bool, slip_y: bool, case_x: int, case_y: int) -> tuple[bool, bool]:
         """Listing 7.2 after the threshold test: ignore slip while driving near v_max.
@@ -78,6 +87,14 @@ class TractionController:
         o = self.opt
         sf_last = self.sf_last
         dif = self.dif_sf_last
+        if o.settle and self.settle > 0:  # a decrease is still taking effect: judge it later
+            self.settle -= 1
+            if slip:
+                self.a_max_last = sf_last * a_max
+                self.dif_sf_last = 0.0  # unchanged this tick, as sf - sf_last
+                if o.hold:
+                    self.hold = o.hold_ticks
+                return self.a_max_last, 3
         if sf_last > 1.0 - o.eps_sf_last:  # previous factor near 1
             if slip:
                 if dif >= o.eps_dsf_last:  # smaller positive correction
@@ -116,6 +133,8 @@ class TractionController:
             sf = 1.0
         elif sf < o.sf_min:
             sf = o.sf_min
+        if o.settle and sf < sf_last:
+            self.settle = o.settle_ticks
         a_max = sf * a_max
         self.sf_last = sf
         self.dif_sf_last = sf - sf_last
