@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "cosim.run_cli",
     "cosim.plot",
     "cosim.report_figures",
+    "cosim.compare",
 ]
 
 

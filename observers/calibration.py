@@ -128,3 +128,42 @@ def calibrate_mount(f_sensor, a_local, phidot, phiddot, g: float = 9.81, r_z: fl
     return MountCalibration(dcm=C, rpy=dcm_to_rpy(C), r=tuple(float(v) for v in r), bias=np.asarray(b),
                             bias_std=float(std[5:].max()), r_std=float(std[3:5].max()),
                             angle_std=float(std[:3].max()), residual_rms=math.sqrt(s2), n=len(f), lag_ticks=lag)
+
+
+def calibrate_mount_reduced(f_sensor, a_local, phidot, phiddot, r, g: float = 9.81,
+                            lag_ticks: int | None = None, max_lag: int = 30, skip: int = 0, phi=None,
+                            min_std: float = 0.05) -> MountCalibration:
+    """Calibration for runs that excite too little for `calibrate_mount` (e.g. a straight drive).
+
+    Only the regressors that vary (std > min_std: ax, ay, -phidot^2, phiddot) enter the least squares;
+    the rotation is the nearest one mapping e_x (and e_y if excited) and e_z to their fitted columns
+    (M1, M2 and c / g, orthogonal Procrustes), the lever arm stays at the r given (not identifiable
+    without rotation) and b = c - g C^T e_z. At least ax or ay must vary.
+    """
+    f = _check("f_sensor", f_sensor, (3,))
+    n = len(f)
+    a, w, al = _check("a_local", a_local, (2,), n), _check("phidot", phidot, (), n), _check("phiddot", phiddot, (), n)
+    phi = None if phi is None else _check("phi", phi, (), n)
+    r = tuple(float(v) for v in r)
+
+    def fit(lag):
+        fl, al_, wl, aal = _align(f, a, w, al, phi, lag, skip)
+        cols = {"ax": al_[:, 0], "ay": al_[:, 1], "w2": -wl * wl, "al": aal}
+        used = [k for k, v in cols.items() if v.std() > min_std]
+        if not {"ax", "ay"} & set(used):
+            raise CosimError("calibration: the run has no acceleration along a local axis to calibrate on")
+        X = np.column_stack([cols[k] for k in used] + [np.ones(len(fl))])
+        coef, *_ = np.linalg.lstsq(X, fl, rcond=None)
+        return float(np.mean((X @ coef - fl) ** 2)), lag, dict(zip(used + ["c"], coef)), len(fl)
+
+    lags = range(0, max(0, int(max_lag)) + 1) if lag_ticks is None else [int(lag_ticks)]
+    mse, lag, coef, m = min((fit(k) for k in lags), key=lambda x: x[0])
+    A = [coef[k] for k in ("ax", "ay") if k in coef] + [coef["c"] / g]
+    E = np.eye(3)
+    B = [E[i] for i, k in ((0, "ax"), (1, "ay")) if k in coef] + [E[2]]
+    U, _, Vt = np.linalg.svd(np.column_stack(A) @ np.column_stack(B).T)
+    CT = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    bias = coef["c"] - g * CT[:, 2]
+    sd = math.sqrt(mse)
+    return MountCalibration(dcm=CT.T, rpy=dcm_to_rpy(CT.T), r=r, bias=bias, bias_std=sd / math.sqrt(m),
+                            r_std=math.nan, angle_std=math.nan, residual_rms=sd, n=m, lag_ticks=lag)
