@@ -318,7 +318,7 @@ class Simulation:
             self.log.write_event(0, "info", f"run start: {self.scenario.name}, seed {self.scenario.seed}")
 
     # ------------------------------------------------------------------ one tick
-    def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState:
+    def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState | None:
         k = self.k
         t_ns = k * TICK_NS
         out = self.plant.get(self._vr_plant_out)
@@ -362,6 +362,7 @@ class Simulation:
             a_cmp, a_in = fm, fi
         else:
             a_cmp, a_in = a_meas, self._a_in
+        self._cmp = (tuple(a_cmp), tuple(a_in))
         if not self.traction_enabled:
             slip_raw = (False, False)
         elif self.slip_source == "observer":
@@ -417,11 +418,12 @@ class Simulation:
         elif not on_target:
             self._t_target = None
 
-        state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
         if self.log:
             self._log_tick(t_ns, out, counts, vision, f_meas, a_meas_local, est, po, (pb_ax, pb_ay),
                            ph, ctl, a_max, v_max, obs_slip)
-        if on_tick:
+        state = None
+        if on_tick:   # built only for a callback: the dict of 27 outputs costs ~3 us a tick
+            state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
             on_tick(state)
 
         # Co-simulation step: motors (Gauss-Seidel, first), then the plant with their torques.
@@ -486,7 +488,7 @@ class Simulation:
         L.write("/traction", t_ns, {
             "slip_x": po.slip_x, "slip_y": po.slip_y, "safety_factor": po.safety_factor,
             "d_safety_factor": po.d_safety_factor, "a_max": po.a_max, "roundmax_x": po.roundmax_x,
-            "roundmax_y": po.roundmax_y, "source": self.slip_source})
+            "roundmax_y": po.roundmax_y, "source": self.slip_source, "a_meas": self._cmp[0], "a_in": self._cmp[1]})
         rp, rv = self._ref_p, self._ref_v
         L.write("/control", t_ns, {
             "ref_x": rp[0], "ref_y": rp[1], "ref_phi": rp[2], "ref_vx": rv[0], "ref_vy": rv[1],

@@ -163,14 +163,16 @@ _CATALOGUE: tuple[Topic, ...] = (
         _n("phiddot", "rad/s^2", "planned yaw acceleration"),
         Field("case", "integer", "", "phimaker case number"),
     )),
-    Topic("/traction", "turtle.Traction", "Traction controller (report ch. 5)", (
-        _b("slip_x", "slip detected, x direction"),
-        _b("slip_y", "slip detected, y direction"),
+    Topic("/traction", "turtle.Traction", "Traction controller (report ch. 7)", (
+        _b("slip_x", "slip flag after the near-v_max masking of listing 7.2, x direction (global)"),
+        _b("slip_y", "slip flag after the near-v_max masking of listing 7.2, y direction (global)"),
         _n("safety_factor", "", "safety factor on a_max"),
         _n("d_safety_factor", "", "change of the safety factor this tick"),
         _n("a_max", "m/s^2", "acceleration limit handed to the planner"),
-        _n("roundmax_x", "m/s^2", "rounded maximum acceleration, x"),
-        _n("roundmax_y", "m/s^2", "rounded maximum acceleration, y"),
+        _n("roundmax_x", "", "listing 7.2 counter: ticks since the x axis left case 3/5 (slip ignored while > 0 in case 21)"),
+        _n("roundmax_y", "", "listing 7.2 counter, y axis"),
+        Field("a_meas", "number", "m/s^2", "measured acceleration (compensated accelerometer x error+1, global, after the slip filter) compared by the report's test", 2),
+        Field("a_in", "number", "m/s^2", "commanded acceleration after drift control (global, after the slip filter) it is compared with", 2),
         Field("source", "string", "", 'slip detector: "report" (accelerometer vs command) or "observer"'),
     )),
     Topic("/control", "turtle.Control", "Local controller: references, errors, wheel commands", (
