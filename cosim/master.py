@@ -208,6 +208,7 @@ class Simulation:
         self.encoders = Encoders()
         self.vision = Vision(self.rng, vis_p)
         self.accelerometer = Accelerometer(self.rng, acc_p)
+        self.acc_mount = self._calibrate_accelerometer(pp, acc_p)
 
         # Controller C, designed with python-control (cosim/control/design.py).
         ctl = dict(sc.section("control"))
@@ -243,7 +244,7 @@ class Simulation:
             self.estimator = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(pose0)))
             from observers.slip_detection import SlipDetector
 
-            self.slip_detector = SlipDetector(model)
+            self.slip_detector = SlipDetector(model, mount=self.acc_mount)
         elif kind == "odometry":
             self.slip_detector = None
             if self.slip_source == "observer":
@@ -256,8 +257,6 @@ class Simulation:
         self.manipulators = Manipulators(sc.events)
         self.inputs = RunInputs(target=(pose0[0], pose0[1], pose0[2], 0.0, 0.0))
         self._pose0 = pose0
-        self._acc_mount = (
-            [pp[f"acc.r[{i}]"] for i in (1, 2, 3)], [pp[f"acc.rpy[{i}]"] for i in (1, 2, 3)], pp["g"])
 
     # ------------------------------------------------------------------ set-up
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -275,6 +274,10 @@ class Simulation:
                                    "drift_deadband_m": repr(self.drift_deadband),
                                    "drift_tau_s": repr(self.drift_tau)},
             "fmu_hashes": dict(self.fmu_hashes),
+            "accelerometer": {"bias_true": repr(list(map(float, self.accelerometer.bias))),
+                              "bias_calibrated": repr(list(self.acc_mount.bias)),
+                              "bias_stderr": repr(self.acc_mount.bias_std),
+                              "calibration": "1 s standstill before the run, estimate_bias_at_rest"},
         }
 
     def start(self) -> None:
@@ -442,16 +445,25 @@ class Simulation:
         self.k += 1
         return state
 
-    def _compensate(self, f_meas, phidot, phiddot):
-        from observers.accel_compensation import AccelCompensator, AccelMount
+    def _calibrate_accelerometer(self, pp: dict, acc_p: AccelerometerParams):
+        """The mount as the software knows it: position and rotation from the drawing (the plant's
+        parameters), the bias from a 1 s standstill before the run (1000 samples of the same
+        sensor model through `estimate_bias_at_rest`), as one would calibrate the real robot."""
+        from observers.accel_compensation import (AccelCompensator, AccelMount, estimate_bias_at_rest,
+                                                  specific_force_sensor)
 
-        comp = getattr(self, "_comp", None)
-        if comp is None:
-            r, rpy, g = self._acc_mount
-            comp = self._comp = AccelCompensator(AccelMount(r=tuple(r), rpy=tuple(rpy),
-                                                            bias=tuple(self.accelerometer.bias)), g=g)
-        a = comp.compensate(f_meas, phidot, phiddot)
-        return float(a[0]), float(a[1])
+        r = tuple(pp[f"acc.r[{i}]"] for i in (1, 2, 3))
+        rpy = tuple(pp[f"acc.rpy[{i}]"] for i in (1, 2, 3))
+        f_rest = specific_force_sensor((0.0, 0.0), 0.0, 0.0, r, rpy, pp["g"])
+        samples = [self.accelerometer.sample(f_rest) for _ in range(1000)]
+        bias, stderr = estimate_bias_at_rest(samples, rpy, pp["g"])
+        mount = AccelMount(r=r, rpy=rpy, bias=tuple(bias), bias_std=stderr)
+        self._comp = AccelCompensator(mount, g=pp["g"])
+        return mount
+
+    def _compensate(self, f_meas, phidot, phiddot):
+        ax, ay, _ = self._comp.compensate_one(f_meas, phidot, phiddot)
+        return ax, ay
 
     def _log_tick(self, t_ns, out, counts, vision, f_meas, a_meas_local, est, po, pb, ph, ctl,
                   a_max, v_max, obs_slip):
