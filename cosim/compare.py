@@ -91,7 +91,7 @@ class Comparison:
                 lines.append(f"  {src:28s} " + " ".join(cells))
             lines.append(f"  {'double diff / observer RMS':28s} "
                          + " ".join(f"{self.ratio(a, True):16.1f}x" for a in ("x", "y", "phi")))
-        lines.append(f"  observer lag (best shift vs truth): "
+        lines.append("  observer lag (best shift vs truth): "
                      + ", ".join(f"{a} {v * 1e3:.0f} ms" for a, v in self.lag_s.items()))
         lines.append(f"  accelerometer calibration on this log: {self.calibration}")
         lines += ["", f"slip: true = max_i |slip_i| > {self.stable_slip:.3f} (Burckhardt peak of the log's "

@@ -15,11 +15,10 @@ is right, and the latency costs nothing but the 70 ms of drift it cannot see yet
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from cosim.control.local_controller import wrap_angle
+from cosim.motion.kinematics import wrap_angle
 from observers.noise_models import SensorModel
 from observers.odometry import local_increment, rotate_increment
 

@@ -26,7 +26,7 @@ import numpy as np
 from cosim import __version__
 from cosim.control.allocation import Allocation, AllocationParams
 from cosim.control.design import design as design_controller
-from cosim.control.local_controller import LocalController, wrap_angle
+from cosim.control.local_controller import LocalController
 from cosim.errors import CosimError
 from cosim.estimator import OdometryEstimator
 from cosim.manipulators import Manipulators, RunInputs
@@ -326,7 +326,7 @@ class Simulation:
         t_ns = k * TICK_NS
         out = self.plant.get(self._vr_plant_out)
         x, y, phi, vx, vy, phidot, ax, ay, phiddot = out[0:9]
-        angles, w, slip, Fw, Nw, f_acc = out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27]
+        angles, w, slip, f_acc = out[9:12], out[12:15], out[15:18], out[24:27]
 
         # Manipulators: scenario events acting on the run's inputs.
         for ev_text in self.manipulators.apply_due(t_ns, self.inputs):

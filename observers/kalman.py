@@ -39,9 +39,10 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from cosim.errors import CosimError, require_finite
+from cosim.motion.kinematics import wrap_angle
 from observers.noise_models import (ObserverTuning, SensorModel, jerk_q, offset_q, odometry_pose_var,
                                     vision_var)
-from observers.odometry import check_counts, local_increment, rotate_increment
+from observers.odometry import check_counts, rotate_increment
 
 AXES = ("x", "y", "phi")
 _O, _V, _A, _B = range(4)
@@ -147,10 +148,6 @@ def initial_covariance(params: ObserverParams) -> np.ndarray:
         P[k] = np.diag([r_enc[k], params.initial_vel_std[k] ** 2, params.initial_acc_std[k] ** 2,
                         params.initial_pose_std[k] ** 2])
     return P
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -305,7 +302,7 @@ class _LeanCore:
         x = self.X[k]
         innov = z - (h0 * x[0] + h1 * x[1] + h2 * x[2] + h3 * x[3])
         if wrap:
-            innov = _wrap(innov)
+            innov = wrap_angle(innov)
         g = innov / s
         X, P = list(self.X), list(self.P)
         X[k] = (x[0] + c[0] * g, x[1] + c[1] * g, x[2] + c[2] * g, x[3] + c[3] * g)
@@ -358,7 +355,7 @@ class _FilterpyCore:
         pred = (H @ kf.x).item()
         innov = z - pred
         if wrap:
-            innov = _wrap(innov)
+            innov = wrap_angle(innov)
         kf.update(np.array([[pred + innov]]), R=np.array([[r]]), H=H)
 
     def get(self):

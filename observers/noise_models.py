@@ -13,7 +13,7 @@ odometry offset, are set from two stated design figures (see `ObserverTuning`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_continuous_white_noise

@@ -7,7 +7,8 @@ import pytest
 
 from cosim.control.allocation import Allocation, AllocationParams
 from cosim.control.design import design, loop_transfer
-from cosim.control.local_controller import LocalController, wrap_angle
+from cosim.control.local_controller import LocalController
+from cosim.motion.kinematics import wrap_angle
 
 
 def test_default_design_has_healthy_margins_and_is_stable():

@@ -5,7 +5,8 @@ import math
 import pytest
 
 from cosim.errors import CosimError
-from cosim.motion.phimaker import PhiMaker, wrap_angle
+from cosim.motion.kinematics import wrap_angle
+from cosim.motion.phimaker import PhiMaker
 from cosim.motion.preprocessor import DRIBBLING, DRIVING, MotionLimits, TrajectoryPreprocessor
 
 

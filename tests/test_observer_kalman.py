@@ -1,12 +1,11 @@
 """Kalman observer on synthetic signals with known truth (observers.kalman)."""
 
-import math
 
 import numpy as np
 import pytest
 
 from cosim.errors import CosimError
-from observers.kalman import (KalmanObserver, ObserverParams, VisionSample, initial_covariance, process_noise,
+from observers.kalman import (KalmanObserver, ObserverParams, VisionSample, process_noise,
                               run_observer, steady_state_design, transition)
 from observers.noise_models import ObserverTuning, SensorModel, odometry_pose_var
 from observers.odometry import dead_reckon, double_difference

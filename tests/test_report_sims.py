@@ -139,7 +139,7 @@ def test_7_4_2_error_drives_the_factor_to_its_minimum_and_back(mode):
     opts = MotionOptions.from_mode(mode)
     opts.traction.settle = False  # the closed-loop settle fix paces the descent; see its own test
     r = run_report_scenario("7.4.2", opts)
-    t, sf = r["t"], r["safety_factor"]
+    sf = r["safety_factor"]
     err = r["err_x"] != 0
     on, off = np.nonzero(err)[0][[0, -1]]
     assert np.all(sf[: on + 1] == 1.0)

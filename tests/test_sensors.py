@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, EncoderParams, Vision, VisionParams
+from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, Vision, VisionParams
 
 
 def test_encoder_counts_are_floor_of_scaled_angle():

@@ -8,11 +8,7 @@ from dataclasses import dataclass
 
 from cosim.control.allocation import Allocation
 from cosim.control.design import ControllerGains
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in (-pi, pi]."""
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+from cosim.motion.kinematics import wrap_angle
 
 
 @dataclass

@@ -87,6 +87,11 @@ class Kinematics:
         return np.asarray(w, dtype=float) @ self.M_inv.T
 
 
+def wrap_angle(a: float) -> float:
+    """Angle in (-pi, pi] (the one angle wrap of the project)."""
+    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+
+
 def rot(phi: float) -> np.ndarray:
     """Rotation matrix Rot(phi) taking local-frame vectors to the global frame."""
     c, s = math.cos(phi), math.sin(phi)

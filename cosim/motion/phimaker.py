@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 from cosim.errors import CosimError, require_finite
 from cosim.motion.options import PlannerOptions
+from cosim.motion.kinematics import wrap_angle
 from cosim.motion.planner import calculate_time
 
-_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(slots=True)
@@ -27,14 +27,6 @@ class PhiOutput:
     case: int
     overshoot: int
     eta: float
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, _TWO_PI)
-    if a <= 0.0:
-        a += _TWO_PI
-    return a - math.pi
 
 
 class PhiMaker:
