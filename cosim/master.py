@@ -27,7 +27,7 @@ from cosim import __version__
 from cosim.control.allocation import Allocation, AllocationParams
 from cosim.control.design import design as design_controller
 from cosim.control.local_controller import LocalController
-from cosim.errors import CosimError
+from cosim.errors import CosimError, require_finite
 from cosim.estimator import OdometryEstimator
 from cosim.manipulators import Manipulators, RunInputs
 from cosim.motion.options import MotionOptions, apply_overrides
@@ -53,10 +53,24 @@ MOTOR_INPUTS = ["U_cmd", "w_wheel"]
 MOTOR_OUTPUTS = ["tau_wheel", "i", "w_motor", "P_elec"]
 
 #: The declared connections between FMUs (source instance, output) -> (target instance, input).
+#: The exchange in `step()` is derived from this list (`_connection_indices`).
 CONNECTIONS = (
     [((f"motor{i}", "tau_wheel"), ("plant", f"wheel[{i}].tau")) for i in (1, 2, 3)]
     + [(("plant", f"wheel[{i}].w"), (f"motor{i}", "w_wheel")) for i in (1, 2, 3)]
 )
+INSTANCES = ("plant", "motor1", "motor2", "motor3")
+_OUTPUTS = {"plant": PLANT_OUTPUTS, "motor": MOTOR_OUTPUTS}
+_INPUTS = {"plant": PLANT_INPUTS, "motor": MOTOR_INPUTS}
+
+
+def _connection_indices() -> dict[str, list[tuple[int, str, int]]]:
+    """For each target instance: (input index, source instance, output index) per connection, as
+    positions in the batched input/output vectors. Raises if a connection names an unknown variable."""
+    table: dict[str, list[tuple[int, str, int]]] = {name: [] for name in INSTANCES}
+    for (src, out), (dst, inp) in CONNECTIONS:
+        kind_src, kind_dst = src.rstrip("123"), dst.rstrip("123")
+        table[dst].append((_INPUTS[kind_dst].index(inp), src, _OUTPUTS[kind_src].index(out)))
+    return table
 
 
 @dataclass
@@ -108,6 +122,19 @@ class TickState:
     log: dict[str, dict] = field(default_factory=dict)
 
 
+def _num(field: str, value) -> float:
+    """A finite number from a scenario value, or a CosimError naming the field."""
+    if isinstance(value, bool):
+        raise CosimError(f"{field}: expected a number, got {value!r}")
+    return require_finite(field, value)
+
+
+def _flag(field: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise CosimError(f"{field}: expected true or false, got {value!r}")
+    return value
+
+
 def _params_split(section: dict, known: set[str]) -> tuple[dict, dict]:
     """The master's own keys of a section, and the rest (motion-stack options)."""
     return ({k: v for k, v in section.items() if k in known},
@@ -129,134 +156,146 @@ class Simulation:
         self.fmu_hashes = fmu_hashes()
         self.rng = np.random.default_rng(sc.seed)
         self.n_ticks = round(sc.duration_s * 1e9) // TICK_NS
+        try:
+            self._setup_robot(dict(sc.section("robot")))
+            self._setup_motion(sc.section("planner"), sc.section("traction"))
+            pp, mp = self._setup_parameters(sc.section("plant"), sc.section("motor"))
+            vis_p, acc_p = self._setup_sensors(dict(sc.section("sensors")), pp)
+            self._setup_control(dict(sc.section("control")), pp, mp)
+            self._setup_estimator(dict(sc.section("estimator")), pp, vis_p, acc_p)
+        except ValueError as exc:  # the blocks' own checks name the field; make them user errors
+            raise CosimError(str(exc)) from None
+        self.manipulators = Manipulators(sc.events)
+        self.inputs = RunInputs(target=(self._pose0[0], self._pose0[1], self._pose0[2], 0.0, 0.0))
 
-        robot = dict(sc.section("robot"))
-        self.robot_id = int(robot.pop("robot_id", 2))
-        if self.robot_id not in (1, 2, 3, 4, 5, 6):
-            raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {self.robot_id}")
-        pose0 = [float(robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0")]
+    def _setup_robot(self, robot: dict) -> None:
+        rid = robot.pop("robot_id", 2)
+        if isinstance(rid, bool) or rid not in (1, 2, 3, 4, 5, 6):
+            raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {rid!r}")
+        self.robot_id = int(rid)
+        self._pose0 = [_num(f"robot.{k}", robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0")]
         if robot:
             raise CosimError(f"robot: unknown field(s) {sorted(robot)}; allowed: robot_id, x0, y0, phi0")
 
-        # Motion stack options: [planner] and [traction] sections, minus the master's own keys.
-        planner_sec, planner_opts = _params_split(sc.section("planner"), {"a_max", "v_max", "mode", "dribbling"})
-        traction_sec, traction_opts = _params_split(sc.section("traction"),
-                                                    {"enabled", "slip_source", "filter_s", "one_sided"})
+    def _setup_motion(self, planner: dict, traction: dict) -> None:
+        """[planner] and [traction]: the master's own keys here, the rest are motion options."""
+        planner_sec, planner_opts = _params_split(planner, {"a_max", "v_max", "mode", "dribbling"})
+        traction_sec, traction_opts = _params_split(traction, {"enabled", "slip_source", "filter_s", "one_sided"})
         overrides = {"mode": planner_sec.get("mode", "report")}
         overrides.update({f"planner.{k}": v for k, v in planner_opts.items()})
         overrides.update({f"traction.{k}": v for k, v in traction_opts.items()})
         self.motion_options = apply_overrides(MotionOptions(), overrides)
-        enabled = traction_sec.get("enabled", False)
-        if not isinstance(enabled, bool):
-            raise CosimError(f"traction.enabled: expected true or false, got {enabled!r}")
-        self.traction_enabled = enabled
-        self.slip_source = str(traction_sec.get("slip_source", "report"))
+        fixed = self.motion_options.mode == "fixed"
+        self.traction_enabled = _flag("traction.enabled", traction_sec.get("enabled", False))
+        self.slip_source = traction_sec.get("slip_source", "report")
         if self.slip_source not in ("report", "observer"):
             raise CosimError(f"traction.slip_source: expected 'report' or 'observer', got {self.slip_source!r}")
         # The report's slip test (listing 7.2) compares the measured acceleration with a_in, the
-        # commanded (parking brake's) acceleration, sample by sample. Closed-loop, the robot follows a
-        # step of a_in only within the controller's bandwidth and the accelerometer is noisy, so the
-        # raw test raises false alarms at every planner switch. Named fix ("fixed" mode default):
-        # low-pass both signals with the same first-order filter traction.filter_s (equal filters
-        # keep a lasting slip difference intact and delay its detection by about filter_s).
-        fixed = self.motion_options.mode == "fixed"
-        # Second fix: a one-sided test (only a shortfall against the command is slip), see detect_slip.
-        self.slip_one_sided = traction_sec.get("one_sided", fixed)
-        if not isinstance(self.slip_one_sided, bool):
-            raise CosimError(f"traction.one_sided: expected true or false, got {self.slip_one_sided!r}")
-        self.slip_filter_s = float(traction_sec.get("filter_s", 0.02 if fixed else 0.0))
+        # commanded acceleration, sample by sample. Closed-loop, the robot follows a step of a_in only
+        # within the controller's bandwidth and the accelerometer is noisy, so the raw test raises
+        # false alarms at every planner switch. Named fixes ("fixed" mode defaults): low-pass both
+        # signals with the same first-order filter traction.filter_s (equal filters keep a lasting
+        # slip difference intact and delay its detection by about filter_s), and traction.one_sided
+        # (only a shortfall against the command is slip, see detect_slip).
+        self.slip_one_sided = _flag("traction.one_sided", traction_sec.get("one_sided", fixed))
+        self.slip_filter_s = _num("traction.filter_s", traction_sec.get("filter_s", 0.02 if fixed else 0.0))
         if not 0.0 <= self.slip_filter_s <= 1.0:
             raise CosimError(f"traction.filter_s: expected 0..1 s, got {self.slip_filter_s!r}")
         # The scenario's a_max / v_max replace the driving limits of the preprocessor.
-        lim = {k: float(planner_sec[k]) for k in ("a_max", "v_max") if k in planner_sec}
-        driving = MotionLimits(lim.get("v_max", DRIVING.v_max), lim.get("a_max", DRIVING.a_max),
+        driving = MotionLimits(_num("planner.v_max", planner_sec.get("v_max", DRIVING.v_max)),
+                               _num("planner.a_max", planner_sec.get("a_max", DRIVING.a_max)),
                                DRIVING.w_max, DRIVING.dw_max)
         self.preprocessor = TrajectoryPreprocessor(driving, DRIBBLING)
-        self.dribbling = bool(planner_sec.get("dribbling", False))
+        self.dribbling = _flag("planner.dribbling", planner_sec.get("dribbling", False))
         self.planner = TrajectoryPlanner(self.motion_options.planner, self.motion_options.traction)
         self.phimaker = PhiMaker(self.motion_options.planner)
 
-        # Parameters: defaults are the FMUs' own start values; the scenario overrides by name.
+    def _setup_parameters(self, plant: dict, motor: dict) -> tuple[dict, dict]:
+        """FMU parameters: the FMUs' own start values as defaults, the scenario's overrides by name."""
         from cosim.fmu import FmuInstance
 
         self._FmuInstance = FmuInstance
-        self.plant_params = {"x0": pose0[0], "y0": pose0[1], "phi0": pose0[2], **sc.section("plant")}
-        self.motor_params = dict(sc.section("motor"))
+        x0, y0, phi0 = self._pose0
+        self.plant_params = {"x0": x0, "y0": y0, "phi0": phi0, **plant}
+        self.motor_params = dict(motor)
         self.plant_defaults = FmuInstance.default_parameters(self.fmu_paths["TurtlePlant"])
         self.motor_defaults = FmuInstance.default_parameters(self.fmu_paths["DCMotor"])
-        for name, value in self.plant_params.items():
-            if name not in self.plant_defaults:
-                raise CosimError(f"plant.{name}: not a TurtlePlant parameter "
-                                 f"(known: {', '.join(sorted(self.plant_defaults))})")
-        for name in self.motor_params:
-            if name not in self.motor_defaults:
-                raise CosimError(f"motor.{name}: not a DCMotor parameter "
-                                 f"(known: {', '.join(sorted(self.motor_defaults))})")
+        for where, given, known in (("plant", self.plant_params, self.plant_defaults),
+                                    ("motor", self.motor_params, self.motor_defaults)):
+            for name, value in given.items():
+                if name not in known:
+                    raise CosimError(f"{where}.{name}: not a {'TurtlePlant' if where == 'plant' else 'DCMotor'} "
+                                     f"parameter (known: {', '.join(sorted(known))})")
+                given[name] = _num(f"{where}.{name}", value)
         pp = {**self.plant_defaults, **self.plant_params}
         mp = {**self.motor_defaults, **self.motor_params}
         self.R = (pp["R[1]"], pp["R[2]"], pp["R[3]"])
         self.r_wheel = pp["r_wheel"]
+        return pp, mp
 
-        # Sensors (one seeded generator for the whole run, design.md 3).
-        sens = dict(sc.section("sensors"))
-        vis_p = VisionParams(**{k[len("vision."):]: float(sens.pop(k)) for k in list(sens)
-                                if k.startswith("vision.")})
-        acc_p = AccelerometerParams(**{k[len("accelerometer."):]: float(sens.pop(k)) for k in list(sens)
-                                       if k.startswith("accelerometer.")})
+    def _setup_sensors(self, sens: dict, pp: dict) -> tuple[VisionParams, AccelerometerParams]:
+        """Sensors, all drawing on the run's one seeded generator (design.md 3)."""
+        def group(prefix: str) -> dict:
+            return {k[len(prefix):]: _num(f"sensors.{k}", sens.pop(k)) for k in list(sens) if k.startswith(prefix)}
+
+        try:
+            vis_p = VisionParams(**group("vision."))
+            acc_p = AccelerometerParams(**group("accelerometer."))
+        except TypeError as exc:
+            raise CosimError(f"sensors: {exc}".replace("__init__() ", "")) from None
         if sens:
             raise CosimError(f"sensors: unknown field(s) {sorted(sens)}; use vision.* or accelerometer.*")
         self.encoders = Encoders()
         self.vision = Vision(self.rng, vis_p)
         self.accelerometer = Accelerometer(self.rng, acc_p)
-        self.acc_mount = self._calibrate_accelerometer(pp, acc_p)
+        self.acc_mount = self._calibrate_accelerometer(pp)
+        return vis_p, acc_p
 
-        # Controller C, designed with python-control (cosim/control/design.py).
-        ctl = dict(sc.section("control"))
-        bw = float(ctl.pop("natural_frequency_hz", 5.0))
-        zeta = float(ctl.pop("zeta", 0.8))
-        self.drift_deadband = float(ctl.pop("drift_deadband_m", 0.02))
-        self.drift_tau = float(ctl.pop("drift_tau_s", 0.05))
-        self.offset_tau = float(ctl.pop("offset_tau_s", 1.0))
+    def _setup_control(self, ctl: dict, pp: dict, mp: dict) -> None:
+        """Controller C, designed with python-control (cosim/control/design.py), and drift control."""
+        fn = _num("control.natural_frequency_hz", ctl.pop("natural_frequency_hz", 5.0))
+        zeta = _num("control.zeta", ctl.pop("zeta", 0.8))
+        self.drift_deadband = _num("control.drift_deadband_m", ctl.pop("drift_deadband_m", 0.02))
+        self.drift_tau = _num("control.drift_tau_s", ctl.pop("drift_tau_s", 0.05))
+        self.offset_tau = _num("control.offset_tau_s", ctl.pop("offset_tau_s", 1.0))
         if ctl:
             raise CosimError(f"control: unknown field(s) {sorted(ctl)}")
-        self.controller_design = design_controller(bw, zeta, tau_e=mp["L"] / mp["R"])
+        if self.drift_deadband < 0 or self.drift_tau <= 0 or self.offset_tau <= 0:
+            raise CosimError("control: drift_deadband_m must be >= 0, drift_tau_s and offset_tau_s > 0")
+        self.controller_design = design_controller(fn, zeta, tau_e=mp["L"] / mp["R"])
         alloc = Allocation(AllocationParams(
             m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
             R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
             gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"]))
         self.controller = LocalController(self.controller_design.gains, alloc)
 
-        est = dict(sc.section("estimator"))
+    def _setup_estimator(self, est: dict, pp: dict, vis_p: VisionParams, acc_p: AccelerometerParams) -> None:
+        """The state estimate: the Kalman observer (default) or encoder odometry + vision."""
         kind = est.pop("kind", "observer")
         if est:
             raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
         self.estimator_kind = kind
+        self.slip_detector = None
         if kind == "observer":
             from observers.kalman import KalmanObserver, ObserverParams
             from observers.noise_models import SensorModel
+            from observers.slip_detection import SlipDetector
 
             model = SensorModel(
                 counts_per_rev=self.encoders.params.counts_per_wheel_rev, r_wheel=self.r_wheel, R=self.R,
                 vision_std_xy=vis_p.sigma_xy, vision_std_phi=vis_p.sigma_phi, vision_latency=vis_p.latency_s,
                 vision_rate=vis_p.rate_hz, acc_noise_std=acc_p.noise_std, acc_bias_std=acc_p.bias_std,
-                acc_r=tuple(pp[f"acc.r[{i}]"] for i in (1, 2, 3)),
-                acc_rpy=tuple(pp[f"acc.rpy[{i}]"] for i in (1, 2, 3)), g=pp["g"])
-            self.estimator = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(pose0)))
-            from observers.slip_detection import SlipDetector
-
+                acc_r=self.acc_mount.r, acc_rpy=self.acc_mount.rpy, g=pp["g"])
+            self.estimator = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(self._pose0)))
             self.slip_detector = SlipDetector(model, mount=self.acc_mount)
         elif kind == "odometry":
-            self.slip_detector = None
             if self.slip_source == "observer":
                 raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
             self.estimator = OdometryEstimator(
-                self.r_wheel, self.R, self.encoders.params.counts_per_wheel_rev, *pose0,
+                self.r_wheel, self.R, self.encoders.params.counts_per_wheel_rev, *self._pose0,
                 velocity_window=self.controller_design.gains.velocity_window)
         else:
             raise CosimError(f"estimator.kind: expected 'observer' or 'odometry', got {kind!r}")
-        self.manipulators = Manipulators(sc.events)
-        self.inputs = RunInputs(target=(pose0[0], pose0[1], pose0[2], 0.0, 0.0))
-        self._pose0 = pose0
 
     # ------------------------------------------------------------------ set-up
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -288,16 +327,22 @@ class Simulation:
         self._vr_plant_in = self.plant.vrs(PLANT_INPUTS)
         self._vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
         self._vr_motor_out = [m.vrs(MOTOR_OUTPUTS) for m in self.motors]
-        # Initialization: start values propagated through the connections before the first step.
+        self._conn = _connection_indices()
+        # Initialization: start values propagated through the connections before the first step
+        # (plant outputs -> motor inputs, then motor outputs -> plant inputs), in initialization mode.
         for f in (self.plant, *self.motors):
             f.enter_initialization()
-        self.plant.set(self._vr_plant_in, [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-        out = self.plant.get(self._vr_plant_out)
-        w = out[12:15]
+        self._plant_in = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]  # torques, mu_scale, F_ext, M_ext
+        self.plant.set(self._vr_plant_in, self._plant_in)
+        self._plant_out = self.plant.get(self._vr_plant_out)
+        self._motor_in = [[0.0, 0.0] for _ in self.motors]
+        self._motor_out = [None, None, None]
         for i, m in enumerate(self.motors):
-            m.set(self._vr_motor_in[i], [0.0, w[i]])
-        self._motor_out = [m.get(self._vr_motor_out[i]) for i, m in enumerate(self.motors)]
-        self.plant.set(self._vr_plant_in[:3], [mo[0] for mo in self._motor_out])
+            self._exchange(f"motor{i + 1}", self._motor_in[i])
+            m.set(self._vr_motor_in[i], self._motor_in[i])
+            self._motor_out[i] = m.get(self._vr_motor_out[i])
+        self._exchange("plant", self._plant_in)
+        self.plant.set(self._vr_plant_in, self._plant_in)
         for f in (self.plant, *self.motors):
             f.exit_initialization()
         self.k = 0
@@ -324,9 +369,9 @@ class Simulation:
     def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState | None:
         k = self.k
         t_ns = k * TICK_NS
-        out = self.plant.get(self._vr_plant_out)
+        out = self._plant_out = self.plant.get(self._vr_plant_out)
         x, y, phi, vx, vy, phidot, ax, ay, phiddot = out[0:9]
-        angles, w, slip, f_acc = out[9:12], out[12:15], out[15:18], out[24:27]
+        angles, slip, f_acc = out[9:12], out[15:18], out[24:27]
 
         # Manipulators: scenario events acting on the run's inputs.
         for ev_text in self.manipulators.apply_due(t_ns, self.inputs):
@@ -433,19 +478,28 @@ class Simulation:
         h = TS
         t = t_ns * 1e-9
         for i, m in enumerate(self.motors):
-            m.set(self._vr_motor_in[i], [U[i], w[i]])
+            u = self._motor_in[i]
+            u[0] = U[i]
+            self._exchange(f"motor{i + 1}", u)
+            m.set(self._vr_motor_in[i], u)
             m.do_step(t, h)
             self._motor_out[i] = m.get(self._vr_motor_out[i])
-        mu = self.inputs.mu_scale
-        F = self.inputs.force
-        self.plant.set(self._vr_plant_in, [self._motor_out[0][0], self._motor_out[1][0], self._motor_out[2][0],
-                                           mu[0], mu[1], mu[2], F[0], F[1], F[2]])
+        p_in = self._plant_in
+        p_in[3:6] = self.inputs.mu_scale   # manipulated inputs
+        p_in[6:9] = self.inputs.force
+        self._exchange("plant", p_in)
+        self.plant.set(self._vr_plant_in, p_in)
         self.plant.do_step(t, h)
         self._last_U = U
         self.k += 1
         return state
 
-    def _calibrate_accelerometer(self, pp: dict, acc_p: AccelerometerParams):
+    def _exchange(self, target: str, inputs: list[float]) -> None:
+        """Fill `inputs` of `target` from its sources' latest outputs, per the connection list."""
+        for j, src, k in self._conn[target]:
+            inputs[j] = (self._plant_out if src == "plant" else self._motor_out[int(src[-1]) - 1])[k]
+
+    def _calibrate_accelerometer(self, pp: dict):
         """The mount as the software knows it: position and rotation from the drawing (the plant's
         parameters), the bias from a 1 s standstill before the run (1000 samples of the same
         sensor model through `estimate_bias_at_rest`), as one would calibrate the real robot."""
