@@ -9,13 +9,24 @@ from cosim.errors import CosimError
 
 
 def _progress(stream):
+    """A one-line progress bar; `show.done()` ends the line (the master reports at most every 1 %,
+    so the last report may come before the end, or never, if the run stops early)."""
+    state = {"open": False}
+
     def show(k: int, n: int) -> None:
         frac = k / n
         bar = "#" * int(30 * frac)
         stream.write(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {k / 1000:.2f} / {n / 1000:.2f} s")
-        if k >= n:
-            stream.write("\n")
+        state["open"] = True
         stream.flush()
+
+    def done() -> None:
+        if state["open"]:
+            stream.write("\n")
+            stream.flush()
+            state["open"] = False
+
+    show.done = done
     return show
 
 
@@ -25,6 +36,8 @@ def cmd_run(args) -> int:
 
     sc = scn.load(args.scenario)
     overrides = list(args.set or [])
+    # --seed and --duration go through the scenario's validation, as --set seed=... would: one
+    # message naming the field ("seed: expected a non-negative integer, got 'x'") for any bad value.
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:
@@ -32,14 +45,28 @@ def cmd_run(args) -> int:
     if overrides:
         sc = scn.apply_overrides(sc, overrides)
     out = Path(args.out) if args.out else Path("logs") / f"{sc.name}.mcap"
-    sim = Simulation(sc, out)
+    try:
+        sim = Simulation(sc, out)
+    except CosimError:
+        raise
+    except (ValueError, TypeError, ArithmeticError) as exc:
+        # Safety net: a scenario value that the master's own validation let through (it should
+        # raise CosimError naming the field). Bad input must not end in a traceback.
+        raise CosimError(f"scenario {sc.name}: invalid value: {exc}") from None
     long_run = sc.duration_s >= 2.0 and sys.stderr.isatty() and not args.quiet
-    summary = sim.run(progress=_progress(sys.stderr) if long_run else None)
+    progress = _progress(sys.stderr) if long_run else None
+    try:
+        summary = sim.run(progress=progress)
+    finally:
+        if progress:
+            progress.done()
     print(f"cosim run: {sc.name} - {sc.description}")
     print(summary.table())
     if summary.error:
+        # A failed run is a CosimError like any other (cosim.cli: one line, exit 2); the summary of
+        # what ran and the finalized log are there.
         print(f"cosim: error: run stopped at {summary.sim_time_s:.3f} s: {summary.error}", file=sys.stderr)
-        return 1
+        return 2
     return 0
 
 
@@ -60,8 +87,8 @@ def register(sub) -> None:
                                    "print a summary table.")
     p.add_argument("scenario", help="built-in name (see `cosim scenarios`) or path to a .toml file")
     p.add_argument("--out", help="MCAP log to write (default logs/NAME.mcap)")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, help="override the simulated duration (s)")
+    p.add_argument("--seed", help="override the scenario's seed (a non-negative integer)")
+    p.add_argument("--duration", help="override the simulated duration (s)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario value, e.g. planner.a_max=6, traction.enabled=false, "
                         "plant.mu.c1=0.5 (repeatable)")

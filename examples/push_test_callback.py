@@ -1,5 +1,6 @@
 """A scenario built in code, stepped with a per-tick callback: an opponent pushes the robot while it
-holds position, and the script records the largest position error and the wheel slip.
+holds position, and the script records the largest position error before, during and after the push,
+and the largest wheel slip.
 
     .venv/bin/python examples/push_test_callback.py [--out DIR]
 """
@@ -10,31 +11,39 @@ from pathlib import Path
 
 from cosim.api import Simulation, scenario_from_dict
 
+PUSH_START_S, PUSH_END_S, PUSH_N = 0.5, 1.0, 100.0
+
 
 def main(out_dir: Path) -> dict:
     sc = scenario_from_dict({
         "name": "push-test",
-        "description": "hold position at the origin while a 60 N push acts from 0.5 s to 1.5 s",
+        "description": f"hold position at the origin while a {PUSH_N:g} N push acts from "
+                       f"{PUSH_START_S:g} s to {PUSH_END_S:g} s",
         "duration": 2.0,
         "seed": 3,
         "events": [
             {"t": 0.0, "target": {"x": 0.0, "y": 0.0}},
-            {"t": 0.5, "force": {"Fx": 60.0}},
-            {"t": 1.5, "force": {"Fx": 0.0}},
+            {"t": PUSH_START_S, "force": {"Fx": PUSH_N}},
+            {"t": PUSH_END_S, "force": {"Fx": 0.0}},
         ],
     })
-    worst = {"err": 0.0, "slip": 0.0}
+    err = {"before": 0.0, "during": 0.0, "after": 0.0}
+    slip = {"before": 0.0, "during": 0.0, "after": 0.0}
+    start_ns, end_ns = round(PUSH_START_S * 1e9), round(PUSH_END_S * 1e9)
 
     def on_tick(state):
         p = state.plant
-        worst["err"] = max(worst["err"], math.hypot(p["x"], p["y"]))
-        worst["slip"] = max(worst["slip"], *(abs(p[f"wheel[{i}].slip"]) for i in (1, 2, 3)))
+        phase = "before" if state.t_ns < start_ns else "during" if state.t_ns < end_ns else "after"
+        err[phase] = max(err[phase], math.hypot(p["x"], p["y"]))
+        slip[phase] = max(slip[phase], *(abs(p[f"wheel[{i}].slip"]) for i in (1, 2, 3)))
 
-    summary = Simulation(sc, out_dir / "push-test.mcap").run(on_tick=on_tick)
+    summary = Simulation(sc, Path(out_dir) / "push-test.mcap").run(on_tick=on_tick)
     print(summary.table())
-    print(f"largest position error under the push: {worst['err'] * 1000:.1f} mm, "
-          f"largest wheel slip {worst['slip']:.3f}")
-    return {"summary": summary, **worst}
+    for phase in err:
+        print(f"{phase:>6} the push: largest position error {err[phase] * 1000:6.1f} mm, "
+              f"largest wheel slip {slip[phase]:.3f}")
+    return {"summary": summary, "err": max(err.values()), "slip": max(slip.values()),
+            "err_by_phase": err, "slip_by_phase": slip}
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ def main(out_dir: Path) -> dict:
     results = {}
     for label, sets in (("with TC", ["traction.enabled=true"]), ("without TC", ["traction.enabled=false"])):
         sc = override(load_scenario("sprint"), sets + ["duration=2.0"])
-        results[label] = Simulation(sc, out_dir / f"sprint-{label.replace(' ', '-').lower()}.mcap").run()
+        results[label] = Simulation(sc, Path(out_dir) / f"sprint-{label.replace(' ', '-').lower()}.mcap").run()
     for label, s in results.items():
         print(f"{label:>11}: peak wheel slip {s.peak_wheel_slip:.3f}, lowest safety factor "
               f"{s.lowest_safety_factor:.2f}, final error {s.final_error_m * 1000:.0f} mm, "
