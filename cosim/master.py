@@ -15,6 +15,7 @@ The motion stack and the estimators are plain Python objects (no fmpy); this mod
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -235,14 +236,22 @@ class Simulation:
 
     def _setup_sensors(self, sens: dict, pp: dict) -> tuple[VisionParams, AccelerometerParams]:
         """Sensors, all drawing on the run's one seeded generator (design.md 3)."""
-        def group(prefix: str) -> dict:
-            return {k[len(prefix):]: _num(f"sensors.{k}", sens.pop(k)) for k in list(sens) if k.startswith(prefix)}
+        def group(prefix: str, cls):
+            known = [f.name for f in dataclasses.fields(cls)]
+            given = {}
+            for key in [k for k in sens if k.startswith(prefix)]:
+                name = key[len(prefix):]
+                if name not in known:
+                    raise CosimError(f"sensors.{key}: unknown field; known: "
+                                     f"{', '.join(prefix + k for k in known)}")
+                given[name] = value = _num(f"sensors.{key}", sens.pop(key))
+                if value < 0 or (name == "rate_hz" and value == 0) or (name == "drop_probability" and value >= 1):
+                    rule = {"rate_hz": "> 0", "drop_probability": "in [0, 1)"}.get(name, ">= 0")
+                    raise CosimError(f"sensors.{key}: must be {rule}, got {value!r}")
+            return cls(**given)
 
-        try:
-            vis_p = VisionParams(**group("vision."))
-            acc_p = AccelerometerParams(**group("accelerometer."))
-        except TypeError as exc:
-            raise CosimError(f"sensors: {exc}".replace("__init__() ", "")) from None
+        vis_p = group("vision.", VisionParams)
+        acc_p = group("accelerometer.", AccelerometerParams)
         if sens:
             raise CosimError(f"sensors: unknown field(s) {sorted(sens)}; use vision.* or accelerometer.*")
         self.encoders = Encoders()
@@ -258,16 +267,31 @@ class Simulation:
         self.drift_deadband = _num("control.drift_deadband_m", ctl.pop("drift_deadband_m", 0.02))
         self.drift_tau = _num("control.drift_tau_s", ctl.pop("drift_tau_s", 0.05))
         self.offset_tau = _num("control.offset_tau_s", ctl.pop("offset_tau_s", 1.0))
+        # Optional cap (m/s^2, 0 = off) on the acceleration the controller asks for, e.g. the traction
+        # limit 0.5 mu_peak g = 3.9 m/s^2. Off by default: measured, it helps the traction-controlled
+        # sprint and wet patch but ruins the sprint without traction control (the capped feedback can
+        # no longer hold the heading while a spinning wheel corrupts the odometry); see the README.
+        self.accel_limit = _num("control.accel_limit", ctl.pop("accel_limit", 0.0))
+        if self.accel_limit < 0:
+            raise CosimError(f"control.accel_limit: must be >= 0 (0 = off), got {self.accel_limit!r}")
         if ctl:
             raise CosimError(f"control: unknown field(s) {sorted(ctl)}")
         if self.drift_deadband < 0 or self.drift_tau <= 0 or self.offset_tau <= 0:
             raise CosimError("control: drift_deadband_m must be >= 0, drift_tau_s and offset_tau_s > 0")
+        # The controller's model uses these before the FMUs check them: name the scenario's field.
+        for where, values, names in (("plant", pp, ("m", "J_z", "r_wheel", "J_wheel", "R[1]", "R[2]", "R[3]")),
+                                     ("motor", mp, ("R", "L", "k_t", "gear_ratio", "U_max", "I_max"))):
+            for name in names:
+                if not values[name] > 0:
+                    raise CosimError(f"{where}.{name}: must be > 0, got {values[name]!r}")
+        if not 0 < mp["gear_efficiency"] <= 1:
+            raise CosimError(f"motor.gear_efficiency: must be in (0, 1], got {mp['gear_efficiency']!r}")
         self.controller_design = design_controller(fn, zeta, tau_e=mp["L"] / mp["R"])
         alloc = Allocation(AllocationParams(
             m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
             R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
             gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"]))
-        self.controller = LocalController(self.controller_design.gains, alloc)
+        self.controller = LocalController(self.controller_design.gains, alloc, accel_limit=self.accel_limit)
 
     def _setup_estimator(self, est: dict, pp: dict, vis_p: VisionParams, acc_p: AccelerometerParams) -> None:
         """The state estimate: the Kalman observer (default) or encoder odometry + vision."""
@@ -311,7 +335,9 @@ class Simulation:
             "parameters.motion": {k: str(v) for k, v in self.motion_options.as_dict().items()},
             "parameters.control": {"design": self.controller_design.summary(),
                                    "drift_deadband_m": repr(self.drift_deadband),
-                                   "drift_tau_s": repr(self.drift_tau)},
+                                   "drift_tau_s": repr(self.drift_tau),
+                                   "offset_tau_s": repr(self.offset_tau),
+                                   "accel_limit": repr(self.accel_limit)},
             "fmu_hashes": dict(self.fmu_hashes),
             "accelerometer": {"bias_true": repr(list(map(float, self.accelerometer.bias))),
                               "bias_calibrated": repr(list(self.acc_mount.bias)),
@@ -320,9 +346,23 @@ class Simulation:
         }
 
     def start(self) -> None:
+        """Instantiate and initialize the FMUs, open the log. On failure nothing is left allocated."""
+        self.plant, self.motors, self.log = None, [], None
+        try:
+            self._start()
+        except BaseException:
+            for f in (self.plant, *self.motors):
+                if f is not None:
+                    f.free()
+            if self.log is not None:
+                self.log.close()
+            raise
+
+    def _start(self) -> None:
         F = self._FmuInstance
         self.plant = F(self.fmu_paths["TurtlePlant"], "plant", self.plant_params)
-        self.motors = [F(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params) for i in (1, 2, 3)]
+        for i in (1, 2, 3):
+            self.motors.append(F(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params))
         self._vr_plant_out = self.plant.vrs(PLANT_OUTPUTS)
         self._vr_plant_in = self.plant.vrs(PLANT_INPUTS)
         self._vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
@@ -358,7 +398,6 @@ class Simulation:
         self._t_target: int | None = None
         self._last_target = None
         self._wall0 = time.perf_counter()
-        self.log = None
         if self.log_path:
             from cosim.logging.writer import McapLog
 

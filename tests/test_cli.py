@@ -125,9 +125,7 @@ def test_bad_run_input(args, fragments, tmp_path):
 @pytest.mark.parametrize("setting, field", [
     ("plant.m=heavy", "plant.m"),
     ("planner.a_max=fast", "planner.a_max"),
-    pytest.param("motor.R=0", "motor.R", marks=pytest.mark.xfail(
-        strict=True, reason="master.py bug: ZeroDivisionError in tau_e = L / R; the CLI's safety net "
-                            "gives one line but cannot name the field (fix in the report)")),
+    ("motor.R=0", "motor.R"),
 ])
 def test_bad_value_error_names_the_field(setting, field, tmp_path):
     r = cosim("run", "x-move", "--set", setting, "--out", tmp_path / "never.mcap")

@@ -100,3 +100,19 @@ def test_controller_drives_a_double_integrator_to_the_reference():
         p = p + v * d.gains.ts
         hist.append(p.copy())
     assert np.allclose(p, [0.1, -0.05, 0.2], atol=1e-3)
+
+
+def test_accel_limit_caps_the_command_and_holds_the_integral():
+    d = design()
+    free = LocalController(d.gains, Allocation(AllocationParams()))
+    capped = LocalController(d.gains, Allocation(AllocationParams()), accel_limit=3.0)
+    # A large, lasting position error: the uncapped command grows with the integral, the capped one
+    # stays on the limit and its integral does not move.
+    for _ in range(200):
+        a = free.step((0.5, 0.5, 0.0), (0, 0, 0), (2.0, 0.0, 0.0), (0, 0, 0), (0, 0, 0))
+        b = capped.step((0.5, 0.5, 0.0), (0, 0, 0), (2.0, 0.0, 0.0), (0, 0, 0), (0, 0, 0))
+    cmd_a = np.hypot(a.a_ff_local[0] + a.u_fb_local[0], a.a_ff_local[1] + a.u_fb_local[1])
+    cmd_b = np.hypot(b.a_ff_local[0] + b.u_fb_local[0], b.a_ff_local[1] + b.u_fb_local[1])
+    assert cmd_a > 100.0
+    assert cmd_b == pytest.approx(3.0)
+    assert capped._int == [0.0, 0.0, pytest.approx(0.0)]

@@ -44,10 +44,6 @@ def raw_messages(path) -> list[tuple[str, int, int, bytes]]:
                 for _, ch, m in reader.iter_messages(log_time_order=False)]
 
 
-def _bug(reason: str):
-    return pytest.mark.xfail(reason=f"master.py bug (fix in the report): {reason}", strict=True)
-
-
 def runs(values) -> list:
     """Run-length compressed sequence: [21, 21, 3, 3, 4] -> [21, 3, 4]."""
     out = []
@@ -77,7 +73,7 @@ def recorded(tmp_path_factory, fmus):
         ticks.append({
             "k": s.k, "t_ns": s.t_ns, "plant": dict(s.plant),
             "est": (est.x, est.y, est.phi, est.vx, est.vy, est.phidot),
-            "po": (po.ax, po.ay, po.case_x, po.case_y, bool(po.overshoot_x), bool(po.overshoot_y), po.eta),
+            "po": (po.ax, po.ay, po.case_x, po.case_y, po.overshoot_x, po.overshoot_y, po.eta),
             "a_ref": tuple(s.a_ref), "U": list(s.U)})
 
     sim = Simulation(sc, path, fmu_paths=fmus)
@@ -163,7 +159,6 @@ def test_schema_names_and_encodings(recorded):
             assert set(js["properties"]) == set(TOPICS[topic].field_names())
 
 
-@_bug("/planner overshoot_x/overshoot_y are logged as the planner's int 0/1; the JSON Schema says boolean")
 def test_every_logged_payload_matches_its_json_schema(recorded):
     from cosim.logging.writer import validate_payload
 
@@ -337,12 +332,10 @@ def test_fmu_error_mid_run_ends_the_run_with_the_fmus_message(tmp_path, fmus, po
     ("control.zeta=abc", "control.zeta"),
     ("plant.m=heavy", "plant.m"),
     ("traction.enabled=maybe", "traction.enabled"),
-    pytest.param("plant.m=-1", "plant.m", marks=_bug("Allocation's ValueError names 'allocation.m'")),
-    pytest.param("motor.R=0", "motor.R", marks=_bug("ZeroDivisionError in tau_e = L / R")),
-    pytest.param("sensors.vision.rate_hz=0", "sensors.vision.rate_hz",
-                 marks=_bug("Vision's ValueError names no field")),
-    pytest.param("sensors.vision.bogus=1", "sensors.vision.bogus",
-                 marks=_bug("the TypeError text is garbled: 'sensors: VisionParams.got an unexpected...'")),
+    ("plant.m=-1", "plant.m"),
+    ("motor.R=0", "motor.R"),
+    ("sensors.vision.rate_hz=0", "sensors.vision.rate_hz"),
+    ("sensors.vision.bogus=1", "sensors.vision.bogus"),
 ])
 def test_bad_parameters_raise_cosim_error_naming_the_field_before_running(tmp_path, fmus, setting, named):
     path = tmp_path / "never.mcap"
@@ -351,7 +344,6 @@ def test_bad_parameters_raise_cosim_error_naming_the_field_before_running(tmp_pa
     assert not path.exists()
 
 
-@_bug("start() leaks the FMU instances it created when a later step of start() fails")
 def test_failed_start_frees_the_fmus(tmp_path, fmus):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
@@ -389,8 +381,8 @@ def test_x_move_without_traction_control(tmp_path, fmus):
     cases = runs(p["case_x"].astype(int).tolist())
     assert cases[:3] == [21, 3, 4], cases
     in_case4 = p["case_x"] == 4
-    assert in_case4.sum() > 100 and np.all(p["overshoot_x"][in_case4])
-    assert not np.any(p["overshoot_x"][p["case_x"] == 21])
+    assert in_case4.sum() > 100 and np.all(p["overshoot_x"][in_case4] == 1)
+    assert np.all(p["overshoot_x"][p["case_x"] == 21] == 0)
     # vision over 3.5 s: about 30 frames/s minus 5 % drops
     rate = len(a["/sensors/vision"]["t"]) / (3.5 - 0.070)
     assert 30 * 0.85 <= rate <= 30.0

@@ -24,10 +24,16 @@ class ControlOutput:
 class LocalController:
     """Call `step` once per tick with the reference and the estimate (global frame)."""
 
-    def __init__(self, gains: ControllerGains, allocation: Allocation, integral_limit: float = 3.0):
+    def __init__(self, gains: ControllerGains, allocation: Allocation, integral_limit: float = 3.0,
+                 accel_limit: float = 0.0):
+        """accel_limit (m/s^2, 0 = none): the largest translational acceleration the controller asks
+        for (feedforward + feedback, vector norm). Set to the traction limit, it keeps the feedback from
+        demanding more than the tyres can give while it catches up a lag (after a push or a slip),
+        which otherwise spins the wheels; the integral does not wind up while the limit acts."""
         self.g = gains
         self.alloc = allocation
         self.integral_limit = integral_limit  # m/s^2 (or rad/s^2) the integral may contribute
+        self.accel_limit = accel_limit
         self._int = [0.0, 0.0, 0.0]
 
     def reset(self) -> None:
@@ -46,11 +52,22 @@ class LocalController:
         v_ref_local = [c * ref_v[0] + s * ref_v[1], -s * ref_v[0] + c * ref_v[1], ref_v[2]]
         lim = self.integral_limit
         u_fb = [0.0] * 3
+        held = list(self._int)
         for k in range(3):
             # Integral clamped in acceleration units: no windup while the wheels slip or saturate.
-            self._int[k] = max(-lim, min(lim, self._int[k] + g.ki * g.ts * e[k]))
-            u_fb[k] = g.kp * e[k] + g.kd * ev[k] + self._int[k]
+            i_new = max(-lim, min(lim, self._int[k] + g.ki * g.ts * e[k]))
+            u_fb[k] = g.kp * e[k] + g.kd * ev[k] + i_new
+            self._int[k] = i_new
         a_cmd = [a_ff[k] + u_fb[k] for k in range(3)]
+        amax = self.accel_limit
+        if amax > 0.0:
+            norm = math.hypot(a_cmd[0], a_cmd[1])
+            if norm > amax:   # scale the translation, keep its direction; hold the integral
+                scale = amax / norm
+                for k in range(2):
+                    self._int[k] = held[k]
+                    a_cmd[k] *= scale
+                    u_fb[k] = a_cmd[k] - a_ff[k]
         w_ref = self.alloc.wheel_speeds(v_ref_local)
         U, tau, _f = self.alloc.voltages(a_cmd, w_ref)
         return ControlOutput(e, a_ff, u_fb, w_ref, U, tau)
