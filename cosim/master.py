@@ -42,6 +42,8 @@ from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, Vision, 
 
 TICK_NS = 1_000_000
 TS = 1e-3
+#: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
+OFFSET_NOISE = (0.01, 0.01, 0.02)
 
 PLANT_OUTPUTS = (
     ["x", "y", "phi", "vx", "vy", "phidot", "ax", "ay", "phiddot"]
@@ -423,11 +425,15 @@ class Simulation:
         f_meas = self.accelerometer.sample(f_acc)
         est = self.estimator.step(t_ns, counts, vision)
         # Drift control, part 1: the odometry offset that vision reveals, low-passed, so that the
-        # controller can work on the smooth odometry pose (no 30 Hz steps reach the motors).
+        # controller can work on the smooth odometry pose (no 30 Hz steps reach the motors). Slowly
+        # (offset_tau_s) while the difference is at the vision-noise level, 5x faster beyond it, so
+        # that the offset a slip episode leaves behind is made good within ~0.5 s.
         off, boff = est.offset, self._offset_f
-        g_off = TS / self.offset_tau
+        g_slow = TS / self.offset_tau
+        g_fast = min(1.0, 5.0 * g_slow)
         for i in range(3):
-            boff[i] += g_off * (off[i] - boff[i])
+            d = off[i] - boff[i]
+            boff[i] += (g_fast if abs(d) > OFFSET_NOISE[i] else g_slow) * d
 
         # Slip sources. Measured body acceleration at the centre (compensated accelerometer), global.
         a_meas_local = self._compensate(f_meas, est.phidot, est.phiddot)
