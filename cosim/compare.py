@@ -221,15 +221,19 @@ def _calibrated_accel(f, obs, g, r_nominal):
 
     a, w, al, phi = obs["a_local"], obs["phidot"], obs["phiddot"], obs["phi"]
     skip = int(SKIP_S * 1000)
+    # The observer tells the wheels' story: while they slip its motion is not the body's, so the fit
+    # leaves out every tick within 100 ms of an observer slip flag (the log's own, not the truth).
+    flagged = np.asarray(obs["slip_x"], dtype=bool) | np.asarray(obs["slip_y"], dtype=bool)
+    use = ~(np.convolve(flagged.astype(float), np.ones(201), mode="same") > 0)
     try:
-        cal = calibrate_mount(f, a, w, al, g=g, r_z=r_nominal[2], skip=skip, phi=phi)
+        cal = calibrate_mount(f, a, w, al, g=g, r_z=r_nominal[2], skip=skip, phi=phi, use=use)
         kind = "full (rotation, r_xy, bias)"
     except CosimError:
-        cal = calibrate_mount_reduced(f, a, w, al, r_nominal, g=g, skip=skip, phi=phi)
+        cal = calibrate_mount_reduced(f, a, w, al, r_nominal, g=g, skip=skip, phi=phi, use=use)
         kind = "reduced (rotation from a and g, bias; r nominal: too little rotation for r)"
     comp = AccelCompensator(AccelMount(r=cal.r, rpy=cal.rpy, bias=tuple(cal.bias)), g=g)
     out = comp.compensate(f, w, al)
-    desc = (f"{kind}, lag {cal.lag_ticks} ticks, fit residual {cal.residual_rms:.3f} m/s^2, "
+    desc = (f"{kind} on {cal.n} slip-free ticks, lag {cal.lag_ticks} ticks, fit residual {cal.residual_rms:.3f} m/s^2, "
             f"bias ({', '.join(f'{b:+.3f}' for b in cal.bias)}) m/s^2")
     return out[:, 0], out[:, 1], desc
 

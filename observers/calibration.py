@@ -48,9 +48,19 @@ def _check(name, a, shape_tail, n=None):
     return a
 
 
-def _align(f, a, w, al, phi, lag, skip):
+def _check_use(use, n):
+    if use is None:
+        return None
+    use = np.asarray(use)
+    if use.shape != (n,) or use.dtype != bool:
+        raise CosimError(f"use: expected a boolean mask of shape ({n},), got {use.dtype} {use.shape}")
+    return use
+
+
+def _align(f, a, w, al, phi, lag, skip, use=None):
     """Pair f_sensor[k] with the motion at k + lag. A lag of the global-frame filter is a rotation
-    by phi[k + lag] - phi[k] in the local frame, undone when phi is known."""
+    by phi[k + lag] - phi[k] in the local frame, undone when phi is known. use (n,) bool: samples
+    allowed in the fit (e.g. False while the wheels slip, when the observer's motion is wrong)."""
     n = len(f)
     if not 0 <= lag < n:
         raise CosimError(f"lag_ticks: expected 0 <= lag_ticks < {n}, got {lag!r}")
@@ -59,12 +69,15 @@ def _align(f, a, w, al, phi, lag, skip):
         d = phi[skip + lag:] - phi[skip:n - lag]
         c, s = np.cos(d), np.sin(d)
         a = np.column_stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]])
+    if use is not None:
+        keep = use[skip:n - lag] & use[skip + lag:]
+        f, a, w, al = f[keep], a[keep], w[keep], al[keep]
     return f, a, w, al
 
 
-def _linear_stage(f, a, w, al, phi, lag, skip):
+def _linear_stage(f, a, w, al, phi, lag, skip, use=None):
     """Ordinary least squares of f_sensor on (ax, ay, -phidot^2, phiddot, 1), motion lagging by `lag`."""
-    f, a, w, al = _align(f, a, w, al, phi, lag, skip)
+    f, a, w, al = _align(f, a, w, al, phi, lag, skip, use)
     if len(f) < 20:
         raise CosimError(f"f_sensor: need at least 20 samples after skip and lag, got {len(f)}")
     X = np.column_stack([a[:, 0], a[:, 1], -w * w, al, np.ones(len(f))])
@@ -77,14 +90,15 @@ def _linear_stage(f, a, w, al, phi, lag, skip):
 
 def calibrate_mount(f_sensor, a_local, phidot, phiddot, g: float = 9.81, r_z: float = 0.0,
                     lag_ticks: int | None = None, max_lag: int = 30, skip: int = 0,
-                    phi=None) -> MountCalibration:
+                    phi=None, use=None) -> MountCalibration:
     """Estimate the mount's rotation, lever arm (x, y) and bias from a run with enough excitation
     (accelerations along both local axes and a varying rotation rate).
 
     f_sensor (n, 3) raw samples; a_local (n, 2), phidot (n,), phiddot (n,) the body's motion at the
     same ticks; lag_ticks: how many ticks the motion signals lag f_sensor, or None to fit it too
     (0..max_lag, the lag with the smallest linear-stage residual); skip: leading samples to ignore;
-    phi (n,): the heading that goes with the motion signals (observer), to align lagged samples.
+    phi (n,): the heading that goes with the motion signals (observer), to align lagged samples;
+    use (n,) bool: the samples allowed in the fit (None: all).
     """
     f = _check("f_sensor", f_sensor, (3,))
     n = len(f)
@@ -92,12 +106,13 @@ def calibrate_mount(f_sensor, a_local, phidot, phiddot, g: float = 9.81, r_z: fl
     w = _check("phidot", phidot, (), n)
     al = _check("phiddot", phiddot, (), n)
     phi = None if phi is None else _check("phi", phi, (), n)
+    use = _check_use(use, n)
     if lag_ticks is None:
-        fits = [_linear_stage(f, a, w, al, phi, lag, skip) for lag in range(0, max(0, int(max_lag)) + 1)]
+        fits = [_linear_stage(f, a, w, al, phi, lag, skip, use) for lag in range(0, max(0, int(max_lag)) + 1)]
         lag, coef, _ = min(fits, key=lambda fit: fit[2])
     else:
-        lag, coef, _ = _linear_stage(f, a, w, al, phi, int(lag_ticks), skip)
-    f, a, w, al = _align(f, a, w, al, phi, lag, skip)
+        lag, coef, _ = _linear_stage(f, a, w, al, phi, int(lag_ticks), skip, use)
+    f, a, w, al = _align(f, a, w, al, phi, lag, skip, use)
     M1, M2, M3, M4, c = coef
     # C^T = [M1 M2 M1xM2] up to noise -> nearest rotation.
     U, _, Vt = np.linalg.svd(np.column_stack([M1, M2, np.cross(M1, M2)]))
@@ -132,7 +147,7 @@ def calibrate_mount(f_sensor, a_local, phidot, phiddot, g: float = 9.81, r_z: fl
 
 def calibrate_mount_reduced(f_sensor, a_local, phidot, phiddot, r, g: float = 9.81,
                             lag_ticks: int | None = None, max_lag: int = 30, skip: int = 0, phi=None,
-                            min_std: float = 0.05) -> MountCalibration:
+                            min_std: float = 0.05, use=None) -> MountCalibration:
     """Calibration for runs that excite too little for `calibrate_mount` (e.g. a straight drive).
 
     Only the regressors that vary (std > min_std: ax, ay, -phidot^2, phiddot) enter the least squares;
@@ -144,10 +159,11 @@ def calibrate_mount_reduced(f_sensor, a_local, phidot, phiddot, r, g: float = 9.
     n = len(f)
     a, w, al = _check("a_local", a_local, (2,), n), _check("phidot", phidot, (), n), _check("phiddot", phiddot, (), n)
     phi = None if phi is None else _check("phi", phi, (), n)
+    use = _check_use(use, n)
     r = tuple(float(v) for v in r)
 
     def fit(lag):
-        fl, al_, wl, aal = _align(f, a, w, al, phi, lag, skip)
+        fl, al_, wl, aal = _align(f, a, w, al, phi, lag, skip, use)
         cols = {"ax": al_[:, 0], "ay": al_[:, 1], "w2": -wl * wl, "al": aal}
         used = [k for k, v in cols.items() if v.std() > min_std]
         if not {"ax", "ay"} & set(used):

@@ -108,14 +108,21 @@ class SlipDetector:
         self.quant_bound = (self.design.accel_quantization_bound(0)
                             + math.sqrt(self._rxy2) * self.design.accel_quantization_bound(2))
         self._gauss_var = self.s_acc**2 + mount.bias_std**2 + self.extra_std**2
+        #: The observer's steady-state acceleration variance (x axis; y is the same): while its own
+        #: variance is above this (after start-up), the excess widens the threshold.
+        self._var_a_ss = float(self.design.P[0][2][2])
         # Float copies for the per-tick path: the matched filter's A = AT^T and its error state.
         self._A = tuple(tuple(float(v) for v in row) for row in self._mf.AT.T)
         self._ex = self._ey = (0.0, 0.0, 0.0)
         self._a_prev = None
 
-    def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0) -> float:
-        """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term."""
+    def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0, var_a: float | None = None) -> float:
+        """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term and with
+        the observer's own acceleration variance var_a where it exceeds its steady state (the first
+        ~20 ms after start-up, when the filter has not converged yet)."""
         var = self._gauss_var + self._rxy2 * (2.0 * phidot) ** 2 * var_phidot
+        if var_a is not None and var_a > self._var_a_ss:
+            var += var_a - self._var_a_ss
         return self.quant_bound + self.k_sigma * math.sqrt(var)
 
     def step(self, est: Estimate, f_sensor) -> SlipResult:
@@ -143,7 +150,7 @@ class SlipDetector:
         m0, m1 = c * mx + s * my - l0, -s * mx + c * my - l1
         al0, al1 = float(est.a_local[0]), float(est.a_local[1])
         r0, r1 = al0 - m0, al1 - m1
-        thr = self.threshold(w, float(est.var[5]))
+        thr = self.threshold(w, float(est.var[5]), float(max(est.var[6], est.var[7])))
         return SlipResult(flags=np.array([abs(r0) > thr, abs(r1) > thr]), residual=np.array([r0, r1]),
                           threshold=np.array([thr, thr]), a_acc_local=np.array([fb0 - l0, fb1 - l1]),
                           a_acc_matched=np.array([m0, m1]))
@@ -162,7 +169,7 @@ class SlipDetector:
         mg = self._mf.step(fg)
         matched = np.array([c * mg[0] + s * mg[1], -s * mg[0] + c * mg[1]]) - lever
         residual = est.a_local - matched
-        thr = self.threshold(w, float(est.var[5]))
+        thr = self.threshold(w, float(est.var[5]), float(max(est.var[6], est.var[7])))
         return SlipResult(flags=np.abs(residual) > thr, residual=residual,
                           threshold=np.array([thr, thr]), a_acc_local=fb[:2] - lever,
                           a_acc_matched=matched)

@@ -56,3 +56,20 @@ def test_calibration_refuses_a_run_without_rotation(logged_run):
                         np.zeros(len(run.f_sensor)), lag_ticks=0)
     with pytest.raises(CosimError, match="a_local"):
         calibrate_mount(run.f_sensor, run.a_local[:-1], run.vel[:, 2], run.acc[:, 2])
+
+
+def test_masking_out_a_slip_episode_keeps_the_calibration(logged_run):
+    # A slip episode: for 1.5 s the motion signals say the body did something else (wheels spinning).
+    run, _ = logged_run
+    a = run.a_local.copy()
+    bad = slice(3000, 4500)
+    a[bad] += np.array([2.5, -1.5])
+    corrupted = calibrate_mount(run.f_sensor, a, run.vel[:, 2], run.acc[:, 2], r_z=M.acc_r[2], lag_ticks=0)
+    assert np.max(np.abs(corrupted.bias - run.acc_bias)) > 5 * TOL_BIAS
+    use = np.ones(len(a), dtype=bool)
+    use[bad] = False
+    cal = calibrate_mount(run.f_sensor, a, run.vel[:, 2], run.acc[:, 2], r_z=M.acc_r[2], lag_ticks=0, use=use)
+    _check(cal, run)
+    assert cal.n == len(a) - 1500
+    with pytest.raises(CosimError, match="use: expected a boolean mask"):
+        calibrate_mount(run.f_sensor, a, run.vel[:, 2], run.acc[:, 2], use=use[:-1])

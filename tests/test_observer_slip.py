@@ -94,8 +94,10 @@ def test_no_false_alarm_without_slip(calibrated):
     assert not flags[50:].any()
     # Still a useful detector: the threshold stays under half the traction-limited acceleration
     # (0.5 mu g with mu = 0.8, design.md 7), so a wheel that spins up gets caught.
-    assert thr.max() < 0.5 * 0.5 * 0.8 * M.g
+    assert thr[50:].max() < 0.5 * 0.5 * 0.8 * M.g
     assert np.abs(res[50:]).max() < thr[50:].min()
+    # Before the observer has converged its own acceleration variance widens the threshold.
+    assert thr[0].min() > 1.5 * thr[50:].max()
 
 
 def test_quantization_bound_holds_for_the_observer_acceleration():
