@@ -262,7 +262,9 @@ class FmuInstance:
 
     # -------------------------------------------------------------------------------- helpers
     def _on_log(self, env, instance_name, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
+        # FMI 2.0 passes a printf-style format; the FMUs send it without arguments, so only "%%" needs
+        # rendering (our framework escapes every literal '%').
+        text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
         self.messages.append(LogMessage(int(status), (category or b"").decode("utf-8", "replace"), text))
 
     def _error_text(self, call: str, status: int) -> str:

@@ -130,14 +130,26 @@ def test_wheels_spin_beyond_the_peak_under_excess_torque(fmus):
 @pytest.mark.parametrize("tau", [(-4.4, 0.0, 4.4), (-2.2, 4.4, -2.2)], ids=["y-sprint", "x-sprint-spins"])
 def test_halving_the_internal_step_changes_a_full_torque_sprint_by_less_than_0_1_percent(fmus, tau):
     # 4.4 N m = the torque at the wheel at the amplifier's current limit (15 A * k_t * 12 * 0.81).
-    ends = []
-    for n_sub in (10, 20):
+    # The default (20 internal steps per ms) against its halving, and both against a converged
+    # reference (320): the method is first order here, so the halving test alone would undersell
+    # the true error by about half.
+    ends = {}
+    for n_sub in (20, 40, 320):
         with Plant(fmus, n_substeps=n_sub) as p:
             p.step(list(tau), n=2000)
-            ends.append(p.read(["x", "y"]))
-    moved = np.linalg.norm(ends[1])
+            ends[n_sub] = p.read(["x", "y"])
+    moved = np.linalg.norm(ends[320])
     assert moved > 1.5
-    assert np.linalg.norm(ends[0] - ends[1]) < 1e-3 * moved
+    assert np.linalg.norm(ends[20] - ends[40]) < 1e-3 * moved
+    assert np.linalg.norm(ends[20] - ends[320]) < 1e-3 * moved
+
+
+def test_a_step_too_long_for_the_internal_steps_is_an_error_not_garbage(fmus):
+    from cosim.errors import CosimError
+
+    with Plant(fmus, n_substeps=1_000_000) as p:
+        with pytest.raises(CosimError, match="internal steps"):
+            p.fmu.do_step(0.0, 3000.0)
 
 
 def test_a_robot_at_rest_stays_put_and_a_pushed_one_comes_to_rest(fmus):

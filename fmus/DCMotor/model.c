@@ -116,7 +116,11 @@ int model_do_step(ModelInstance *comp, double h) {
     const double i_ss = (U - d->k_t * w_m) / d->R;
     double s_free = h, lim = 0.0, a, q, energy, i1, tau_m;
 
-    if (fabs(i_ss) > d->I_max) { /* the free response would cross the limit at s_free */
+    /* The free response would cross the limit at s_free; the amplifier can hold the limit only with a
+     * terminal voltage R lim + k_t w_m within +-U_max (beyond it, e.g. a motor driven fast from outside,
+     * the current exceeds I_max through the bridge's freewheel diodes: the free solution stands). */
+    if (fabs(i_ss) > d->I_max &&
+        fabs(d->R * (i_ss > 0.0 ? d->I_max : -d->I_max) + d->k_t * w_m) <= d->U_max) {
         lim = i_ss > 0.0 ? d->I_max : -d->I_max;
         s_free = -te * log((lim - i_ss) / (i0 - i_ss)); /* ratio in (0, 1]: i0 is within the limits */
         if (s_free > h) s_free = h;

@@ -32,14 +32,15 @@
  *
  * Integration: the tyre law is stiff near zero speed (mu slope c1 c2 ~ 21 over v_eps, against the small
  * J_wheel: eigenvalues up to ~1e5 1/s), so each doStep takes n_substeps equal internal steps per 1 ms
- * (default 10), each a step of the ROS2 W-method (Verwer et al. 1999: second order for any Jacobian
+ * (default 20), each a step of the ROS2 W-method (Verwer et al. 1999: second order for any Jacobian
  * approximation, L-stable) with W = M + gamma h K on the six velocities, K = sum_i kF_i g_i g_i^T +
  * kG_i e_i e_i^T the positive part of the contact damping (the friction laws' slopes; the falling branch
  * beyond the peak is a physical instability and stays explicit: putting it into W made results worse).
- * Measured (benchmarks/bench_fmus.py, tests/test_fmu_plant.py): second order in smooth driving; in a
- * full-torque sprint where the wheels spin out the kinks of the slip law make it first order, and
- * halving the internal step moves the 2 s end position by 0.015 % (y sprint) to 0.085 % (x sprint, the
- * robot spins), within the 0.1 % asked.
+ * Measured (tests/test_fmu_plant.py, an independent review against n_substeps = 320): in practice
+ * first order (the Jacobian leaves out the slip denominator's and the loads' derivatives, and the slip
+ * law has kinks), so the default is 20: in a 2 s full-torque x sprint where the robot spins out, the
+ * end position is then within ~0.06 % of the converged one (0.145 % at 10), and halving the step moves
+ * it by less than that.
  * Outputs: accelerations (ax, ay, phiddot), contact forces, loads and slips are evaluated at the end of
  * the step with the current inputs (F_ext, M_ext and mu_scale feed through directly; the torques act
  * through the wheel speeds only). acc.f is the ideal specific force at the mount point acc.r (local
@@ -149,7 +150,7 @@ void model_set_defaults(ModelData *d) {
     d->acc_rpy[1] = -1.5707963267948966;
     d->acc_rpy[2] = 0.0;
     d->x0 = d->y0 = d->phi0 = 0.0;
-    d->n_substeps = 10;
+    d->n_substeps = 20;
     for (i = 0; i < 3; i++) {
         d->tau[i] = 0.0;
         d->mu_scale[i] = 1.0;
@@ -370,8 +371,14 @@ static int substep(ModelData *d, double h, int *lifted) {
 int model_do_step(ModelInstance *comp, double h) {
     ModelData *d = &comp->data;
     const double h_int = 1e-3 / d->n_substeps; /* internal steps divide 1 ms */
-    int n = (int)ceil(h / h_int - 1e-9), k, lifted = 0;
-    if (n < 1) n = 1;
+    const double n_steps = ceil(h / h_int - 1e-9); /* a double first: a long step must not overflow */
+    int n, k, lifted = 0;
+    if (!(n_steps <= 1e9)) {
+        fmu_log_error(comp, "fmi2DoStep: a step of %g s needs %.3g internal steps (n_substeps = %d per ms); "
+                      "take shorter communication steps", h, n_steps, d->n_substeps);
+        return 1;
+    }
+    n = n_steps < 1.0 ? 1 : (int)n_steps;
     for (k = 0; k < n; k++) {
         if (substep(d, h / n, &lifted) != 0) {
             fmu_log_error(comp, "fmi2DoStep: singular contact system at t = %.9g", comp->time);

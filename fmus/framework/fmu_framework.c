@@ -25,10 +25,17 @@ typedef struct {
 
 static void log_message(ModelInstance *comp, fmi2Status status, const char *category, const char *fmt,
                         va_list args) {
-    char buf[1024];
+    char buf[1024], esc[2048];
+    size_t i, j;
     if (!comp || !comp->callbacks.logger) return;
     vsnprintf(buf, sizeof(buf), fmt, args);
-    comp->callbacks.logger(comp->callbacks.componentEnvironment, comp->instanceName, status, category, buf);
+    /* The FMI logger is printf-like: a '%' in the text (a name, a GUID) must reach it as "%%". */
+    for (i = j = 0; buf[i] && j + 2 < sizeof(esc); i++) {
+        if (buf[i] == '%') esc[j++] = '%';
+        esc[j++] = buf[i];
+    }
+    esc[j] = '\0';
+    comp->callbacks.logger(comp->callbacks.componentEnvironment, comp->instanceName, status, category, esc);
 }
 
 void fmu_log_error(ModelInstance *comp, const char *fmt, ...) {
@@ -396,6 +403,10 @@ static void take_snapshot(const ModelInstance *comp, Snapshot *s) {
 static int snapshot_valid(ModelInstance *comp, const char *call, const Snapshot *s) {
     if (s->magic != SNAPSHOT_MAGIC || s->size != sizeof(Snapshot) || strncmp(s->guid, MODEL_GUID, sizeof(s->guid)) != 0) {
         fmu_log_error(comp, "%s: the FMU state does not come from this model (" MODEL_IDENTIFIER ")", call);
+        return 0;
+    }
+    if ((unsigned int)s->state > (unsigned int)STATE_ERROR || !isfinite(s->time)) {
+        fmu_log_error(comp, "%s: the FMU state is corrupt (state %d, time %g)", call, (int)s->state, s->time);
         return 0;
     }
     return 1;
