@@ -42,6 +42,13 @@ from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, Vision, 
 
 TICK_NS = 1_000_000
 TS = 1e-3
+#: Sane ranges of the sensor parameters a scenario may set: (low, high, text for the error).
+SENSOR_RANGES = {
+    "rate_hz": (0.0, 1000.0, "in (0, 1000] Hz"), "latency_s": (0.0, 10.0, "in [0, 10] s"),
+    "sigma_xy": (0.0, 10.0, "in [0, 10] m"), "sigma_phi": (0.0, 3.2, "in [0, pi] rad"),
+    "drop_probability": (0.0, 0.999, "in [0, 0.999]"),
+    "noise_std": (0.0, 100.0, "in [0, 100] m/s^2"), "bias_std": (0.0, 100.0, "in [0, 100] m/s^2"),
+}
 #: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
 OFFSET_NOISE = (0.01, 0.01, 0.02)
 
@@ -205,9 +212,12 @@ class Simulation:
         if not 0.0 <= self.slip_filter_s <= 1.0:
             raise CosimError(f"traction.filter_s: expected 0..1 s, got {self.slip_filter_s!r}")
         # The scenario's a_max / v_max replace the driving limits of the preprocessor.
-        driving = MotionLimits(_num("planner.v_max", planner_sec.get("v_max", DRIVING.v_max)),
-                               _num("planner.a_max", planner_sec.get("a_max", DRIVING.a_max)),
-                               DRIVING.w_max, DRIVING.dw_max)
+        v_max = _num("planner.v_max", planner_sec.get("v_max", DRIVING.v_max))
+        a_max = _num("planner.a_max", planner_sec.get("a_max", DRIVING.a_max))
+        for name, value in (("planner.v_max", v_max), ("planner.a_max", a_max)):
+            if not 0 < value <= 100:
+                raise CosimError(f"{name}: must be in (0, 100], got {value!r}")
+        driving = MotionLimits(v_max, a_max, DRIVING.w_max, DRIVING.dw_max)
         self.preprocessor = TrajectoryPreprocessor(driving, DRIBBLING)
         self.dribbling = _flag("planner.dribbling", planner_sec.get("dribbling", False))
         self.planner = TrajectoryPlanner(self.motion_options.planner, self.motion_options.traction)
@@ -247,8 +257,8 @@ class Simulation:
                     raise CosimError(f"sensors.{key}: unknown field; known: "
                                      f"{', '.join(prefix + k for k in known)}")
                 given[name] = value = _num(f"sensors.{key}", sens.pop(key))
-                if value < 0 or (name == "rate_hz" and value == 0) or (name == "drop_probability" and value >= 1):
-                    rule = {"rate_hz": "> 0", "drop_probability": "in [0, 1)"}.get(name, ">= 0")
+                lo, hi, rule = SENSOR_RANGES.get(name, (0.0, 1e3, "in [0, 1000]"))
+                if not lo <= value <= hi or (name == "rate_hz" and value == 0):
                     raise CosimError(f"sensors.{key}: must be {rule}, got {value!r}")
             return cls(**given)
 
@@ -348,7 +358,11 @@ class Simulation:
         }
 
     def start(self) -> None:
-        """Instantiate and initialize the FMUs, open the log. On failure nothing is left allocated."""
+        """Instantiate and initialize the FMUs, open the log. On failure nothing is left allocated.
+        A Simulation runs once: its sensors, estimator and motion stack carry the run's state."""
+        if getattr(self, "_started", False):
+            raise CosimError("Simulation: already run; build a new Simulation for another run")
+        self._started = True
         self.plant, self.motors, self.log = None, [], None
         try:
             self._start()
@@ -442,10 +456,13 @@ class Simulation:
         a_meas = ((c * a_meas_local[0] - s * a_meas_local[1]) * ex, (s * a_meas_local[0] + c * a_meas_local[1]) * ey)
         obs_slip = None
         if self.slip_detector is not None:
+            # Observer (the wheels' story) vs the matched accelerometer (the body's), per global axis;
+            # the imposed error acts on the measured side, as it does in the report's test.
             r = self.slip_detector.step(est, f_meas)
-            res = (r.residual[0] * ex, r.residual[1] * ey)
-            rg = (abs(c * res[0] - s * res[1]), abs(s * res[0] + c * res[1]))
-            obs_slip = (bool(rg[0] > r.threshold[0]), bool(rg[1] > r.threshold[1]))
+            m0, m1 = float(r.a_acc_matched[0]), float(r.a_acc_matched[1])
+            rx = est.ax - (c * m0 - s * m1) * ex
+            ry = est.ay - (s * m0 + c * m1) * ey
+            obs_slip = (bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
         if self.slip_filter_s > 0.0:
             g = TS / (self.slip_filter_s + TS)
             fm, fi = self._f_meas, self._f_in

@@ -146,8 +146,10 @@ def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise CosimError(f"name: expected a non-empty string, got {name!r}")
     duration = _number("duration", d.get("duration", 5.0))
-    if not 0 < duration <= 24 * 3600:
-        raise CosimError(f"duration: must be in (0, 86400] s, got {duration}")
+    if not 1e-3 <= duration <= 24 * 3600:
+        raise CosimError(f"duration: must be in [0.001, 86400] s, got {duration}")
+    if abs(duration * 1000 - round(duration * 1000)) > 1e-6:
+        raise CosimError(f"duration: must be a whole number of 1 ms steps, got {duration}")
     seed = d.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise CosimError(f"seed: expected a non-negative integer, got {seed!r}")
@@ -167,8 +169,10 @@ def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
 def load(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name (`wet-patch`) or a TOML file by path."""
     p = Path(name_or_path)
+    source = str(name_or_path)
     if not p.suffix and not p.exists():
         p = BUILTIN_DIR / f"{name_or_path}.toml"
+        source = f"builtin:{name_or_path}"   # not the checkout's path: logs stay identical everywhere
         if not p.exists():
             raise CosimError(f"scenario {str(name_or_path)!r}: no such built-in scenario; "
                              f"available: {', '.join(builtin_names())}")
@@ -181,7 +185,7 @@ def load(name_or_path: str | Path) -> Scenario:
     except UnicodeDecodeError:
         raise CosimError(f"scenario {p.name}: not a UTF-8 text file") from None
     d.setdefault("name", p.stem)
-    return from_dict(d, str(p))
+    return from_dict(d, source)
 
 
 def builtin_names() -> list[str]:

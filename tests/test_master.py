@@ -490,3 +490,28 @@ def test_memory_stays_flat_over_a_long_run(tmp_path, fmus):
     written = int(size20) - int(size5)   # compressed bytes written meanwhile (~17 MB)
     assert written > 10e6
     assert growth < 0.25 * written and growth < 4e6, (growth, written)
+
+
+def test_imposed_error_reaches_the_observer_slip_source(fmus):
+    # The accelerometer is made to read nothing during [0.3, 0.7) s (error + 1 = 0) while the robot
+    # accelerates at up to 2 m/s^2: the observer-vs-accelerometer residual is then up to 2 m/s^2,
+    # above its threshold (~0.95), so the observer slip source must flag it and the factor drop.
+    sc = from_dict_with_error(0.0)
+    flags, sf = [], []
+    Simulation(sc, None, fmu_paths=fmus).run(
+        on_tick=lambda st: (flags.append(st.planner.slip_x), sf.append(st.planner.safety_factor)))
+    flags, sf = np.array(flags), np.array(sf)
+    assert flags[300:700].mean() > 0.3 and not flags[:290].any() and not flags[750:].any()
+    assert sf[300:750].min() < 0.5 and sf[:290].min() == 1.0
+
+
+def from_dict_with_error(error_plus_one: float):
+    from cosim.api import scenario_from_dict
+
+    return scenario_from_dict({
+        "name": "observer-error", "duration": 1.0, "seed": 2,
+        "planner": {"mode": "fixed", "a_max": 2.0, "v_max": 2.0},
+        "traction": {"enabled": True, "slip_source": "observer"},
+        "events": [{"t": 0.0, "target": {"x": 2.0}}, {"t": 0.3, "accel_error": {"x": error_plus_one}},
+                   {"t": 0.7, "accel_error": {"x": 1.0}}],
+    })

@@ -191,3 +191,17 @@ def test_report_figures_command_writes_pngs(tmp_path, capsys):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     assert main(["report-figures", "--out", str(tmp_path), "--only", "9.9"]) == 2
     assert "9.9" in capsys.readouterr().err
+
+
+def test_no_cruise_overshoot_holds_on_the_synchronised_path_too():
+    # Two axes, noisy velocity: the synchronisation's bisection and the zeroed-axis branches also use
+    # calculate_time; with the fix, a cruising axis (case 3) never raises an overshootflag.
+    from cosim.motion.ideal_plant import Scenario, simulate
+
+    for seed, target in ((3, (3.0, 0.5)), (6, (4.0, 1.5))):   # each raised flags before the fix
+        sc = Scenario("sync-noise", target=target, v_max=1.0, velocity_noise=0.002, duration=6.0, seed=seed)
+        r = simulate(sc, MotionOptions.from_mode("fixed"))
+        assert np.any(r["bisect_iters"] > 0)                     # the bisection path was taken
+        cruising = r["case_x"] == 3
+        assert cruising.sum() > 100 and np.all(r["overshoot_x"][cruising] == 0)
+        assert np.all(r["overshoot_y"][r["case_y"] == 3] == 0)

@@ -174,15 +174,21 @@ def log_summary(path: str | Path) -> LogSummary:
         stats = summary.statistics
         start = stats.message_start_time - EPOCH_NS if stats.message_count else 0
         end = stats.message_end_time - EPOCH_NS if stats.message_count else 0
-        duration = (end - start) * 1e-9
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        # Rates over the time the log covers: first to last message plus one step of the run (a
+        # 1 kHz topic with n messages spans (n - 1) ms), when the log says what its step was.
+        try:
+            step = float(metadata.get("run", {}).get("step_s", 0.0))
+        except ValueError:
+            step = 0.0
+        span = (end - start) * 1e-9 + step
         topics = []
         for channel_id, channel in sorted(summary.channels.items(), key=lambda kv: kv[1].topic):
             schema = summary.schemas.get(channel.schema_id)
             count = stats.channel_message_counts.get(channel_id, 0)
             topics.append(TopicSummary(channel.topic, schema.name if schema else "",
                                        channel.message_encoding, count,
-                                       count / duration if duration > 0 else 0.0))
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+                                       count / span if span > 0 else 0.0))
         size = os.fstat(f.fileno()).st_size
     return LogSummary(str(path), header.library, header.profile, start, end, stats.message_count,
                       stats.chunk_count, size, tuple(topics), metadata)

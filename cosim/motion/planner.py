@@ -375,7 +375,7 @@ class TrajectoryPlanner:
             if zero_x:  # y cannot make it in time: all effort to y at alpha_max, x output 0
                 sa = math.sin(alpha)
                 eta_y, q_y, self.flag_y, case_y, _ = calculate_time(
-                    yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix
+                    yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
                 )
                 eta = eta_y
                 q_x = 0.0
@@ -384,7 +384,7 @@ class TrajectoryPlanner:
             elif zero_y:
                 ca = math.cos(alpha)
                 eta_x, q_x, self.flag_x, case_x, _ = calculate_time(
-                    xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix
+                    xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
                 )
                 eta = eta_x
                 q_y = 0.0
@@ -406,10 +406,10 @@ class TrajectoryPlanner:
                             alpha = 0.5 * alpha + 0.5 * alpha_min
                         ca, sa = math.cos(alpha), math.sin(alpha)
                         eta_x, q_x, self.flag_x, case_x, _ = calculate_time(
-                            xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix
+                            xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
                         )
                         eta_y, q_y, self.flag_y, case_y, _ = calculate_time(
-                            yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix
+                            yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
                         )
                         iters += 1
                         if iters > MAX_BISECT:
