@@ -151,3 +151,25 @@ def test_bad_log_input(tmp_path):
     assert_user_error(cosim("info", text), "not an MCAP file")
     assert_user_error(cosim("plot", text, "--out", tmp_path / "p.png"), "not an MCAP file")
     assert not (tmp_path / "p.png").exists()
+
+
+def test_sigterm_ends_a_run_with_a_finalized_log(tmp_path, fmus):
+    import signal
+    import time
+
+    from cosim.logging.reader import log_summary
+
+    out = tmp_path / "term.mcap"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "sprint", "--duration", "60",
+                             "--out", str(out), "--quiet"], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while (not out.exists() or out.stat().st_size < 200_000) and time.monotonic() < deadline:
+        time.sleep(0.1)   # wait until it has logged something
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err
+    s = log_summary(out)
+    assert 0 < s.duration_s < 60
+    assert any(t.topic == "/plant/truth" and t.count > 100 for t in s.topics)

@@ -515,3 +515,11 @@ def from_dict_with_error(error_plus_one: float):
         "events": [{"t": 0.0, "target": {"x": 2.0}}, {"t": 0.3, "accel_error": {"x": error_plus_one}},
                    {"t": 0.7, "accel_error": {"x": 1.0}}],
     })
+
+
+def test_a_simulation_runs_once(fmus):
+    sim = Simulation(scenario("x-move", "duration=0.05"), None, fmu_paths=fmus)
+    first = sim.run()
+    assert first.completed
+    with pytest.raises(CosimError, match="already run"):
+        sim.run()

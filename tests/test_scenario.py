@@ -66,3 +66,11 @@ def test_missing_and_malformed_files(tmp_path):
         scenario.load(bad)
     with pytest.raises(CosimError, match="file not found"):
         scenario.load(tmp_path / "nope.toml")
+
+
+def test_duration_is_whole_ticks_and_builtins_are_recorded_by_name():
+    with pytest.raises(CosimError, match="duration: must be in"):
+        scenario.from_dict({"name": "t", "duration": 0.0004})
+    with pytest.raises(CosimError, match="whole number of 1 ms steps"):
+        scenario.from_dict({"name": "t", "duration": 1.0005})
+    assert scenario.load("x-move").source == "builtin:x-move"   # no checkout path in the logs
