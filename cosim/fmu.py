@@ -26,14 +26,13 @@ from __future__ import annotations
 import atexit
 import ctypes
 import difflib
-import math
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, require_finite
 
 __all__ = ["FmuError", "FmuInstance", "FmuState", "LogMessage", "ValueRefs", "model_info"]
 
@@ -282,13 +281,7 @@ class FmuInstance:
             raise CosimError(f"{self.name}: the FMU instance has been freed")
 
     def _finite(self, field: str, value) -> float:
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise CosimError(f"{self.name}.{field}: expected a number, got {value!r}") from None
-        if not math.isfinite(v):
-            raise CosimError(f"{self.name}.{field}: expected a finite number, got {value!r}")
-        return v
+        return require_finite(f"{self.name}.{field}", value)
 
     def _check_parameters(self, parameters: Mapping[str, float]) -> dict:
         checked = {}

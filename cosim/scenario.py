@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.dotted import flatten as _flatten
 from cosim.errors import CosimError
 
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -84,16 +85,6 @@ def _number(path: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise CosimError(f"{path}: expected a finite number, got {v!r}")
     return float(v)
-
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _parse_event(i: int, ev: Any) -> Event:

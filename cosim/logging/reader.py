@@ -12,12 +12,13 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO
 
 import numpy as np
 import orjson
 from mcap.reader import SeekingReader
 
+from cosim.dotted import flatten as _flatten  # nested objects (/tf translation) -> "translation.x"
 from cosim.errors import CosimError
 from cosim.logging._mcap import MAGIC
 from cosim.logging.topics import TOPICS
@@ -64,17 +65,6 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None
         loads = orjson.loads
         for _, channel, message in reader.iter_messages(topics=wanted):
             yield channel.topic, message.log_time - EPOCH_NS, loads(message.data)
-
-
-def _flatten(payload: dict, prefix: str = "") -> dict[str, Any]:
-    # Nested objects (e.g. /tf's translation) become dotted names: "translation.x".
-    flat: dict[str, Any] = {}
-    for key, value in payload.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
 
 
 def _column(values: list) -> np.ndarray:
