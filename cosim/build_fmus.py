@@ -19,6 +19,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -82,8 +83,18 @@ def _up_to_date(model: str, digest: str) -> bool:
     return fmu_path(model).is_file() and stamp.is_file() and stamp.read_text().strip() == digest
 
 
+def _cmake() -> str | None:
+    """CMake on PATH, else the one beside this interpreter (fmpy depends on PyPI's cmake package, so a
+    virtual environment has it even when its bin folder is not on PATH)."""
+    found = shutil.which("cmake")
+    if found:
+        return found
+    beside = Path(sys.executable).parent / "cmake"
+    return str(beside) if beside.is_file() and os.access(beside, os.X_OK) else None
+
+
 def _check_tools() -> None:
-    if shutil.which("cmake") is None:
+    if _cmake() is None:
         raise CosimError("build-fmus: CMake not found on PATH; install it (e.g. `apt install cmake` or "
                          "`pip install cmake`)")
     compilers = [c for c in (os.environ.get("CC"), "cc", "gcc") if c]
@@ -157,8 +168,9 @@ def _build(model: str, digest: str) -> Path:
         create_cmake_settings(unzipdir, cmake_dir, configuration="Release", all_warnings=True,
                               cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
         source_dir = Path(fmpy.__file__).parent / "c-code"
-        _run(["cmake", "-S", str(source_dir), "-B", str(cmake_dir)], f"CMake configure of {model}")
-        _run(["cmake", "--build", str(cmake_dir), "--target", "install", "--config", "Release"],
+        cmake = _cmake()
+        _run([cmake, "-S", str(source_dir), "-B", str(cmake_dir)], f"CMake configure of {model}")
+        _run([cmake, "--build", str(cmake_dir), "--target", "install", "--config", "Release"],
              f"compiling {model}")
         binary = unzipdir / "binaries" / fmpy.platform / f"{model}.so"
         if not binary.is_file():

@@ -47,8 +47,6 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("logs") / f"{sc.name}.mcap"
     try:
         sim = Simulation(sc, out)
-    except CosimError:
-        raise
     except (ValueError, TypeError, ArithmeticError) as exc:
         # Safety net: a scenario value that the master's own validation let through (it should
         # raise CosimError naming the field). Bad input must not end in a traceback.

@@ -49,7 +49,10 @@ def test_unchanged_sources_are_not_rebuilt(fmus):
 
 
 def test_missing_cmake_or_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    import sys
+
     monkeypatch.setenv("PATH", str(tmp_path))  # an empty directory: no tools at all
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "python"))  # nor beside the interpreter
     with pytest.raises(CosimError, match="CMake not found.*install"):
         _check_tools()
     (tmp_path / "cmake").write_text("#!/bin/sh\n")
@@ -57,3 +60,17 @@ def test_missing_cmake_or_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(CosimError, match="no C compiler found.*no-such-cc.*install gcc"):
         _check_tools()
+
+
+def test_the_environments_own_cmake_is_used_when_path_has_none(tmp_path, monkeypatch):
+    import sys
+
+    from cosim.build_fmus import _cmake
+
+    venv_bin = tmp_path / "bin"
+    venv_bin.mkdir()
+    (venv_bin / "cmake").write_text("#!/bin/sh\n")
+    (venv_bin / "cmake").chmod(0o755)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.setattr(sys, "executable", str(venv_bin / "python"))
+    assert _cmake() == str(venv_bin / "cmake")
