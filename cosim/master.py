@@ -69,6 +69,7 @@ CONNECTIONS = (
     + [(("plant", f"wheel[{i}].w"), (f"motor{i}", "w_wheel")) for i in (1, 2, 3)]
 )
 INSTANCES = ("plant", "motor1", "motor2", "motor3")
+MOTOR_NAMES = INSTANCES[1:]
 _OUTPUTS = {"plant": PLANT_OUTPUTS, "motor": MOTOR_OUTPUTS}
 _INPUTS = {"plant": PLANT_INPUTS, "motor": MOTOR_INPUTS}
 
@@ -422,11 +423,13 @@ class Simulation:
 
     # ------------------------------------------------------------------ one tick
     def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState | None:
+        """One 1 ms tick: plant outputs at t_k -> sensors, estimate, motion stack, controller ->
+        log -> motors and plant stepped to t_k+1."""
         k = self.k
         t_ns = k * TICK_NS
         out = self._plant_out = self.plant.get(self._vr_plant_out)
-        x, y, phi, vx, vy, phidot, ax, ay, phiddot = out[0:9]
-        angles, slip, f_acc = out[9:12], out[15:18], out[24:27]
+        x, y, phi, vx, vy = out[0:5]
+        slip = out[15:18]
 
         # Manipulators: scenario events acting on the run's inputs.
         for ev_text in self.manipulators.apply_due(t_ns, self.inputs):
@@ -434,9 +437,9 @@ class Simulation:
                 self.log.write_event(t_ns, "info", ev_text)
 
         # Sensors and state estimate.
-        counts = self.encoders.sample(angles)
+        counts = self.encoders.sample(out[9:12])
         vision = self.vision.step(t_ns, x, y, phi)
-        f_meas = self.accelerometer.sample(f_acc)
+        f_meas = self.accelerometer.sample(out[24:27])
         est = self.estimator.step(t_ns, counts, vision)
         # Drift control, part 1: the odometry offset that vision reveals, low-passed, so that the
         # controller can work on the smooth odometry pose (no 30 Hz steps reach the motors). Slowly
@@ -449,7 +452,45 @@ class Simulation:
             d = off[i] - boff[i]
             boff[i] += (g_fast if abs(d) > OFFSET_NOISE[i] else g_slow) * d
 
-        # Slip sources. Measured body acceleration at the centre (compensated accelerometer), global.
+        a_meas_local, slip_raw, obs_slip = self._slip_flags(est, f_meas)
+
+        # Trajectory preprocessor -> planner (+ traction) -> parking brake; phimaker.
+        tx, ty, tphi, tvx, tvy = self.inputs.target
+        lim = self.preprocessor.limits(self.dribbling)
+        a_max, v_max = lim.a_max, lim.v_max
+        rp, rv = self._ref_p, self._ref_v
+        po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
+                               self.robot_id, slip_raw)
+        pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
+                                     self.motion_options.planner.parking_gain)
+        ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
+        a_ref = (pb_ax, pb_ay, ph.phiddot)
+        ctl = self._drift_and_control(est, a_ref)
+        U = ctl.U
+
+        # Bookkeeping for the summary.
+        self._peak_slip = max(self._peak_slip, max(abs(v) for v in slip))
+        self._min_sf = min(self._min_sf, po.safety_factor)
+        on_target = math.hypot(x - tx, y - ty) < 0.01 and math.hypot(vx, vy) < 0.05
+        if on_target and self._t_target is None:
+            self._t_target = t_ns
+        elif not on_target:
+            self._t_target = None
+
+        if self.log:
+            self._log_tick(t_ns, out, counts, vision, f_meas, a_meas_local, est, po, (pb_ax, pb_ay),
+                           ph, ctl, a_max, v_max, obs_slip)
+        state = None
+        if on_tick:   # built only for a callback: the dict of 27 outputs costs ~3 us a tick
+            state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
+            on_tick(state)
+        self._step_fmus(t_ns, U)
+        self.k += 1
+        return state
+
+    def _slip_flags(self, est, f_meas):
+        """The compensated accelerometer (local), the slip flags handed to the planner (x, y, global)
+        and the observer-vs-accelerometer flags (for the log; None without the observer)."""
         a_meas_local = self._compensate(f_meas, est.phidot, est.phiddot)
         c, s = math.cos(est.phi), math.sin(est.phi)
         ex, ey = self.inputs.accel_error   # the report's imposed "error + 1"
@@ -481,27 +522,20 @@ class Simulation:
             eps = self.motion_options.traction.eps_slip
             one = self.slip_one_sided
             slip_raw = (detect_slip(a_cmp[0], a_in[0], eps, one), detect_slip(a_cmp[1], a_in[1], eps, one))
+        return a_meas_local, slip_raw, obs_slip
 
-        # Trajectory preprocessor -> planner (+ traction) -> parking brake; phimaker.
-        tx, ty, tphi, tvx, tvy = self.inputs.target
-        lim = self.preprocessor.limits(self.dribbling)
-        a_max, v_max = lim.a_max, lim.v_max
-        rp, rv = self._ref_p, self._ref_v
-        po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
-                               self.robot_id, slip_raw)
-        pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
-                                     self.motion_options.planner.parking_gain)
-        ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
-        a_ref = (pb_ax, pb_ay, ph.phiddot)
+    def _drift_and_control(self, est, a_ref):
+        """Reference integration with drift control, then the local controller C.
 
-        # Reference integration with drift control: the reference follows the planner exactly while
-        # the robot tracks it; beyond the dead band it is pulled back toward the estimate (position
-        # directly, velocity through an added acceleration), so that a robot that slips or is pushed
-        # does not leave its reference running away. a_in, the acceleration after drift control, is
-        # the controller's feedforward and what the report's slip test compares with (ch. 5, 7.3.2).
-        # The pose the controller works on: the smooth odometry pose (estimate + offset) shifted back by
-        # the filtered offset. It meets the estimate wherever the offset is steady, without the
-        # estimate's vision steps, so drift control and controller see one and the same error.
+        The reference follows the planner exactly while the robot tracks it; beyond the dead band it
+        is pulled back toward the estimate (position directly, velocity through an added
+        acceleration), so that a robot that slips or is pushed does not leave its reference running
+        away. a_in, the acceleration after drift control, is the controller's feedforward and what
+        the report's slip test compares with (ch. 5, 7.3.2). The pose the controller works on is the
+        smooth odometry pose (estimate + offset) shifted back by the filtered offset: it meets the
+        estimate wherever the offset is steady, without the estimate's vision steps, so drift control
+        and controller see one and the same error."""
+        rp, rv, off, boff = self._ref_p, self._ref_v, est.offset, self._offset_f
         odo_p = (est.x + off[0], est.y + off[1], est.phi + off[2])
         est_p = (odo_p[0] - boff[0], odo_p[1] - boff[1], odo_p[2] - boff[2])
         est_v = (est.vx, est.vy, est.phidot)
@@ -515,34 +549,18 @@ class Simulation:
         for i in range(3):
             rv[i] += a_in[i] * TS
             rp[i] += rv[i] * TS
-        ctl = self.controller.step(rp, rv, a_in, est_p, est_v)
-        U = ctl.U
         self._a_in = (a_in[0], a_in[1])
+        return self.controller.step(rp, rv, a_in, est_p, est_v)
 
-        # Bookkeeping for the summary.
-        self._peak_slip = max(self._peak_slip, max(abs(v) for v in slip))
-        self._min_sf = min(self._min_sf, po.safety_factor)
-        on_target = math.hypot(x - tx, y - ty) < 0.01 and math.hypot(vx, vy) < 0.05
-        if on_target and self._t_target is None:
-            self._t_target = t_ns
-        elif not on_target:
-            self._t_target = None
-
-        if self.log:
-            self._log_tick(t_ns, out, counts, vision, f_meas, a_meas_local, est, po, (pb_ax, pb_ay),
-                           ph, ctl, a_max, v_max, obs_slip)
-        state = None
-        if on_tick:   # built only for a callback: the dict of 27 outputs costs ~3 us a tick
-            state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
-            on_tick(state)
-
-        # Co-simulation step: motors (Gauss-Seidel, first), then the plant with their torques.
+    def _step_fmus(self, t_ns: int, U) -> None:
+        """Gauss-Seidel co-simulation step: the motors first (voltage, wheel speed at t_k), then the
+        plant with the motors' torques, both to t_k+1; inputs through the connection list."""
         h = TS
         t = t_ns * 1e-9
         for i, m in enumerate(self.motors):
             u = self._motor_in[i]
             u[0] = U[i]
-            self._exchange(f"motor{i + 1}", u)
+            self._exchange(MOTOR_NAMES[i], u)
             m.set(self._vr_motor_in[i], u)
             m.do_step(t, h)
             self._motor_out[i] = m.get(self._vr_motor_out[i])
@@ -553,8 +571,6 @@ class Simulation:
         self.plant.set(self._vr_plant_in, p_in)
         self.plant.do_step(t, h)
         self._last_U = U
-        self.k += 1
-        return state
 
     def _exchange(self, target: str, inputs: list[float]) -> None:
         """Fill `inputs` of `target` from its sources' latest outputs, per the connection list."""
