@@ -316,7 +316,7 @@ class Simulation:
         if kind == "observer":
             from observers.kalman import KalmanObserver, ObserverParams
             from observers.noise_models import SensorModel
-            from observers.slip_detection import SlipDetector
+            from observers.slip_detection import Debounce, SlipDetector
 
             model = SensorModel(
                 counts_per_rev=self.encoders.params.counts_per_wheel_rev, r_wheel=self.r_wheel, R=self.R,
@@ -325,6 +325,8 @@ class Simulation:
                 acc_r=self.acc_mount.r, acc_rpy=self.acc_mount.rpy, g=pp["g"])
             self.estimator = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(self._pose0)))
             self.slip_detector = SlipDetector(model, mount=self.acc_mount)
+            # The master tests per global axis (with the imposed error); same debounce as the detector.
+            self._obs_debounce = Debounce(self.slip_detector.min_ticks)
         elif kind == "odometry":
             if self.slip_source == "observer":
                 raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
@@ -503,7 +505,7 @@ class Simulation:
             m0, m1 = float(r.a_acc_matched[0]), float(r.a_acc_matched[1])
             rx = est.ax - (c * m0 - s * m1) * ex
             ry = est.ay - (s * m0 + c * m1) * ey
-            obs_slip = (bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
+            obs_slip = self._obs_debounce(bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
         if self.slip_filter_s > 0.0:
             g = TS / (self.slip_filter_s + TS)
             fm, fi = self._f_meas, self._f_in

@@ -69,6 +69,21 @@ class _MatchedFilter:
         return float(math.sqrt(np.sum(np.square(out))))
 
 
+class Debounce:
+    """Per axis: True only after `min_ticks` consecutive raw True values (slip lasts; a one-tick
+    excursion of the residual does not)."""
+
+    def __init__(self, min_ticks: int = 2):
+        self.min_ticks = min_ticks
+        self._run = [0, 0]
+
+    def __call__(self, raw_x: bool, raw_y: bool) -> tuple[bool, bool]:
+        run = self._run
+        run[0] = run[0] + 1 if raw_x else 0
+        run[1] = run[1] + 1 if raw_y else 0
+        return run[0] >= self.min_ticks, run[1] >= self.min_ticks
+
+
 @dataclass(slots=True)
 class SlipResult:
     flags: np.ndarray          # (2,) bool, slip in local x, y
@@ -84,9 +99,16 @@ class SlipDetector:
 
     def __init__(self, model: SensorModel | None = None, tuning: ObserverTuning | None = None,
                  mount: AccelMount | None = None, k_sigma: float = 5.0, extra_std: float = 0.0,
-                 design: SteadyStateDesign | None = None, backend: str = "float"):
+                 design: SteadyStateDesign | None = None, backend: str = "float", min_ticks: int = 2):
+        """min_ticks: ticks the residual must stay above the threshold before an axis is flagged.
+        Slip lasts; a one-tick excursion (a jolt at a planner switch that the observer's lag model
+        does not follow) does not. 2 ticks cost 1 ms of detection latency."""
         if backend not in ("float", "numpy"):
             raise CosimError(f"backend: expected 'float' or 'numpy', got {backend!r}")
+        if not (isinstance(min_ticks, int) and min_ticks >= 1):
+            raise CosimError(f"min_ticks: expected an integer >= 1, got {min_ticks!r}")
+        self.min_ticks = min_ticks
+        self.debounce = Debounce(min_ticks)
         self.backend = backend
         self.model = model if model is not None else SensorModel()
         tuning = tuning if tuning is not None else ObserverTuning()
@@ -127,7 +149,9 @@ class SlipDetector:
 
     def step(self, est: Estimate, f_sensor) -> SlipResult:
         """One tick: the observer's Estimate and the raw accelerometer sample (sensor frame)."""
-        return self._step_float(est, f_sensor) if self.backend == "float" else self._step_numpy(est, f_sensor)
+        r = self._step_float(est, f_sensor) if self.backend == "float" else self._step_numpy(est, f_sensor)
+        r.flags[0], r.flags[1] = self.debounce(bool(r.flags[0]), bool(r.flags[1]))
+        return r
 
     def _step_float(self, est: Estimate, f_sensor) -> SlipResult:
         """`_step_numpy` in plain floats (numpy costs ~1 us per call on these 2- and 3-vectors)."""

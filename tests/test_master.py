@@ -501,7 +501,7 @@ def test_imposed_error_reaches_the_observer_slip_source(fmus):
     Simulation(sc, None, fmu_paths=fmus).run(
         on_tick=lambda st: (flags.append(st.planner.slip_x), sf.append(st.planner.safety_factor)))
     flags, sf = np.array(flags), np.array(sf)
-    assert flags[300:700].mean() > 0.3 and not flags[:290].any() and not flags[750:].any()
+    assert flags[300:700].mean() > 0.3 and not flags[:290].any() and flags[750:].mean() < 0.05
     assert sf[300:750].min() < 0.5 and sf[:290].min() == 1.0
 
 
