@@ -147,9 +147,9 @@ def test_halving_the_internal_step_changes_a_full_torque_sprint_by_less_than_0_1
 def test_a_step_too_long_for_the_internal_steps_is_an_error_not_garbage(fmus):
     from cosim.errors import CosimError
 
-    with Plant(fmus, n_substeps=1_000_000) as p:
+    with Plant(fmus, n_substeps=10_000) as p:
         with pytest.raises(CosimError, match="internal steps"):
-            p.fmu.do_step(0.0, 3000.0)
+            p.fmu.do_step(0.0, 3.0e5)   # 3e12 internal steps: would overflow an int
 
 
 def test_a_robot_at_rest_stays_put_and_a_pushed_one_comes_to_rest(fmus):

@@ -53,6 +53,14 @@ def test_invalid_plant_parameter_is_an_fmu_error_with_the_fmus_message(fmus, nam
         p.do_step(0.0, 1e-3)
 
 
+def test_parameters_above_their_maximum_are_refused_at_the_set_call(fmus):
+    with pytest.raises(FmuError, match=r"fmi2SetReal\(gear_efficiency\).*gear_efficiency = 1\.5 is out of "
+                                       r"range: it must be <= 1"):
+        FmuInstance(fmus["DCMotor"], "m1", {"gear_efficiency": 1.5})
+    with pytest.raises(FmuError, match=r"n_substeps = 20000 is out of range: it must be <= 10000"):
+        FmuInstance(fmus["TurtlePlant"], "p1", {"n_substeps": 20000})
+
+
 def test_non_finite_values_rejected_by_the_fmu_itself(fmus):
     with FmuInstance(fmus["TurtlePlant"], "p") as p:
         p.enter_initialization()
@@ -69,9 +77,6 @@ def test_non_finite_values_rejected_by_the_fmu_itself(fmus):
         m.initialize()
         with pytest.raises(FmuError, match="U_cmd = nan is not a finite number"):
             m.set(m.vrs(["U_cmd"]), [math.nan])
-    with pytest.raises(FmuError, match=r"gear_efficiency = 1\.5 must be in \(0, 1\]"):
-        with FmuInstance(fmus["DCMotor"], "m", {"gear_efficiency": 1.5}) as m:
-            m.initialize()
 
 
 def test_step_errors_leave_the_instance_in_error_until_reset(fmus):

@@ -46,7 +46,7 @@ const VarInfo MODEL_VARIABLES[] = {
     [VR_k_t] = {"k_t", P(k_t, 0.0, 1)},
     [VR_J_rotor] = {"J_rotor", P(J_rotor, 0.0, 0)},
     [VR_gear_ratio] = {"gear_ratio", P(gear_ratio, 0.0, 1)},
-    [VR_gear_efficiency] = {"gear_efficiency", P(gear_efficiency, 0.0, 1)},
+    [VR_gear_efficiency] = {"gear_efficiency", P(gear_efficiency, 0.0, 1), 1, 1.0},
     [VR_U_max] = {"U_max", P(U_max, 0.0, 1)},
     [VR_I_max] = {"I_max", P(I_max, 0.0, 1)},
     [VR_b_visc] = {"b_visc", P(b_visc, 0.0, 0)},
@@ -82,10 +82,7 @@ void model_set_defaults(ModelData *d) {
 }
 
 int model_check_parameters(ModelInstance *comp) {
-    if (comp->data.gear_efficiency > 1.0) {
-        fmu_log_error(comp, "gear_efficiency = %g must be in (0, 1]", comp->data.gear_efficiency);
-        return 1;
-    }
+    (void)comp; /* no cross-checks: each parameter's range (gear_efficiency in (0, 1]) is checked on set */
     return 0;
 }
 

@@ -112,7 +112,7 @@
       <Real unit="rad" start="0.0"/>
     </ScalarVariable>
     <!-- 24 --> <ScalarVariable name="n_substeps" valueReference="23" causality="parameter" variability="fixed" description="Internal integration steps per 1 ms">
-      <Integer start="20" min="1"/>
+      <Integer start="20" min="1" max="10000"/>
     </ScalarVariable>
     <!-- 25 --> <ScalarVariable name="wheel[1].tau" valueReference="24" causality="input" variability="continuous" description="Torque on wheel 1's axle (from its motor), positive drives along d_1">
       <Real unit="N.m" start="0.0"/>

@@ -277,6 +277,10 @@ static int check_set(ModelInstance *comp, const char *call, const VarInfo *v, do
                       v->min_exclusive ? ">" : ">=", v->min);
         return 0;
     }
+    if (v->has_max && !(value <= v->max)) {
+        fmu_log_error(comp, "%s: %s = %g is out of range: it must be <= %g", call, v->name, value, v->max);
+        return 0;
+    }
     return 1;
 }
 

@@ -33,6 +33,8 @@ typedef struct {
     size_t offset;    /* offsetof(ModelData, field) */
     double min;       /* smallest admissible value (checked on set), -INFINITY if none */
     int min_exclusive; /* 1: value must be > min, 0: value must be >= min */
+    int has_max;      /* 1: value must be <= max (left out of a table entry, it is 0: no maximum) */
+    double max;
 } VarInfo;
 
 typedef enum {
