@@ -493,19 +493,22 @@ class Simulation:
     def _slip_flags(self, est, f_meas):
         """The compensated accelerometer (local), the slip flags handed to the planner (x, y, global)
         and the observer-vs-accelerometer flags (for the log; None without the observer)."""
-        a_meas_local = self._compensate(f_meas, est.phidot, est.phiddot)
         c, s = math.cos(est.phi), math.sin(est.phi)
         ex, ey = self.inputs.accel_error   # the report's imposed "error + 1"
-        a_meas = ((c * a_meas_local[0] - s * a_meas_local[1]) * ex, (s * a_meas_local[0] + c * a_meas_local[1]) * ey)
         obs_slip = None
         if self.slip_detector is not None:
             # Observer (the wheels' story) vs the matched accelerometer (the body's), per global axis;
-            # the imposed error acts on the measured side, as it does in the report's test.
+            # the imposed error acts on the measured side, as it does in the report's test. The
+            # detector compensates the sample with the same mount: its a_acc_local is reused.
             r = self.slip_detector.step(est, f_meas)
+            a_meas_local = (float(r.a_acc_local[0]), float(r.a_acc_local[1]))
             m0, m1 = float(r.a_acc_matched[0]), float(r.a_acc_matched[1])
             rx = est.ax - (c * m0 - s * m1) * ex
             ry = est.ay - (s * m0 + c * m1) * ey
             obs_slip = self._obs_debounce(bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
+        else:
+            a_meas_local = self._compensate(f_meas, est.phidot, est.phiddot)
+        a_meas = ((c * a_meas_local[0] - s * a_meas_local[1]) * ex, (s * a_meas_local[0] + c * a_meas_local[1]) * ey)
         if self.slip_filter_s > 0.0:
             g = TS / (self.slip_filter_s + TS)
             fm, fi = self._f_meas, self._f_in
