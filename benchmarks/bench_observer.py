@@ -16,7 +16,7 @@ from observers.kalman import KalmanObserver, ObserverParams, run_observer, stead
 from observers.noise_models import ObserverTuning, SensorModel
 from observers.odometry import double_difference
 from observers.slip_detection import SlipDetector
-from observers.synthetic import STABLE_SLIP, piecewise, simulate
+from observers.synthetic import STABLE_SLIP, piecewise, simulate, slip_episode
 
 M = SensorModel()
 
@@ -29,14 +29,7 @@ def scenarios():
 
 
 def slip_run(v0, seed=21):
-    kin = M.kinematics
-
-    def slip_speed(t):
-        dv = np.where(t < 1.0, 0.0, np.where(t < 1.2, 5.0 * (t - 1.0), np.maximum(0.0, 1.0 - 10.0 * (t - 1.2))))
-        return kin.t_in(np.column_stack([dv, 0 * dv, 0 * dv]))
-
-    return simulate(M, 2.0, lambda t: np.zeros((len(t), 3)), slip_speed, vel0=(v0, 0, 0),
-                    rng=np.random.default_rng(seed))
+    return slip_episode(M, v0, seed)
 
 
 def timed_loop(run, params, detector=None, compensator=None):

@@ -118,6 +118,20 @@ def simulate(model: SensorModel, duration: float,
                         f_sensor=f_sensor, acc_bias=bias)
 
 
+def slip_episode(model: SensorModel, v0: float, seed: int) -> SyntheticRun:
+    """The reference slip episode: the wheels spin up 5 m/s^2 faster than the body (along local x)
+    from t = 1.0 s for 0.2 s, then regain grip over 0.1 s, while the body keeps its velocity v0
+    (v0 = 0: pushing an opponent). 2 s long."""
+    kin = model.kinematics
+
+    def slip_speed(t):
+        dv = np.where(t < 1.0, 0.0, np.where(t < 1.2, 5.0 * (t - 1.0), np.maximum(0.0, 1.0 - 10.0 * (t - 1.2))))
+        return kin.t_in(np.column_stack([dv, 0 * dv, 0 * dv]))
+
+    return simulate(model, 2.0, lambda t: np.zeros((len(t), 3)), slip_speed, vel0=(v0, 0.0, 0.0),
+                    rng=np.random.default_rng(seed))
+
+
 def piecewise(t: np.ndarray, breaks, values) -> np.ndarray:
     """Piecewise-constant rows: values[i] for breaks[i-1] <= t < breaks[i] (len(values) = len(breaks)+1)."""
     idx = np.searchsorted(np.asarray(breaks, dtype=float), t, side="right")

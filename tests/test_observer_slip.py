@@ -8,7 +8,7 @@ from observers.accel_compensation import AccelMount
 from observers.kalman import KalmanObserver, ObserverParams, run_observer, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
 from observers.slip_detection import SlipDetector
-from observers.synthetic import STABLE_SLIP, piecewise, simulate
+from observers.synthetic import STABLE_SLIP, piecewise, simulate, slip_episode
 
 M = SensorModel()
 
@@ -36,16 +36,7 @@ def _mount(run, calibrated):
 
 
 def _slip_run(v0, seed):
-    """The wheels spin up 5 m/s^2 faster than the body (along local x) from t = 1.0 s for 0.2 s, then
-    regain grip over 0.1 s; the body keeps its velocity v0."""
-    kin = M.kinematics
-
-    def slip_speed(t):
-        dv = np.where(t < 1.0, 0.0, np.where(t < 1.2, 5.0 * (t - 1.0), np.maximum(0.0, 1.0 - 10.0 * (t - 1.2))))
-        return kin.t_in(np.column_stack([dv, 0 * dv, 0 * dv]))
-
-    return simulate(M, 2.0, lambda t: np.zeros((len(t), 3)), slip_speed, vel0=(v0, 0.0, 0.0),
-                    rng=np.random.default_rng(seed))
+    return slip_episode(M, v0, seed)
 
 
 @pytest.mark.parametrize("v0", [0.5, 0.0])   # driving, and pushing an opponent (body at rest)
