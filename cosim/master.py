@@ -97,6 +97,11 @@ class Summary:
     completed: bool
     log_path: str | None
     error: str | None = None
+    overshoot_m: float = 0.0            # past the target along the line to it (cosim.quality)
+    max_lateral_m: float = 0.0          # off that line
+    heading_excursion_rad: float = 0.0  # largest |phi - phi_ref|
+    peak_slip_after_50ms: float = 0.0   # true wheel slip, after the first 50 ms
+    given_back_m: float = 0.0           # largest retreat along the line (e.g. to a push)
 
     @property
     def real_time_factor(self) -> float:
@@ -111,6 +116,8 @@ class Summary:
             ("final position error", f"{self.final_error_m * 1000:.1f} mm"),
             ("peak wheel slip", f"{self.peak_wheel_slip:.3f}"),
             ("lowest safety factor", f"{self.lowest_safety_factor:.2f}"),
+            ("overshoot / max |lateral|", f"{self.overshoot_m * 1000:.1f} mm / {self.max_lateral_m * 1000:.1f} mm"),
+            ("heading excursion", f"{math.degrees(self.heading_excursion_rad):.2f} deg"),
             ("real-time factor", f"{self.real_time_factor:.1f}x"),
             ("log", self.log_path or "(none)"),
         ]
@@ -191,13 +198,28 @@ class Simulation:
     def _setup_motion(self, planner: dict, traction: dict) -> None:
         """[planner] and [traction]: the master's own keys here, the rest are motion options."""
         planner_sec, planner_opts = _params_split(planner, {"a_max", "v_max", "mode", "dribbling"})
-        traction_sec, traction_opts = _params_split(traction, {"enabled", "slip_source", "filter_s", "one_sided"})
+        traction_sec, traction_opts = _params_split(
+            traction, {"enabled", "slip_source", "filter_s", "one_sided", "method"})
         overrides = {"mode": planner_sec.get("mode", "report")}
         overrides.update({f"planner.{k}": v for k, v in planner_opts.items()})
-        overrides.update({f"traction.{k}": v for k, v in traction_opts.items()})
+        # traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in the
+        # planner's mode, unchanged; "wheel" = per-wheel slip control (cosim/control/wheel_traction.py),
+        # whose options are its own.
+        mode = planner_sec.get("mode", "report")
+        self.traction_method = traction_sec.get("method", mode if mode in ("report", "fixed") else "report")
+        if self.traction_method not in ("report", "fixed", "wheel"):
+            raise CosimError(f"traction.method: expected 'report', 'fixed' or 'wheel', got {self.traction_method!r}")
+        self._wheel_opts = None
+        if self.traction_method == "wheel":
+            from cosim.control.wheel_traction import WheelTractionParams
+
+            self._wheel_opts = WheelTractionParams.from_section(traction_opts)
+        else:
+            overrides.update({f"traction.{k}": v for k, v in traction_opts.items()})
         self.motion_options = apply_overrides(MotionOptions(), overrides)
         fixed = self.motion_options.mode == "fixed"
         self.traction_enabled = _flag("traction.enabled", traction_sec.get("enabled", False))
+        self.wheel_method = self.traction_enabled and self.traction_method == "wheel"
         self.slip_source = traction_sec.get("slip_source", "report")
         if self.slip_source not in ("report", "observer"):
             raise CosimError(f"traction.slip_source: expected 'report' or 'observer', got {self.slip_source!r}")
@@ -305,6 +327,12 @@ class Simulation:
             R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
             gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"]))
         self.controller = LocalController(self.controller_design.gains, alloc, accel_limit=self.accel_limit)
+        self.wheel_tc = None
+        if self.wheel_method:
+            from cosim.control.wheel_traction import WheelTraction
+
+            self.wheel_tc = WheelTraction(self._wheel_opts, alloc, g=pp["g"], dt=TS)
+            self.controller.limiter = self.wheel_tc.limit
 
     def _setup_estimator(self, est: dict, pp: dict, vis_p: VisionParams, acc_p: AccelerometerParams) -> None:
         """The state estimate: the Kalman observer (default) or encoder odometry + vision."""
@@ -335,6 +363,17 @@ class Simulation:
                 velocity_window=self.controller_design.gains.velocity_window)
         else:
             raise CosimError(f"estimator.kind: expected 'observer' or 'odometry', got {kind!r}")
+        # The fused observer (accelerometer + gated encoders + vision) runs in every run and is
+        # logged on /fused; the wheel traction method also drives the controller with it.
+        from observers.fused import FusedObserver, FusedParams
+
+        self.fused = FusedObserver(FusedParams(
+            r_wheel=self.r_wheel, R=self.R, counts_per_rev=self.encoders.params.counts_per_wheel_rev,
+            acc_noise_std=acc_p.noise_std, vision_std_xy=vis_p.sigma_xy, initial_pose=tuple(self._pose0)))
+        self._fe = None
+        self._last_tau = (0.0, 0.0, 0.0)
+        self._alpha_cmd = 0.0
+        self._n_static = pp["m"] * pp["g"] / 3.0
 
     # ------------------------------------------------------------------ set-up
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -414,6 +453,9 @@ class Simulation:
         self._slip = (False, False)
         self._peak_slip = 0.0
         self._min_sf = 1.0
+        from cosim.quality import MotionQuality
+
+        self.quality = MotionQuality()
         self._t_target: int | None = None
         self._last_target = None
         self._wall0 = time.perf_counter()
@@ -443,11 +485,21 @@ class Simulation:
         vision = self.vision.step(t_ns, x, y, phi)
         f_meas = self.accelerometer.sample(out[24:27])
         est = self.estimator.step(t_ns, counts, vision)
+        fe_prev = self._fe
+        a_acc = (self._comp.compensate_one(f_meas, fe_prev.phidot, fe_prev.phiddot) if fe_prev is not None
+                 else self._comp.compensate_one(f_meas, 0.0, 0.0))
+        wtc = self.wheel_tc
+        fe = self._fe = self.fused.step(t_ns, counts, vision, a_acc, self._mu_used(wtc), self._alpha_cmd)
+        if wtc is not None:
+            wtc.update(fe.slip, a_acc)
+            est_ctl = fe
+        else:
+            est_ctl = est
         # Drift control, part 1: the odometry offset that vision reveals, low-passed, so that the
         # controller can work on the smooth odometry pose (no 30 Hz steps reach the motors). Slowly
         # (offset_tau_s) while the difference is at the vision-noise level, 5x faster beyond it, so
         # that the offset a slip episode leaves behind is made good within ~0.5 s.
-        off, boff = est.offset, self._offset_f
+        off, boff = est_ctl.offset, self._offset_f
         g_slow = TS / self.offset_tau
         g_fast = min(1.0, 5.0 * g_slow)
         for i in range(3):
@@ -461,18 +513,24 @@ class Simulation:
         lim = self.preprocessor.limits(self.dribbling)
         a_max, v_max = lim.a_max, lim.v_max
         rp, rv = self._ref_p, self._ref_v
+        if wtc is not None:   # the floor's limit along the way to go, driving and braking
+            a_max = wtc.planner_a_max(a_max, (tx - rp[0], ty - rp[1]), fe.phi)
+            slip_raw = (False, False)
         po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
                                self.robot_id, slip_raw)
         pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
                                      self.motion_options.planner.parking_gain)
         ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
         a_ref = (pb_ax, pb_ay, ph.phiddot)
-        ctl = self._drift_and_control(est, a_ref)
+        ctl = self._drift_and_control(est_ctl, a_ref)
+        self._last_tau = ctl.tau
+        self._alpha_cmd = ctl.a_ff_local[2] + ctl.u_fb_local[2]
         U = ctl.U
 
         # Bookkeeping for the summary.
         self._peak_slip = max(self._peak_slip, max(abs(v) for v in slip))
         self._min_sf = min(self._min_sf, po.safety_factor)
+        self.quality.update(t_ns, x, y, out[2], (tx, ty), rp[2], slip)
         on_target = math.hypot(x - tx, y - ty) < 0.01 and math.hypot(vx, vy) < 0.05
         if on_target and self._t_target is None:
             self._t_target = t_ns
@@ -482,6 +540,7 @@ class Simulation:
         if self.log:
             self._log_tick(t_ns, out, counts, vision, f_meas, a_meas_local, est, po, (pb_ax, pb_ay),
                            ph, ctl, a_max, v_max, obs_slip)
+            self._log_wheels(t_ns, fe, a_max)
         state = None
         if on_tick:   # built only for a callback: the dict of 27 outputs costs ~3 us a tick
             state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, out)), est, po, a_ref, U)
@@ -653,6 +712,28 @@ class Simulation:
         L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
         L.write_scene(t_ns, (tx, ty, tphi))
 
+    def _mu_used(self, wtc):
+        """Per wheel, the friction the last command used (|f| / N): the wheel method's own figures,
+        else the controller's feed-forward torques over the static load."""
+        if wtc is not None:
+            return wtc.mu_used
+        tau = self._last_tau
+        k = 1.0 / (self.r_wheel * self._n_static)
+        return (abs(tau[0]) * k, abs(tau[1]) * k, abs(tau[2]) * k)
+
+    def _log_wheels(self, t_ns, fe, a_max):
+        L = self.log
+        L.write("/fused", t_ns, {
+            "x": fe.x, "y": fe.y, "phi": fe.phi, "vx": fe.vx, "vy": fe.vy, "phidot": fe.phidot,
+            "ax": fe.ax, "ay": fe.ay, "rim": list(fe.rim), "ground": list(fe.ground), "slip": list(fe.slip),
+            "gated": list(fe.gated), "innovation": list(fe.innovation)})
+        w = self.wheel_tc
+        if w is not None:
+            lim = self.controller.last_limit
+            L.write("/traction/wheels", t_ns, {
+                "slip": list(w.slip_e), "mu": list(w.mu), "N": list(w.N), "f_lim": list(lim.f_lim),
+                "f": list(lim.f), "flag": list(w.flags), "scale": lim.scale, "a_max": a_max})
+
     # ------------------------------------------------------------------ whole run
     def finish(self, error: str | None = None) -> Summary:
         wall = time.perf_counter() - self._wall0
@@ -662,10 +743,12 @@ class Simulation:
             final_err = math.hypot(out[0] - tx, out[1] - ty)
         except Exception:  # noqa: BLE001 - the plant may be the reason we stop
             final_err = float("nan")
+        q = self.quality
         summary = Summary(self.scenario.name, self.scenario.seed, self.k * TS, wall,
                           None if self._t_target is None else self._t_target * 1e-9, final_err,
                           self._peak_slip, self._min_sf, self.k >= self.n_ticks and error is None,
-                          str(self.log_path) if self.log_path else None, error)
+                          str(self.log_path) if self.log_path else None, error,
+                          q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m)
         if self.log:
             try:
                 level = "info" if error is None else "error"

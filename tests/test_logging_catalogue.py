@@ -21,6 +21,7 @@ EXPECTED = {
     "/sensors/accelerometer": "turtle.Accelerometer", "/planner": "turtle.Planner",
     "/parking_brake": "turtle.ParkingBrake", "/phimaker": "turtle.Phimaker",
     "/traction": "turtle.Traction", "/control": "turtle.Control", "/observer": "turtle.Observer",
+    "/fused": "turtle.Fused", "/traction/wheels": "turtle.WheelTraction",
     "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate", "/events": "foxglove.Log",
 }
 

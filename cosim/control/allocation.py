@@ -67,3 +67,20 @@ class Allocation:
             U[i] = max(-p.U_max, min(p.U_max, R * cur + kt * w_motor))
             tau[i], f[i] = ti, fi
         return U, tau, f
+
+    def force_limits(self, w_rim_ref, headroom: float = 0.95) -> tuple[list[float], list[float]]:
+        """The contact forces (N) each motor can give at the reference rim speeds (m/s), for a
+        negative and a positive force: (lo, hi), both >= 0. Motoring, the current is limited by
+        I_max and by the voltage left over the back-EMF, (U_max - k_t w_motor) / R; braking by I_max
+        (the back-EMF helps). `headroom` keeps a margin for the wheel's own inertia and the feedback."""
+        p = self.p
+        r, N, eta, kt, R = p.r_wheel, p.gear_ratio, p.gear_efficiency, p.k_t, p.R_motor
+        lo, hi = [0.0] * 3, [0.0] * 3
+        for i in range(3):
+            emf = kt * N * w_rim_ref[i] / r
+            i_pos = max(0.0, min(p.I_max, (p.U_max - emf) / R))    # current for a positive torque
+            i_neg = max(0.0, min(p.I_max, (p.U_max + emf) / R))    # for a negative one
+            # motoring when the torque and the speed have the same sign
+            hi[i] = headroom * kt * i_pos * N * (eta if w_rim_ref[i] >= 0.0 else 1.0 / eta) / r
+            lo[i] = headroom * kt * i_neg * N * (eta if w_rim_ref[i] <= 0.0 else 1.0 / eta) / r
+        return lo, hi

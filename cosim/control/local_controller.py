@@ -34,6 +34,10 @@ class LocalController:
         self.alloc = allocation
         self.integral_limit = integral_limit  # m/s^2 (or rad/s^2) the integral may contribute
         self.accel_limit = accel_limit
+        #: Optional per-wheel force limiter (e.g. `WheelTraction.limit`): (a_cmd_local, w_ref) ->
+        #: an output with .a_cmd and .scale; the integral is held while it scales the command down.
+        self.limiter = None
+        self.last_limit = None
         self._int = [0.0, 0.0, 0.0]
 
     def reset(self) -> None:
@@ -69,5 +73,11 @@ class LocalController:
                     a_cmd[k] *= scale
                     u_fb[k] = a_cmd[k] - a_ff[k]
         w_ref = self.alloc.wheel_speeds(v_ref_local)
+        if self.limiter is not None:
+            lim = self.last_limit = self.limiter(a_cmd, w_ref)
+            if lim.scale < 1.0 or lim.a_cmd[2] != a_cmd[2]:
+                self._int = held   # the wheels give what they can: no windup meanwhile
+                u_fb = [lim.a_cmd[k] - a_ff[k] for k in range(3)]
+            a_cmd = lim.a_cmd
         U, tau, _f = self.alloc.voltages(a_cmd, w_ref)
         return ControlOutput(e, a_ff, u_fb, w_ref, U, tau)
