@@ -337,6 +337,8 @@ class Simulation:
     def _setup_estimator(self, est: dict, pp: dict, vis_p: VisionParams, acc_p: AccelerometerParams) -> None:
         """The state estimate: the Kalman observer (default) or encoder odometry + vision."""
         kind = est.pop("kind", "observer")
+        # estimator.fused.<name>: the fused observer's tuning (observers.fused.FusedParams)
+        fused_opts = {k[len("fused."):]: est.pop(k) for k in [k for k in est if k.startswith("fused.")]}
         if est:
             raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
         self.estimator_kind = kind
@@ -367,12 +369,16 @@ class Simulation:
         # logged on /fused; the wheel traction method also drives the controller with it.
         from observers.fused import FusedObserver, FusedParams
 
-        self.fused = FusedObserver(FusedParams(
+        known = {f.name for f in dataclasses.fields(FusedParams)} - {"r_wheel", "R", "counts_per_rev", "initial_pose"}
+        for k in fused_opts:
+            if k not in known:
+                raise CosimError(f"estimator.fused.{k}: not a fused-observer option (known: {', '.join(sorted(known))})")
+        self.fused = FusedObserver(FusedParams(**{**dict(
             r_wheel=self.r_wheel, R=self.R, counts_per_rev=self.encoders.params.counts_per_wheel_rev,
-            acc_noise_std=acc_p.noise_std, vision_std_xy=vis_p.sigma_xy, initial_pose=tuple(self._pose0)))
+            acc_noise_std=acc_p.noise_std, vision_std_xy=vis_p.sigma_xy, J_wheel=pp["J_wheel"], J_z=pp["J_z"],
+            initial_pose=tuple(self._pose0)), **fused_opts}))
         self._fe = None
         self._last_tau = (0.0, 0.0, 0.0)
-        self._alpha_cmd = 0.0
         self._n_static = pp["m"] * pp["g"] / 3.0
 
     # ------------------------------------------------------------------ set-up
@@ -489,7 +495,9 @@ class Simulation:
         a_acc = (self._comp.compensate_one(f_meas, fe_prev.phidot, fe_prev.phiddot) if fe_prev is not None
                  else self._comp.compensate_one(f_meas, 0.0, 0.0))
         wtc = self.wheel_tc
-        fe = self._fe = self.fused.step(t_ns, counts, vision, a_acc, self._mu_used(wtc), self._alpha_cmd)
+        # the amplifiers' measured currents of the last step -> wheel torques (the fused yaw model)
+        tau_w = self.controller.alloc.wheel_torques([m[1] for m in self._motor_out], self.fused._rim_f)
+        fe = self._fe = self.fused.step(t_ns, counts, vision, a_acc, self._mu_used(wtc), tau_w)
         if wtc is not None:
             wtc.update(fe.slip, a_acc)
             est_ctl = fe
@@ -524,7 +532,6 @@ class Simulation:
         a_ref = (pb_ax, pb_ay, ph.phiddot)
         ctl = self._drift_and_control(est_ctl, a_ref)
         self._last_tau = ctl.tau
-        self._alpha_cmd = ctl.a_ff_local[2] + ctl.u_fb_local[2]
         U = ctl.U
 
         # Bookkeeping for the summary.

@@ -7,11 +7,13 @@ follows the spinning wheel. Three wheels give exactly the three velocities (vx, 
 no redundancy among them, so a faulty wheel cannot be voted out. The accelerometer supplies it.
 
 Velocity filter (global frame), state X = (vx, vy, phidot), per 1 ms tick:
-  predict   (vx, vy) += Rot(phi) a_acc dt,   phidot += alpha_cmd dt;
+  predict   (vx, vy) += Rot(phi) a_acc dt,   phidot += alpha dt;
             a_acc = the accelerometer compensated for mount rotation, lever arm and bias
-            (`AccelCompensator.compensate_one`), i.e. the body's own acceleration; alpha_cmd the
-            yaw acceleration the controller commanded (after its force limits): there is no gyro,
-            and while the wheels push hard their slip biases phidot as much as the velocities;
+            (`AccelCompensator.compensate_one`), i.e. the body's own acceleration; alpha the yaw
+            acceleration of the contact forces, sum R_i F_i / J_z, with F_i = (tau_i - J_wheel
+            rim_acc_i / r) / r from the motor torques (the amplifiers' measured currents) and the
+            encoders: there is no gyro, and while the wheels push hard their slip biases phidot as
+            much as the velocities, but a wheel that loses grip loses its force, which this sees;
   update    each wheel's rim speed over the tick, r * (count difference) * q / dt, measures
             h_i . X with h_i = (d_ix c - d_iy s, d_ix s + d_iy c, R_i) (design.md 3, eq. 2.1),
             evaluated at the middle of the tick; noise: the quantization of two counts.
@@ -56,15 +58,21 @@ class FusedParams:
     rejoin_ticks: int = 20                # ticks a gated wheel must stay inside the gate to rejoin
     gate_growth: float = 0.2              # m/s per s a wheel has been out: a wheel that disagrees
                                           # steadily (not spinning) rejoins; the estimate can't get lost
-    slip_per_mu: float = 0.5              # rim-speed uncertainty per unit of friction used, relative:
+    slip_per_mu: float = 0.15             # rim-speed uncertainty per unit of friction used, relative:
                                           # a wheel that pushes slips (a bias, not noise), so a loaded
                                           # wheel hardly moves the estimate; the accelerometer carries it
-    vision_gain: float = 0.15             # per frame, offset low-pass
+    vision_gain: float = 0.15             # per frame, offset low-pass: the heading must follow
+                                          # vision closely, it rotates the accelerometer
+    vision_vel_gain: float = 0.0          # per frame: the offset's drift corrects the velocities
     vision_std_xy: float = 0.010          # m (for the pose variance only)
+    vision_rate: float = 30.0             # Hz
     buffer_time: float = 0.3              # s of dead-reckoned pose kept for late frames
     rim_filter_s: float = 0.004           # s, low-pass of the rim speeds for the slip ratio
     slip_v_eps: float = 0.3               # m/s, slip denominator floor: below it slip is measured
                                           # as a speed difference (quantization, standstill)
+    yaw_model_gain: float = 1.0           # 1: phidot predicted from the contact-force moment; 0: none
+    J_wheel: float = 0.002545             # kg m^2, wheel + reflected rotor (the plant's model)
+    J_z: float = 0.5                      # kg m^2
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
@@ -85,7 +93,8 @@ class FusedParams:
             if f.name == "rejoin_ticks":
                 if int(v) != v or v < 0:
                     raise CosimError(f"fused.rejoin_ticks: expected an integer >= 0, got {v!r}")
-            elif f.name in ("acc_model_std", "gate_abs", "rim_filter_s"):
+            elif f.name in ("acc_model_std", "gate_abs", "rim_filter_s", "vision_vel_gain", "gate_growth", "slip_per_mu",
+                            "yaw_model_gain"):
                 if v < 0:
                     raise CosimError(f"fused.{f.name}: must be >= 0, got {v!r}")
             elif f.name == "vision_gain":
@@ -145,7 +154,8 @@ class FusedObserver:
         self._dt_ns = round(p.dt * 1e9)
         self._counts = None
         self._rim_f = [0.0, 0.0, 0.0]
-        self._gnd_f = [0.0, 0.0, 0.0]   # contact-point speeds through the same low-pass as the rims
+        self._gnd_f = [0.0, 0.0, 0.0]
+        self._rim_acc = [0.0, 0.0, 0.0]   # contact-point speeds through the same low-pass as the rims
         self._g_rim = p.dt / (p.rim_filter_s + p.dt)
         self._gated = [False, False, False]
         self._inside = [0, 0, 0]
@@ -159,9 +169,10 @@ class FusedObserver:
         self.gated_ticks = [0, 0, 0]
 
     def step(self, t_ns: int, counts, vision, a_local_acc, mu_used=(0.0, 0.0, 0.0),
-             alpha_cmd: float = 0.0) -> FusedEstimate:
+             tau_wheel=None) -> FusedEstimate:
         """mu_used: per wheel, the friction its force uses (|f_i| / N_i, from the last command); its
-        expected slip widens that wheel's measurement noise (`slip_per_mu`)."""
+        expected slip widens that wheel's measurement noise (`slip_per_mu`). tau_wheel: the wheel
+        torques (N m) of the last step, from the measured motor currents (None: no yaw model)."""
         p, X, P = self.p, self._X, self._P
         dt = p.dt
         if self._tick < 0:
@@ -177,7 +188,13 @@ class FusedObserver:
             # predict
             X[0] += agx * dt
             X[1] += agy * dt
-            X[2] += alpha_cmd * dt
+            if tau_wheel is not None:
+                r, Jw = p.r_wheel, p.J_wheel
+                alpha = 0.0
+                for i in range(3):
+                    F = (tau_wheel[i] - Jw * self._rim_acc[i] / r) / r
+                    alpha += p.R[i] * F
+                X[2] += p.yaw_model_gain * alpha / p.J_z * dt
             P[0][0] += self._Qv
             P[1][1] += self._Qv
             P[2][2] += self._Qw
@@ -200,7 +217,9 @@ class FusedObserver:
                 ls = p.slip_per_mu * mu_used[i] * z[i]
                 S = h0 * Ph0 + h1 * Ph1 + h2 * Ph2 + self._r_meas + ls * ls
                 innov[i] = nu
-                self._rim_f[i] += g * (z[i] - self._rim_f[i])
+                rf = self._rim_f[i] + g * (z[i] - self._rim_f[i])
+                self._rim_acc[i] += g * ((rf - self._rim_f[i]) / dt - self._rim_acc[i])
+                self._rim_f[i] = rf
                 gate = p.gate_sigma * math.sqrt(S) + p.gate_abs + p.gate_growth * self._out_ticks[i] * dt
                 inside = abs(nu) <= gate
                 if inside:
@@ -247,9 +266,12 @@ class FusedObserver:
         dr = self._hist[j % self._n]
         g = self.p.vision_gain
         o = self._off
-        o[0] += g * ((dr[0] - v.x) - o[0])
-        o[1] += g * ((dr[1] - v.y) - o[1])
-        o[2] += g * wrap_angle((dr[2] - v.phi) - o[2])
+        e = ((dr[0] - v.x) - o[0], (dr[1] - v.y) - o[1], wrap_angle((dr[2] - v.phi) - o[2]))
+        # alpha-beta on the offset: a steadily growing offset is a velocity error
+        gv = self.p.vision_vel_gain * self.p.vision_rate
+        for k in range(3):
+            o[k] += g * e[k]
+            self._X[k] -= gv * e[k]
         self.vision_used += 1
 
     def _estimate(self, t_ns: int, innov) -> FusedEstimate:

@@ -449,9 +449,13 @@ def test_example_sprint_with_and_without_traction_control(tmp_path):
     # a_max 6 m/s^2 is above the friction limit: the wheels slip; only the traction controller reacts
     assert off.peak_wheel_slip > 0.2
     assert off.lowest_safety_factor == 1.0
-    assert on.lowest_safety_factor < 1.0
-    tr = read_topics_arrays(on.log_path, ["/traction"])["/traction"]
-    assert np.any(tr["slip_x"]) and np.min(tr["safety_factor"]) == on.lowest_safety_factor
+    # the default sprint uses the wheel method: each wheel's slip is held below the tyre peak, by
+    # force limits that never exceed what the wheels are allowed
+    assert on.peak_slip_after_50ms < 0.3 < off.peak_slip_after_50ms
+    tw = read_topics_arrays(on.log_path, ["/traction/wheels"])["/traction/wheels"]
+    assert np.all(np.abs(tw["f"]) <= tw["f_lim"] + 1e-6)
+    assert np.all((tw["scale"] >= 0) & (tw["scale"] <= 1)) and np.min(tw["scale"]) < 1.0
+    assert np.all(tw["mu"] > 0) and np.max(tw["a_max"]) < 6.0   # the planner got the floor's limit
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -84,3 +84,14 @@ class Allocation:
             hi[i] = headroom * kt * i_pos * N * (eta if w_rim_ref[i] >= 0.0 else 1.0 / eta) / r
             lo[i] = headroom * kt * i_neg * N * (eta if w_rim_ref[i] <= 0.0 else 1.0 / eta) / r
         return lo, hi
+
+    def wheel_torques(self, current, w_rim) -> list[float]:
+        """Wheel torques (N m) from the amplifiers' measured currents (A) and the rim speeds (m/s):
+        the inverse of the motor model in `voltages` (gearhead loss by the direction of power flow)."""
+        p = self.p
+        N, eta, kt = p.gear_ratio, p.gear_efficiency, p.k_t
+        out = [0.0] * 3
+        for i in range(3):
+            t_motor = kt * current[i]
+            out[i] = t_motor * N * (eta if t_motor * w_rim[i] >= 0.0 else 1.0 / eta)
+        return out

@@ -44,12 +44,13 @@ class WheelTractionParams:
     slip_target: float = 0.10     # below the tyre peak (~0.17 on the default carpet): 95 % of its grip
     slip_flag: float = 0.20       # slip reported as an episode (flags, /traction), above the target
     kp: float = 2.0               # friction cut per unit slip above the target
-    ki: float = 20.0              # 1/s per unit slip error: the friction estimate's integral gain
+    ki: float = 5.0               # 1/s per unit slip error: the friction estimate's integral gain
     mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
     mu_min: float = 0.05
     mu_max: float = 1.5
     recover_rate: float = 0.5     # 1/s: drift of mu back to mu_prior while no wheel is at its limit
-    plan_margin: float = 0.95     # planner a_max = margin x the transmissible acceleration
+    plan_margin: float = 0.85     # planner a_max = margin x the transmissible acceleration (the
+                                  # reference stays reachable, so the feedback does not pile up)
     h_cog: float = 0.12           # m, the software's model of the centre of mass height
 
     def __post_init__(self):
@@ -84,7 +85,7 @@ class WheelTractionParams:
 class WheelTractionOutput:
     a_cmd: list          # limited local acceleration command (ax, ay, phiddot)
     scale: float         # translation scale s in [0, 1] (1: no limit active)
-    f_lim: list          # N, per wheel contact-force limit this tick
+    f_lim: list          # N, per wheel contact-force limit this tick, in the direction of its force
     f: list              # N, per wheel contact force commanded after the limit
 
 
@@ -196,7 +197,8 @@ class WheelTraction:
             # at the friction limit (not the motor's): the slip then tells about the floor
             self._engaged[i] = abs(f[i]) >= 0.98 * bound and (s < 1.0 or sr < 1.0) and bound >= 0.999 * fl[i]
             self.mu_used[i] = abs(f[i]) / self.N[i] if self.N[i] > 0.0 else 0.0
-        return WheelTractionOutput([s * ax, s * ay, sr * al], s, [min(up[i], dn[i]) for i in range(3)], f)
+        bounds = [up[i] if f[i] >= 0.0 else dn[i] for i in range(3)]   # in the direction of the force
+        return WheelTractionOutput([s * ax, s * ay, sr * al], s, bounds, f)
 
 
 def _max_scale(base, add, up, dn) -> float:

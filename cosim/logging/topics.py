@@ -226,7 +226,7 @@ _CATALOGUE: tuple[Topic, ...] = (
         _w("slip", "", "slip in the direction of the wheel's force (positive: spinning or locking)"),
         _w("mu", "", "friction estimate: what the wheel transmits at the slip target"),
         _w("N", "N", "normal load, software model (accelerometer load transfer)"),
-        _w("f_lim", "N", "contact-force limit this tick (friction with slip cut, and motor)"),
+        _w("f_lim", "N", "contact-force limit this tick in the direction of the force (friction with slip cut, and motor)"),
         _w("f", "N", "contact force commanded after the limit"),
         Field("flag", "boolean", "", "slip episode (|slip| > traction.slip_flag, 2 ticks), wheels 1..3", size=3),
         _n("scale", "", "translation scale of the force-limited allocation (1: no limit active)"),
