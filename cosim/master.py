@@ -528,6 +528,10 @@ class Simulation:
                                self.robot_id, slip_raw)
         pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
                                      self.motion_options.planner.parking_gain)
+        if wtc is not None:   # the floor gives a_max, not the parking brake's 3 a_max
+            n = math.hypot(pb_ax, pb_ay)
+            if n > a_max:
+                pb_ax, pb_ay = pb_ax * a_max / n, pb_ay * a_max / n
         ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
         a_ref = (pb_ax, pb_ay, ph.phiddot)
         ctl = self._drift_and_control(est_ctl, a_ref)
@@ -621,7 +625,12 @@ class Simulation:
             rv[i] += a_in[i] * TS
             rp[i] += rv[i] * TS
         self._a_in = (a_in[0], a_in[1])
-        return self.controller.step(rp, rv, a_in, est_p, est_v)
+        w_meas = None
+        if self.wheel_tc is not None:   # back-EMF from the encoders: the torque is what the limit allowed
+            fe = self._fe
+            lag = self.fused.p.rim_filter_s
+            w_meas = [fe.rim[i] for i in range(3)]
+        return self.controller.step(rp, rv, a_in, est_p, est_v, w_meas)
 
     def _step_fmus(self, t_ns: int, U) -> None:
         """Gauss-Seidel co-simulation step: the motors first (voltage, wheel speed at t_k), then the

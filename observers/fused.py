@@ -58,12 +58,12 @@ class FusedParams:
     rejoin_ticks: int = 20                # ticks a gated wheel must stay inside the gate to rejoin
     gate_growth: float = 0.2              # m/s per s a wheel has been out: a wheel that disagrees
                                           # steadily (not spinning) rejoins; the estimate can't get lost
-    slip_per_mu: float = 0.15             # rim-speed uncertainty per unit of friction used, relative:
+    slip_per_mu: float = 1.0              # rim-speed uncertainty per unit of friction used, relative:
                                           # a wheel that pushes slips (a bias, not noise), so a loaded
                                           # wheel hardly moves the estimate; the accelerometer carries it
     vision_gain: float = 0.15             # per frame, offset low-pass: the heading must follow
                                           # vision closely, it rotates the accelerometer
-    vision_vel_gain: float = 0.0          # per frame: the offset's drift corrects the velocities
+    vision_vel_gain: float = 0.01         # per frame: the offset's drift corrects the velocities
     vision_std_xy: float = 0.010          # m (for the pose variance only)
     vision_rate: float = 30.0             # Hz
     buffer_time: float = 0.3              # s of dead-reckoned pose kept for late frames

@@ -49,10 +49,15 @@ class Allocation:
         M = self.M
         return [M[i][0] * v_local[0] + M[i][1] * v_local[1] + M[i][2] * v_local[2] for i in range(3)]
 
-    def voltages(self, a_local, w_rim_ref) -> tuple[list[float], list[float], list[float]]:
+    def voltages(self, a_local, w_rim_ref, w_rim_emf=None) -> tuple[list[float], list[float], list[float]]:
         """a_local = (ax, ay, phiddot) local; w_rim_ref = reference rim speeds (m/s).
+        w_rim_emf: rim speeds for the back-EMF term (default: the reference). A slipping wheel runs
+        away from its reference, and then the reference's back-EMF gets its torque wrong by
+        k_t^2 N (w - w_ref) / (R r) (3.6 A at 6 % slip and 2.5 m/s): the wheel method passes the
+        measured (encoder) rim speeds, so the torque it limits is the torque the wheel gets.
         Returns (U, tau_wheel, f_wheel): voltages (V), wheel torques (N m), drive forces (N)."""
         p = self.p
+        w_emf = w_rim_ref if w_rim_emf is None else w_rim_emf
         F = (p.m * a_local[0], p.m * a_local[1], p.J_z * a_local[2])
         MinvT, M = self.MinvT, self.M
         r, N, eta, kt, R = p.r_wheel, p.gear_ratio, p.gear_efficiency, p.k_t, p.R_motor
@@ -61,7 +66,7 @@ class Allocation:
             fi = MinvT[i][0] * F[0] + MinvT[i][1] * F[1] + MinvT[i][2] * F[2]
             wdot = M[i][0] * a_local[0] + M[i][1] * a_local[1] + M[i][2] * a_local[2]
             ti = fi * r + p.J_wheel * wdot / r
-            w_motor = N * w_rim_ref[i] / r
+            w_motor = N * w_emf[i] / r
             t_motor = ti / (N * eta) if ti * w_motor >= 0.0 else ti * eta / N
             cur = max(-p.I_max, min(p.I_max, t_motor / kt))
             U[i] = max(-p.U_max, min(p.U_max, R * cur + kt * w_motor))

@@ -43,7 +43,7 @@ class LocalController:
     def reset(self) -> None:
         self._int = [0.0, 0.0, 0.0]
 
-    def step(self, ref_p, ref_v, ref_a, est_p, est_v) -> ControlOutput:
+    def step(self, ref_p, ref_v, ref_a, est_p, est_v, w_meas=None) -> ControlOutput:
         """ref_p/est_p = (x, y, phi), ref_v/est_v = (vx, vy, phidot), ref_a = (ax, ay, phiddot), global."""
         g = self.g
         phi = est_p[2]
@@ -79,5 +79,5 @@ class LocalController:
                 self._int = held   # the wheels give what they can: no windup meanwhile
                 u_fb = [lim.a_cmd[k] - a_ff[k] for k in range(3)]
             a_cmd = lim.a_cmd
-        U, tau, _f = self.alloc.voltages(a_cmd, w_ref)
+        U, tau, _f = self.alloc.voltages(a_cmd, w_ref, w_meas)
         return ControlOutput(e, a_ff, u_fb, w_ref, U, tau)

@@ -43,12 +43,13 @@ class WheelTractionParams:
 
     slip_target: float = 0.10     # below the tyre peak (~0.17 on the default carpet): 95 % of its grip
     slip_flag: float = 0.20       # slip reported as an episode (flags, /traction), above the target
-    kp: float = 2.0               # friction cut per unit slip above the target
-    ki: float = 5.0               # 1/s per unit slip error: the friction estimate's integral gain
+    kp: float = 3.0               # friction cut per unit slip above the target
+    ki: float = 30.0              # 1/s per unit slip error: the friction estimate's integral gain
     mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
     mu_min: float = 0.05
     mu_max: float = 1.5
-    recover_rate: float = 0.5     # 1/s: drift of mu back to mu_prior while no wheel is at its limit
+    recover_rate: float = 1.0     # 1/s: drift of mu back to mu_prior while no wheel is at its limit,
+                                  # and the fastest it may rise while one is
     plan_margin: float = 0.85     # planner a_max = margin x the transmissible acceleration (the
                                   # reference stays reachable, so the feedback does not pile up)
     h_cog: float = 0.12           # m, the software's model of the centre of mass height
@@ -139,7 +140,9 @@ class WheelTraction:
             self.slip_e[i] = lam
             mu = self.mu[i]
             if lam > lt or self._engaged[i]:
-                mu += p.ki * (lt - lam) * dt
+                # falls at once with the slip error, rises no faster than recover_rate: a floor
+                # that seems to give more is trusted slowly (the planner's braking depends on it)
+                mu += p.ki * (lt - lam) * dt if lam > lt else min(p.ki * (lt - lam), p.recover_rate) * dt
             else:
                 mu += math.copysign(min(p.recover_rate * dt, abs(p.mu_prior - mu)), p.mu_prior - mu)
             mu = min(p.mu_max, max(p.mu_min, mu))
