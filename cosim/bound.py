@@ -198,3 +198,25 @@ def physical_bound(sc) -> float:
     u = ((c * dx + s * dy) / L, (-s * dx + c * dy) / L) if L > 0 else (1.0, 0.0)
     v_max = float(sc.section("planner").get("v_max", 2.0))
     return t_ev + min_time(robot_from_scenario(sc), L, u, v_max, sc.events, t_ev)
+
+
+def peak_slip(rb: Robot) -> float:
+    """Slip at the Burckhardt peak."""
+    return min(1.0, math.log(rb.c1 * rb.c2 / rb.c3) / rb.c2) if rb.c3 > 0 and rb.c1 * rb.c2 > rb.c3 else 1.0
+
+
+def oracle_overrides(sc) -> list[str]:
+    """The oracle: the wheel method on ground truth (estimator.kind = "truth"), its slip target just
+    under the tyre peak, the true peak friction as its prior, and no planning margin."""
+    rb = robot_from_scenario(sc)
+    return ['estimator.kind="truth"', "traction.enabled=true", 'traction.method="wheel"',
+            f"traction.slip_target={0.9 * peak_slip(rb):.4f}", f"traction.slip_flag={min(1.0, 1.5 * peak_slip(rb)):.4f}",
+            f"traction.mu_prior={0.97 * rb.mu_peak:.4f}", "traction.plan_margin=0.95"]
+
+
+def oracle_run(sc):
+    """Run the oracle on the real FMUs; returns its Summary (time to target, given back, ...)."""
+    from cosim.master import Simulation
+    from cosim.scenario import apply_overrides
+
+    return Simulation(apply_overrides(sc, oracle_overrides(sc)), None).run()

@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "cosim.plot",
     "cosim.report_figures",
     "cosim.compare",
+    "cosim.bound_cli",
 ]
 
 

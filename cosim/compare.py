@@ -250,7 +250,7 @@ def compare_log(log: str | Path) -> Comparison:
     if missing:
         raise CosimError(f"log: {log} has no messages on {', '.join(missing)}; `cosim compare` needs "
                          f"{', '.join(NEEDED)} (a run with estimator.kind = 'observer')")
-    topics = list(NEEDED) + (["/sensors/vision"] if "/sensors/vision" in present else [])
+    topics = list(NEEDED) + [t for t in ("/sensors/vision", "/fused") if t in present]
     d = read_topics_arrays(log, topics)
     tr, wh, enc, acc, obs = (d[t] for t in NEEDED)
     t_ns = tr["t_ns"]
@@ -286,6 +286,11 @@ def compare_log(log: str | Path) -> Comparison:
                  "accelerometer (calibrated)": {"x": ax_cal, "y": ay_cal}}
     if np.isfinite(acc["a_body_x"]).any():
         estimates["accelerometer (logged)"] = {"x": acc["a_body_x"], "y": acc["a_body_y"]}
+    if "/fused" in d and np.array_equal(d["/fused"]["t_ns"], t_ns):
+        # the fused observer (observers.fused): compensated accelerometer, encoders gated per wheel
+        fu = d["/fused"]
+        c, s = np.cos(fu["phi"]), np.sin(fu["phi"])
+        estimates["fused (acc + gated enc.)"] = {"x": c * fu["ax"] + s * fu["ay"], "y": -s * fu["ax"] + c * fu["ay"]}
     estimates["double diff"] = {"x": dd_l[:, 0], "y": dd_l[:, 1], "phi": dd_g[:, 2]}
     true_slip = np.abs(wh["slip"]).max(axis=1)
     flags = obs["slip_x"].astype(bool) | obs["slip_y"].astype(bool)

@@ -29,7 +29,7 @@ from cosim.control.allocation import Allocation, AllocationParams
 from cosim.control.design import design as design_controller
 from cosim.control.local_controller import LocalController
 from cosim.errors import CosimError, require_finite
-from cosim.estimator import OdometryEstimator
+from cosim.estimator import OdometryEstimator, StateEstimate
 from cosim.manipulators import Manipulators, RunInputs
 from cosim.motion.options import MotionOptions, apply_overrides
 from cosim.motion.parking_brake import parking_brake
@@ -363,8 +363,15 @@ class Simulation:
             self.estimator = OdometryEstimator(
                 self.r_wheel, self.R, self.encoders.params.counts_per_wheel_rev, *self._pose0,
                 velocity_window=self.controller_design.gains.velocity_window)
+        elif kind == "truth":
+            # Ground truth in place of an estimate: not a sensor, the oracle of `cosim bound` (what
+            # a controller could do with perfect information). The wheel method then also takes the
+            # plant's own slips and accelerations.
+            if self.slip_source == "observer":
+                raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
+            self.estimator = None
         else:
-            raise CosimError(f"estimator.kind: expected 'observer' or 'odometry', got {kind!r}")
+            raise CosimError(f"estimator.kind: expected 'observer', 'odometry' or 'truth', got {kind!r}")
         # The fused observer (accelerometer + gated encoders + vision) runs in every run and is
         # logged on /fused; the wheel traction method also drives the controller with it.
         from observers.fused import FusedObserver, FusedParams
@@ -490,7 +497,10 @@ class Simulation:
         counts = self.encoders.sample(out[9:12])
         vision = self.vision.step(t_ns, x, y, phi)
         f_meas = self.accelerometer.sample(out[24:27])
-        est = self.estimator.step(t_ns, counts, vision)
+        if self.estimator is None:   # estimator.kind = "truth"
+            est = StateEstimate(x, y, phi, vx, vy, out[5], out[6], out[7], out[8])
+        else:
+            est = self.estimator.step(t_ns, counts, vision)
         fe_prev = self._fe
         a_acc = (self._comp.compensate_one(f_meas, fe_prev.phidot, fe_prev.phiddot) if fe_prev is not None
                  else self._comp.compensate_one(f_meas, 0.0, 0.0))
@@ -498,8 +508,12 @@ class Simulation:
         # the amplifiers' measured currents of the last step -> wheel torques (the fused yaw model)
         tau_w = self.controller.alloc.wheel_torques([m[1] for m in self._motor_out], self.fused._rim_f)
         fe = self._fe = self.fused.step(t_ns, counts, vision, a_acc, self._mu_used(wtc), tau_w)
-        if wtc is not None:
-            wtc.update(fe.slip, a_acc)
+        if wtc is not None and self.estimator is None:
+            c, s = math.cos(phi), math.sin(phi)
+            wtc.update(slip, (c * out[6] + s * out[7], -s * out[6] + c * out[7]), out[18:21])
+            est_ctl = est
+        elif wtc is not None:
+            wtc.update(fe.slip, a_acc, fe.force)
             est_ctl = fe
         else:
             est_ctl = est
@@ -629,7 +643,8 @@ class Simulation:
         if self.wheel_tc is not None:   # back-EMF from the encoders: the torque is what the limit allowed
             fe = self._fe
             lag = self.fused.p.rim_filter_s
-            w_meas = [fe.rim[i] for i in range(3)]
+            w_meas = ([w * self.r_wheel for w in self._plant_out[12:15]] if self.estimator is None
+                      else [fe.rim[i] for i in range(3)])
         return self.controller.step(rp, rv, a_in, est_p, est_v, w_meas)
 
     def _step_fmus(self, t_ns: int, U) -> None:
@@ -732,7 +747,7 @@ class Simulation:
         """Per wheel, the friction the last command used (|f| / N): the wheel method's own figures,
         else the controller's feed-forward torques over the static load."""
         if wtc is not None:
-            return wtc.mu_used
+            return wtc.mu_used   # from the delivered forces
         tau = self._last_tau
         k = 1.0 / (self.r_wheel * self._n_static)
         return (abs(tau[0]) * k, abs(tau[1]) * k, abs(tau[2]) * k)

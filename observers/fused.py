@@ -128,6 +128,7 @@ class FusedEstimate:
     slip: tuple = ()         # (3,) slip ratios
     gated: tuple = ()        # (3,) True: the wheel is out of the velocity update
     innovation: tuple = ()   # (3,) m/s, this tick's innovations
+    force: tuple = ()        # (3,) N, drive-direction contact forces from the motor torques
 
 
 class FusedObserver:
@@ -155,7 +156,8 @@ class FusedObserver:
         self._counts = None
         self._rim_f = [0.0, 0.0, 0.0]
         self._gnd_f = [0.0, 0.0, 0.0]
-        self._rim_acc = [0.0, 0.0, 0.0]   # contact-point speeds through the same low-pass as the rims
+        self._rim_acc = [0.0, 0.0, 0.0]
+        self._force = [0.0, 0.0, 0.0]   # contact forces from the motor torques (N)   # contact-point speeds through the same low-pass as the rims
         self._g_rim = p.dt / (p.rim_filter_s + p.dt)
         self._gated = [False, False, False]
         self._inside = [0, 0, 0]
@@ -192,7 +194,7 @@ class FusedObserver:
                 r, Jw = p.r_wheel, p.J_wheel
                 alpha = 0.0
                 for i in range(3):
-                    F = (tau_wheel[i] - Jw * self._rim_acc[i] / r) / r
+                    F = self._force[i] = (tau_wheel[i] - Jw * self._rim_acc[i] / r) / r
                     alpha += p.R[i] * F
                 X[2] += p.yaw_model_gain * alpha / p.J_z * dt
             P[0][0] += self._Qv
@@ -296,4 +298,4 @@ class FusedObserver:
             vx=X[0], vy=X[1], phidot=X[2], ax=agx, ay=agy, phiddot=self._wdd, var=var,
             a_local=np.array([c * agx + s * agy, -s * agx + c * agy]), var_a_local=np.array([va, va]),
             offset=np.array(o), rim=tuple(self._rim_f), ground=tuple(ground), slip=tuple(slip),
-            gated=tuple(self._gated), innovation=tuple(innov))
+            gated=tuple(self._gated), innovation=tuple(innov), force=tuple(self._force))

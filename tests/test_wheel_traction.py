@@ -33,7 +33,7 @@ def test_loads_balance_weight_and_moments():
 
 def test_limit_keeps_every_wheel_within_its_bound_and_the_direction():
     w = make()
-    w.update((0.0, 0.0, 0.0), (0.0, 0.0))
+    w.update((0.0, 0.0, 0.0), (0.0, 0.0), (0.0, 0.0, 0.0))
     rim = (0.0, 0.0, 0.0)
     small = w.limit([0.5, 0.2, 0.1], rim)
     assert small.scale == 1.0 and small.a_cmd == [0.5, 0.2, 0.1]
@@ -69,21 +69,28 @@ def test_planner_limit_is_the_lower_of_scenario_and_floor():
 
 
 def test_a_spinning_wheel_loses_friction_and_grip_comes_back():
-    w = make(slip_target=0.1, kp=2.0, ki=20.0, recover_rate=0.5)
-    w.update((0.0, 0.0, 0.0), (0.0, 0.0))
-    w.limit([40.0, 0.0, 0.0], (0.0, 0.0, 0.0))          # wheel 2 at its limit, pushing +x
+    w = make(slip_target=0.1, kp=3.0, ki=30.0, recover_rate=1.0)
+    none = (0.0, 0.0, 0.0)
+    w.update(none, (0.0, 0.0), none)
+    w.limit([40.0, 0.0, 0.0], none)                      # wheel 2 at its limit, pushing +x
     lim0 = w._f_lim[1]
-    for _ in range(50):                                  # wheel 2 spins at slip 0.4
-        w.update((0.0, 0.4, 0.0), (0.0, 0.0))
-        w.limit([40.0, 0.0, 0.0], (0.0, 0.0, 0.0))
-    assert w.mu[1] < 0.8 - 0.2
+    for _ in range(50):                                  # wheel 2 spins at slip 0.4, delivering 30 N
+        w.update((0.0, 0.4, 0.0), (0.0, 0.0), (0.0, 30.0, 0.0))
+        w.limit([40.0, 0.0, 0.0], none)
+    assert w.mu[1] < 0.8 - 0.3
     assert w._f_lim[1] < lim0 * 0.5
     assert w.flags[1] and not w.flags[0]
+    assert w.mu_plan[1] == pytest.approx(w.mu[1])        # the planner follows a fall at once
     mu_low = w.mu[1]
-    for _ in range(2000):                                # grip again, little demand: back to the prior
-        w.update((0.0, 0.0, 0.0), (0.0, 0.0))
-        w.limit([0.1, 0.0, 0.0], (0.0, 0.0, 0.0))
-    assert mu_low < w.mu[1] == pytest.approx(0.8)
+    for _ in range(300):                                 # cruising: no evidence, nothing forgotten
+        w.update(none, (0.0, 0.0), none)
+        w.limit([0.0, 0.0, 0.0], none)
+    assert w.mu[1] == pytest.approx(mu_low, abs=0.005)   # (the first tick still had the spin's evidence)
+    for _ in range(2000):                                # grip again, pushing hard below the target
+        w.update((0.0, 0.02, 0.0), (0.0, 0.0), (0.0, 0.9 * w.mu[1] * w.N[1], 0.0))
+        w.limit([40.0, 0.0, 0.0], none)
+    assert w.mu[1] == pytest.approx(0.8)                 # probed back up to the prior, not beyond
+    assert w.mu_plan[1] <= w.mu[1]
 
 
 @pytest.mark.parametrize("opt, value, text", [

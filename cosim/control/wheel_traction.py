@@ -37,6 +37,12 @@ from cosim.errors import CosimError, require_finite
 from cosim.motion.kinematics import DRIVE_DIRECTIONS
 
 
+#: A wheel whose force uses this share of its friction estimate is pushing hard enough to learn from.
+PROBE_USAGE = 0.7
+#: Ticks a wheel must deliver its friction limit, below the slip target, before the estimate rises.
+EVIDENCE_TICKS = 20
+
+
 @dataclass(frozen=True)
 class WheelTractionParams:
     """Settable as traction.<name> with traction.method = "wheel"."""
@@ -47,9 +53,11 @@ class WheelTractionParams:
     ki: float = 30.0              # 1/s per unit slip error: the friction estimate's integral gain
     mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
     mu_min: float = 0.05
-    mu_max: float = 1.5
-    recover_rate: float = 1.0     # 1/s: drift of mu back to mu_prior while no wheel is at its limit,
-                                  # and the fastest it may rise while one is
+    mu_max: float = 1.5           # the estimate never rises above this
+    recover_rate: float = 1.0     # 1/s: the fastest the friction estimate rises (probing while a
+                                  # wheel pushes hard below the slip target)
+    plan_release: float = 0.5     # 1/s: the planner's friction follows a fall at once, a rise at this
+                                  # rate (braking is planned on grip the floor has shown lately)
     plan_margin: float = 0.85     # planner a_max = margin x the transmissible acceleration (the
                                   # reference stays reachable, so the feedback does not pile up)
     h_cog: float = 0.12           # m, the software's model of the centre of mass height
@@ -100,9 +108,12 @@ class WheelTraction:
         ap = alloc.p
         self.m, self.g = ap.m, g
         self.mu = [p.mu_prior] * 3
+        self.mu_plan = [p.mu_prior] * 3
         self.slip_e = [0.0, 0.0, 0.0]
         self.N = [ap.m * g / 3.0] * 3
         self._engaged = [False, False, False]
+        self._at_limit = [False, False, False]
+        self._engaged_ticks = [0, 0, 0]
         self._sign = [0.0, 0.0, 0.0]
         self._f_lim = [0.0, 0.0, 0.0]
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
@@ -128,25 +139,38 @@ class WheelTraction:
         Ai = self._Ainv
         return [max(0.0, Ai[i][0] * b[0] + Ai[i][1] * b[1] + Ai[i][2] * b[2]) for i in range(3)]
 
-    def update(self, slip, a_local) -> None:
+    def update(self, slip, a_local, force) -> None:
         """Per tick, before the planner: slips from the fused observer, the measured local
-        acceleration (for the loads). Updates the friction estimates and this tick's force limits."""
+        acceleration (for the loads), the contact forces the wheels delivered (from the motor
+        currents: a wheel the motor cannot drive to its limit shows no grip, only its limit).
+        Updates the friction estimates and this tick's force limits."""
         p, dt = self.p, self.dt
         self.N = N = self.loads(float(a_local[0]), float(a_local[1]))
         lt = p.slip_target
         for i in range(3):
+            self.mu_used[i] = abs(force[i]) / N[i] if N[i] > 0.0 else 0.0
+            # at the friction limit: the force delivered reached last tick's friction bound
+            at = self._at_limit[i] and abs(force[i]) >= 0.95 * self._f_lim[i]
+            self._engaged_ticks[i] = self._engaged_ticks[i] + 1 if at else 0
+            self._engaged[i] = at
             sg = self._sign[i]
             lam = slip[i] * sg if sg != 0.0 else abs(slip[i])
             self.slip_e[i] = lam
             mu = self.mu[i]
-            if lam > lt or self._engaged[i]:
-                # falls at once with the slip error, rises no faster than recover_rate: a floor
-                # that seems to give more is trusted slowly (the planner's braking depends on it)
-                mu += p.ki * (lt - lam) * dt if lam > lt else min(p.ki * (lt - lam), p.recover_rate) * dt
-            else:
-                mu += math.copysign(min(p.recover_rate * dt, abs(p.mu_prior - mu)), p.mu_prior - mu)
+            if lam > lt:       # past the target: the floor gives less than this
+                mu += p.ki * (lt - lam) * dt
+            elif self._engaged_ticks[i] >= EVIDENCE_TICKS:
+                # held at its limit for a while and still below the target: the floor gives more;
+                # trusted slowly (no faster than recover_rate: the planner's braking depends on it)
+                mu += min(p.ki * (lt - lam), p.recover_rate) * dt
+            elif mu < p.mu_prior and self.mu_used[i] >= PROBE_USAGE * mu:
+                # pushing hard and still below the slip target: probe back up toward the prior
+                # (after a wet patch the grip is found again); above the prior only with evidence
+                mu = min(p.mu_prior, mu + p.recover_rate * dt)
+            # else: no evidence (cruising, standing): the estimate is kept, not forgotten
             mu = min(p.mu_max, max(p.mu_min, mu))
             self.mu[i] = mu
+            self.mu_plan[i] = min(mu, self.mu_plan[i] + p.plan_release * dt)
             cut = p.kp * (lam - lt) if lam > lt else 0.0
             self._f_lim[i] = max(0.0, mu - cut) * N[i]
             # episode flags, debounced over 2 ticks like the other slip sources
@@ -155,16 +179,17 @@ class WheelTraction:
 
     def available_accel(self, ux: float, uy: float) -> float:
         """Largest acceleration (m/s^2) along the local unit direction (ux, uy) that every wheel can
-        transmit with its friction estimate, loads shifted by that acceleration."""
+        transmit with its planning friction (`mu_plan`), loads shifted by that acceleration."""
         Ai, h, m, g = self._Ainv, self.p.h_cog, self.m, self.g
         best = math.inf
         for i in range(3):
             f = abs(self._ft[i][0] * ux + self._ft[i][1] * uy)
             n0 = Ai[i][0] * m * g
             dn = -h * m * (Ai[i][1] * ux + Ai[i][2] * uy)   # dN_i per m/s^2 along u
-            den = f - self.mu[i] * dn
+            mu = self.mu_plan[i]
+            den = f - mu * dn
             if den > 1e-9:
-                best = min(best, self.mu[i] * n0 / den)
+                best = min(best, mu * n0 / den)
         return best
 
     def planner_a_max(self, a_max: float, dir_global, phi: float) -> float:
@@ -197,9 +222,8 @@ class WheelTraction:
         for i in range(3):
             self._sign[i] = 1.0 if f[i] > 1e-6 else (-1.0 if f[i] < -1e-6 else 0.0)
             bound = up[i] if f[i] >= 0.0 else dn[i]
-            # at the friction limit (not the motor's): the slip then tells about the floor
-            self._engaged[i] = abs(f[i]) >= 0.98 * bound and (s < 1.0 or sr < 1.0) and bound >= 0.999 * fl[i]
-            self.mu_used[i] = abs(f[i]) / self.N[i] if self.N[i] > 0.0 else 0.0
+            # commanded to the friction limit (not the motor's): then the slip tells about the floor
+            self._at_limit[i] = abs(f[i]) >= 0.98 * bound and (s < 1.0 or sr < 1.0) and bound >= 0.999 * fl[i]
         bounds = [up[i] if f[i] >= 0.0 else dn[i] for i in range(3)]   # in the direction of the force
         return WheelTractionOutput([s * ax, s * ay, sr * al], s, bounds, f)
 
