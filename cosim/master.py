@@ -325,7 +325,8 @@ class Simulation:
         alloc = Allocation(AllocationParams(
             m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
             R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
-            gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"]))
+            gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"],
+            b_visc=mp["b_visc"], tau_coul=mp["tau_coul"], w_coul=mp["w_coul"]))
         self.controller = LocalController(self.controller_design.gains, alloc, accel_limit=self.accel_limit)
         self.wheel_tc = None
         if self.wheel_method:
@@ -536,16 +537,17 @@ class Simulation:
         a_max, v_max = lim.a_max, lim.v_max
         rp, rv = self._ref_p, self._ref_v
         if wtc is not None:   # the floor's limit along the way to go, driving and braking
-            a_max = wtc.planner_a_max(a_max, (tx - rp[0], ty - rp[1]), fe.phi)
+            a_floor = wtc.planner_a_max(math.inf, (tx - rp[0], ty - rp[1]), est_ctl.phi)
+            a_max = min(a_max, a_floor)
             slip_raw = (False, False)
         po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
                                self.robot_id, slip_raw)
         pb_ax, pb_ay = parking_brake(po.ax, po.ay, po.overshoot_x, po.overshoot_y,
                                      self.motion_options.planner.parking_gain)
-        if wtc is not None:   # the floor gives a_max, not the parking brake's 3 a_max
+        if wtc is not None:   # the floor gives a_floor, not the parking brake's 3 a_max
             n = math.hypot(pb_ax, pb_ay)
-            if n > a_max:
-                pb_ax, pb_ay = pb_ax * a_max / n, pb_ay * a_max / n
+            if n > a_floor:
+                pb_ax, pb_ay = pb_ax * a_floor / n, pb_ay * a_floor / n
         ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
         a_ref = (pb_ax, pb_ay, ph.phiddot)
         ctl = self._drift_and_control(est_ctl, a_ref)

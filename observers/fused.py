@@ -52,15 +52,16 @@ class FusedParams:
     counts_per_rev: float = 24000.0
     acc_noise_std: float = 0.05           # m/s^2 per sample
     acc_model_std: float = 0.03           # m/s^2: mount/lever-arm/bias residual, treated as white
-    phiddot_std: float = 5.0              # rad/s^2: error of the commanded yaw acceleration (no gyro)
+    phiddot_std: float = 0.5              # rad/s^2: error of the yaw model (contact-force moment)
     gate_sigma: float = 4.0               # innovation gate, in sigmas
     gate_abs: float = 0.01                # m/s added to the gate: tyre micro-slip is not slip
     rejoin_ticks: int = 20                # ticks a gated wheel must stay inside the gate to rejoin
     gate_growth: float = 0.2              # m/s per s a wheel has been out: a wheel that disagrees
                                           # steadily (not spinning) rejoins; the estimate can't get lost
-    slip_per_mu: float = 1.0              # rim-speed uncertainty per unit of friction used, relative:
-                                          # a wheel that pushes slips (a bias, not noise), so a loaded
-                                          # wheel hardly moves the estimate; the accelerometer carries it
+    slip_per_mu: float = 1.0              # rim-speed uncertainty slip_per_mu * max(0, mu_used - slip_mu0)
+    slip_mu0: float = 0.0                 # * |rim|: a wheel that pushes slips (a bias, not noise), little
+                                          # at low load, so a loaded wheel hardly moves the estimate (the
+                                          # accelerometer carries it) and a light one does
     vision_gain: float = 0.15             # per frame, offset low-pass: the heading must follow
                                           # vision closely, it rotates the accelerometer
     vision_vel_gain: float = 0.01         # per frame: the offset's drift corrects the velocities
@@ -93,7 +94,7 @@ class FusedParams:
             if f.name == "rejoin_ticks":
                 if int(v) != v or v < 0:
                     raise CosimError(f"fused.rejoin_ticks: expected an integer >= 0, got {v!r}")
-            elif f.name in ("acc_model_std", "gate_abs", "rim_filter_s", "vision_vel_gain", "gate_growth", "slip_per_mu",
+            elif f.name in ("acc_model_std", "gate_abs", "rim_filter_s", "vision_vel_gain", "gate_growth", "slip_per_mu", "slip_mu0",
                             "yaw_model_gain"):
                 if v < 0:
                     raise CosimError(f"fused.{f.name}: must be >= 0, got {v!r}")
@@ -216,7 +217,8 @@ class FusedObserver:
                 Ph0 = P[0][0] * h0 + P[0][1] * h1 + P[0][2] * h2
                 Ph1 = P[1][0] * h0 + P[1][1] * h1 + P[1][2] * h2
                 Ph2 = P[2][0] * h0 + P[2][1] * h1 + P[2][2] * h2
-                ls = p.slip_per_mu * mu_used[i] * z[i]
+                u = mu_used[i] - p.slip_mu0
+                ls = p.slip_per_mu * u * z[i] if u > 0.0 else 0.0
                 S = h0 * Ph0 + h1 * Ph1 + h2 * Ph2 + self._r_meas + ls * ls
                 innov[i] = nu
                 rf = self._rim_f[i] + g * (z[i] - self._rim_f[i])

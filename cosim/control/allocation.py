@@ -12,6 +12,7 @@ Current and voltage are clamped to the amplifier's limits I_max and U_max.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from cosim.motion.kinematics import t_in_matrix, t_out_matrix
@@ -30,6 +31,11 @@ class AllocationParams:
     gear_efficiency: float = 0.81
     U_max: float = 24.0
     I_max: float = 10.0
+    # motor friction (datasheet; DCMotor's b_visc, tau_coul, w_coul): used where torque is inferred
+    # from current (`wheel_torques`); the allocation's feed-forward leaves it to the feedback
+    b_visc: float = 2.6e-6
+    tau_coul: float = 2.07e-3
+    w_coul: float = 1.0
 
 
 class Allocation:
@@ -92,11 +98,14 @@ class Allocation:
 
     def wheel_torques(self, current, w_rim) -> list[float]:
         """Wheel torques (N m) from the amplifiers' measured currents (A) and the rim speeds (m/s):
-        the inverse of the motor model in `voltages` (gearhead loss by the direction of power flow)."""
+        the DC motor model (k_t i less the motor's Coulomb and viscous friction, the gearhead's loss
+        by the direction of power flow). The friction matters: ~0.5 N at the rim per wheel, and
+        the yaw model sums three such forces."""
         p = self.p
-        N, eta, kt = p.gear_ratio, p.gear_efficiency, p.k_t
+        N, eta, kt, r = p.gear_ratio, p.gear_efficiency, p.k_t, p.r_wheel
         out = [0.0] * 3
         for i in range(3):
-            t_motor = kt * current[i]
+            w_m = N * w_rim[i] / r
+            t_motor = kt * current[i] - p.tau_coul * math.tanh(w_m / p.w_coul) - p.b_visc * w_m
             out[i] = t_motor * N * (eta if t_motor * w_rim[i] >= 0.0 else 1.0 / eta)
         return out

@@ -52,7 +52,8 @@ class WheelTractionParams:
     kp: float = 3.0               # friction cut per unit slip above the target
     ki: float = 30.0              # 1/s per unit slip error: the friction estimate's integral gain
     mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
-    mu_min: float = 0.05
+    mu_min: float = 0.15          # floor of the estimate and of every force limit: a wheel never
+                                  # loses all authority to one bad slip estimate
     mu_max: float = 1.5           # the estimate never rises above this
     recover_rate: float = 1.0     # 1/s: the fastest the friction estimate rises (probing while a
                                   # wheel pushes hard below the slip target)
@@ -172,7 +173,7 @@ class WheelTraction:
             self.mu[i] = mu
             self.mu_plan[i] = min(mu, self.mu_plan[i] + p.plan_release * dt)
             cut = p.kp * (lam - lt) if lam > lt else 0.0
-            self._f_lim[i] = max(0.0, mu - cut) * N[i]
+            self._f_lim[i] = max(p.mu_min, mu - cut) * N[i]
             # episode flags, debounced over 2 ticks like the other slip sources
             self._flag_run[i] = self._flag_run[i] + 1 if abs(slip[i]) > p.slip_flag else 0
             self.flags[i] = self._flag_run[i] >= 2
