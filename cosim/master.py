@@ -387,6 +387,7 @@ class Simulation:
             initial_pose=tuple(self._pose0)), **fused_opts}))
         self._fe = None
         self._last_tau = (0.0, 0.0, 0.0)
+        self._a_ref_last = (0.0, 0.0, 0.0)
         self._n_static = pp["m"] * pp["g"] / 3.0
 
     # ------------------------------------------------------------------ set-up
@@ -537,7 +538,9 @@ class Simulation:
         a_max, v_max = lim.a_max, lim.v_max
         rp, rv = self._ref_p, self._ref_v
         if wtc is not None:   # the floor's limit along the way to go, driving and braking
-            a_floor = wtc.planner_a_max(math.inf, (tx - rp[0], ty - rp[1]), est_ctl.phi)
+            # braking: the reference's acceleration opposes its velocity (last tick's plan)
+            braking = self._a_ref_last[0] * rv[0] + self._a_ref_last[1] * rv[1] < 0.0
+            a_floor = wtc.planner_a_max(math.inf, (tx - rp[0], ty - rp[1]), est_ctl.phi, braking)
             a_max = min(a_max, a_floor)
             slip_raw = (False, False)
         po = self.planner.step(tx, ty, tvx, tvy, rp[0], rp[1], rv[0], rv[1], v_max, a_max,
@@ -549,7 +552,7 @@ class Simulation:
             if n > a_floor:
                 pb_ax, pb_ay = pb_ax * a_floor / n, pb_ay * a_floor / n
         ph = self.phimaker.step(tphi, rp[2], rv[2], lim.w_max, lim.dw_max)
-        a_ref = (pb_ax, pb_ay, ph.phiddot)
+        a_ref = self._a_ref_last = (pb_ax, pb_ay, ph.phiddot)
         ctl = self._drift_and_control(est_ctl, a_ref)
         self._last_tau = ctl.tau
         U = ctl.U

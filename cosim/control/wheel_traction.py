@@ -115,6 +115,8 @@ class WheelTraction:
         self._engaged = [False, False, False]
         self._at_limit = [False, False, False]
         self._engaged_ticks = [0, 0, 0]
+        self._force_prev = [0.0, 0.0, 0.0]
+        self._a_plan = math.inf
         self._sign = [0.0, 0.0, 0.0]
         self._f_lim = [0.0, 0.0, 0.0]
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
@@ -152,7 +154,10 @@ class WheelTraction:
             self.mu_used[i] = abs(force[i]) / N[i] if N[i] > 0.0 else 0.0
             # at the friction limit: the force delivered reached last tick's friction bound
             at = self._at_limit[i] and abs(force[i]) >= 0.95 * self._f_lim[i]
-            self._engaged_ticks[i] = self._engaged_ticks[i] + 1 if at else 0
+            # evidence only from a force held in one direction (not a command that flips)
+            same = force[i] * self._force_prev[i] > 0.0
+            self._engaged_ticks[i] = self._engaged_ticks[i] + 1 if (at and same) else 0
+            self._force_prev[i] = force[i]
             self._engaged[i] = at
             sg = self._sign[i]
             lam = slip[i] * sg if sg != 0.0 else abs(slip[i])
@@ -160,11 +165,12 @@ class WheelTraction:
             mu = self.mu[i]
             if lam > lt:       # past the target: the floor gives less than this
                 mu += p.ki * (lt - lam) * dt
-            elif self._engaged_ticks[i] >= EVIDENCE_TICKS:
-                # held at its limit for a while and still below the target: the floor gives more;
-                # trusted slowly (no faster than recover_rate: the planner's braking depends on it)
-                mu += min(p.ki * (lt - lam), p.recover_rate) * dt
-            elif mu < p.mu_prior and self.mu_used[i] >= PROBE_USAGE * mu:
+            elif self._engaged_ticks[i] >= EVIDENCE_TICKS and lam < 0.5 * lt:
+                # held at its limit for a while and clearly below the target: the floor gives more;
+                # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
+                # Near the target is no evidence: a motor that cannot quite deliver looks the same.
+                mu += min(p.ki * (0.5 * lt - lam), p.recover_rate) * dt
+            elif mu < p.mu_prior and self.mu_used[i] >= PROBE_USAGE * mu and lam < 0.5 * lt:
                 # pushing hard and still below the slip target: probe back up toward the prior
                 # (after a wet patch the grip is found again); above the prior only with evidence
                 mu = min(p.mu_prior, mu + p.recover_rate * dt)
@@ -193,9 +199,11 @@ class WheelTraction:
                 best = min(best, mu * n0 / den)
         return best
 
-    def planner_a_max(self, a_max: float, dir_global, phi: float) -> float:
+    def planner_a_max(self, a_max: float, dir_global, phi: float, braking: bool = False) -> float:
         """The planner's a_max: the scenario's, or the floor's (both ways along the direction of
-        travel, times plan_margin) if that is lower."""
+        travel, times plan_margin) if that is lower. While the reference brakes the floor's limit
+        may fall but not rise: a braking plan made with one a_max and finished with a larger one
+        makes the report's planner chatter between braking and driving."""
         gx, gy = dir_global
         n = math.hypot(gx, gy)
         if n < 1e-9:
@@ -203,6 +211,9 @@ class WheelTraction:
         c, s = math.cos(phi), math.sin(phi)
         ux, uy = (c * gx + s * gy) / n, (-s * gx + c * gy) / n
         a = min(self.available_accel(ux, uy), self.available_accel(-ux, -uy)) * self.p.plan_margin
+        if braking:
+            a = min(a, self._a_plan)
+        self._a_plan = a
         return min(a_max, a)
 
     # -- force-limited allocation ------------------------------------------------------------------
