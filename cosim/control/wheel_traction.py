@@ -61,7 +61,9 @@ class WheelTractionParams:
                                   # rate (braking is planned on grip the floor has shown lately)
     plan_margin: float = 0.85     # planner a_max = margin x the transmissible acceleration (the
                                   # reference stays reachable, so the feedback does not pile up)
-    h_cog: float = 0.12           # m, the software's model of the centre of mass height
+    h_cog: float = 0.20           # m, the software's centre of mass height for the load transfer: the
+                                  # top of the robot's range, as under-estimating it unloads a wheel
+                                  # the planner counted on (overshoot), over-estimating costs time
 
     def __post_init__(self):
         for f in fields(self):

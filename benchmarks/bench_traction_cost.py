@@ -1,0 +1,72 @@
+"""What the wheel traction method costs per 1 ms tick (issue 8: <= 15 us more than before).
+
+    .venv/bin/python benchmarks/bench_traction_cost.py [--repeats 3]
+
+Side by side in one process, interleaved, no log: the sprint (3 s) with traction.method = "fixed"
+(the report's safety factor, today's default) and "wheel". The fused observer runs in both (it is
+logged on /fused in every run), so the difference is the wheel method's own work (slip control,
+force-limited allocation, friction-aware planning); the fused observer's own cost is timed on its
+own, on the inputs of a recorded run, and added: wheel - fixed + fused = the cost over the code
+before the wheel method existed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cosim.api import Simulation, load_scenario, override  # noqa: E402
+
+
+def tick_us(method: str) -> float:
+    sc = override(load_scenario("sprint"), [f'traction.method="{method}"', "duration=3"])
+    s = Simulation(sc, None).run()
+    return s.wall_time_s / (s.sim_time_s * 1000.0) * 1e6
+
+
+def fused_us() -> float:
+    """The fused observer alone on 3000 recorded ticks of a sprint."""
+    sim = Simulation(override(load_scenario("sprint"), ["duration=3"]), None)
+    rec = []
+    orig = sim.__class__.step
+
+    def grab(state):
+        rec.append((state.t_ns, list(sim.encoders.sample(sim._plant_out[9:12])),
+                    (sim._fe.ax, sim._fe.ay), tuple(sim.wheel_tc.mu_used)))
+    sim.run(on_tick=grab)
+    from observers.fused import FusedObserver, FusedParams
+
+    obs = FusedObserver(FusedParams())
+    tau = (0.5, -1.0, 0.5)
+    t0 = time.perf_counter()
+    for t_ns, counts, acc, mu in rec:
+        obs.step(t_ns, counts, (), acc, mu, tau)
+    del orig
+    return (time.perf_counter() - t0) / len(rec) * 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args(argv)
+    fixed, wheel, fused = [], [], []
+    for _ in range(args.repeats):
+        fixed.append(tick_us("fixed"))
+        wheel.append(tick_us("wheel"))
+        fused.append(fused_us())
+    f, w, o = statistics.median(fixed), statistics.median(wheel), statistics.median(fused)
+    print(f"per 1 ms tick (median of {args.repeats}, sprint 3 s, no log):")
+    print(f"  traction.method = fixed   {f:7.1f} us")
+    print(f"  traction.method = wheel   {w:7.1f} us   (wheel - fixed: {w - f:+.1f} us)")
+    print(f"  fused observer alone      {o:7.1f} us   (runs in both)")
+    print(f"  wheel method over the code before it: {w - f + o:+.1f} us per tick")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
