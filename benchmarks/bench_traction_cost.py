@@ -23,9 +23,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.api import Simulation, load_scenario, override  # noqa: E402
 
 
-def tick_us(method: str) -> float:
+def tick_us(method: str, log: bool = False) -> float:
+    import tempfile
+
     sc = override(load_scenario("sprint"), [f'traction.method="{method}"', "duration=3"])
-    s = Simulation(sc, None).run()
+    with tempfile.TemporaryDirectory() as tmp:
+        s = Simulation(sc, Path(tmp) / "run.mcap" if log else None).run()
     return s.wall_time_s / (s.sim_time_s * 1000.0) * 1e6
 
 
@@ -54,17 +57,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    fixed, wheel, fused = [], [], []
+    t = {k: [] for k in ("fixed", "wheel", "fixed log", "wheel log", "fused")}
     for _ in range(args.repeats):
-        fixed.append(tick_us("fixed"))
-        wheel.append(tick_us("wheel"))
-        fused.append(fused_us())
-    f, w, o = statistics.median(fixed), statistics.median(wheel), statistics.median(fused)
-    print(f"per 1 ms tick (median of {args.repeats}, sprint 3 s, no log):")
-    print(f"  traction.method = fixed   {f:7.1f} us")
-    print(f"  traction.method = wheel   {w:7.1f} us   (wheel - fixed: {w - f:+.1f} us)")
-    print(f"  fused observer alone      {o:7.1f} us   (runs in both)")
-    print(f"  wheel method over the code before it: {w - f + o:+.1f} us per tick")
+        for m in ("fixed", "wheel"):
+            t[m].append(tick_us(m))
+            t[m + " log"].append(tick_us(m, log=True))
+        t["fused"].append(fused_us())
+    med = {k: statistics.median(v) for k, v in t.items()}
+    o = med["fused"]
+    print(f"per 1 ms tick (median of {args.repeats}, sprint 3 s; the fused observer alone: {o:.1f} us, in every run):")
+    for log in ("", " log"):
+        f, w = med["fixed" + log], med["wheel" + log]
+        print(f"  {'with the MCAP log' if log else 'no log':18s} fixed {f:6.1f} us, wheel {w:6.1f} us: wheel - fixed "
+              f"{w - f:+.1f} us, over the code before the wheel method {w - f + o:+.1f} us")
+    print("  (without a log the wheel method does not run the wheel-only observer: nothing would see it)")
     return 0
 
 

@@ -499,14 +499,19 @@ class Simulation:
         counts = self.encoders.sample(out[9:12])
         vision = self.vision.step(t_ns, x, y, phi)
         f_meas = self.accelerometer.sample(out[24:27])
+        wtc = self.wheel_tc
+        # The wheel method drives on the fused observer; the wheel-only observer and its slip test
+        # are then only for the log (/observer, `cosim compare`): without a log they are not run.
+        log_only = wtc is not None and self.log is None and self.estimator is not None
         if self.estimator is None:   # estimator.kind = "truth"
             est = StateEstimate(x, y, phi, vx, vy, out[5], out[6], out[7], out[8])
+        elif log_only:
+            est = None
         else:
             est = self.estimator.step(t_ns, counts, vision)
         fe_prev = self._fe
         a_acc = (self._comp.compensate_one(f_meas, fe_prev.phidot, fe_prev.phiddot) if fe_prev is not None
                  else self._comp.compensate_one(f_meas, 0.0, 0.0))
-        wtc = self.wheel_tc
         # the amplifiers' measured currents of the last step -> wheel torques (the fused yaw model)
         tau_w = self.controller.alloc.wheel_torques([m[1] for m in self._motor_out], self.fused._rim_f)
         fe = self._fe = self.fused.step(t_ns, counts, vision, a_acc, self._mu_used(wtc), tau_w)
@@ -517,6 +522,8 @@ class Simulation:
         elif wtc is not None:
             wtc.update(fe.slip, a_acc, fe.force)
             est_ctl = fe
+            if est is None:
+                est = fe
         else:
             est_ctl = est
         # Drift control, part 1: the odometry offset that vision reveals, low-passed, so that the
@@ -530,7 +537,10 @@ class Simulation:
             d = off[i] - boff[i]
             boff[i] += (g_fast if abs(d) > OFFSET_NOISE[i] else g_slow) * d
 
-        a_meas_local, slip_raw, obs_slip = self._slip_flags(est, f_meas)
+        if log_only:
+            a_meas_local, slip_raw, obs_slip = (a_acc[0], a_acc[1]), (False, False), (False, False)
+        else:
+            a_meas_local, slip_raw, obs_slip = self._slip_flags(est, f_meas)
 
         # Trajectory preprocessor -> planner (+ traction) -> parking brake; phimaker.
         tx, ty, tphi, tvx, tvy = self.inputs.target

@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-import numpy as np
 
 from cosim.errors import CosimError, require_finite
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, wrap_angle
@@ -120,10 +119,10 @@ class FusedEstimate:
     ax: float
     ay: float
     phiddot: float
-    var: np.ndarray          # (9,) variances of x, y, phi, vx, vy, phidot, ax, ay, phiddot
-    a_local: np.ndarray      # (2,)
-    var_a_local: np.ndarray  # (2,)
-    offset: np.ndarray       # (3,) dead reckoning minus the pose estimate
+    var: tuple               # (9,) variances of x, y, phi, vx, vy, phidot, ax, ay, phiddot
+    a_local: tuple           # (2,)
+    var_a_local: tuple       # (2,)
+    offset: tuple            # (3,) dead reckoning minus the pose estimate
     rim: tuple = ()          # (3,) measured rim speeds, low-passed (m/s)
     ground: tuple = ()       # (3,) contact-point speeds along the drive directions (m/s)
     slip: tuple = ()         # (3,) slip ratios
@@ -167,6 +166,8 @@ class FusedObserver:
         self._wdd = 0.0
         self._a_g = (0.0, 0.0)
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
+        self._var_const = (p.acc_noise_std ** 2 + p.acc_model_std ** 2, p.vision_std_xy ** 2 * p.vision_gain / 2.0,
+                           math.radians(0.5) ** 2 * p.vision_gain / 2.0)
         self.vision_used = 0
         self.vision_rejected = 0
         self.gated_ticks = [0, 0, 0]
@@ -291,13 +292,12 @@ class FusedObserver:
             gf = self._gnd_f[i] = self._gnd_f[i] + self._g_rim * (vi - self._gnd_f[i])
             slip[i] = (rim - gf) / max(abs(rim), abs(gf), p.slip_v_eps)
         agx, agy = self._a_g
-        va = p.acc_noise_std ** 2 + p.acc_model_std ** 2
-        vxy = p.vision_std_xy ** 2 * p.vision_gain / 2.0
-        var = np.array([vxy, vxy, math.radians(0.5) ** 2 * p.vision_gain / 2.0,
-                        self._P[0][0], self._P[1][1], self._P[2][2], va, va, 1.0])
+        va, vxy, vphi = self._var_const
+        P = self._P
+        # plain tuples, not numpy arrays: this runs every tick (~10 us of numpy otherwise)
         return FusedEstimate(
-            t_ns=t_ns, x=self._dr[0] - o[0], y=self._dr[1] - o[1], phi=phi,
-            vx=X[0], vy=X[1], phidot=X[2], ax=agx, ay=agy, phiddot=self._wdd, var=var,
-            a_local=np.array([c * agx + s * agy, -s * agx + c * agy]), var_a_local=np.array([va, va]),
-            offset=np.array(o), rim=tuple(self._rim_f), ground=tuple(ground), slip=tuple(slip),
-            gated=tuple(self._gated), innovation=tuple(innov), force=tuple(self._force))
+            t_ns, self._dr[0] - o[0], self._dr[1] - o[1], phi, X[0], X[1], X[2], agx, agy, self._wdd,
+            (vxy, vxy, vphi, P[0][0], P[1][1], P[2][2], va, va, 1.0),
+            (c * agx + s * agy, -s * agx + c * agy), (va, va), (o[0], o[1], o[2]),
+            tuple(self._rim_f), tuple(ground), tuple(slip), tuple(self._gated), tuple(innov),
+            tuple(self._force))
