@@ -41,15 +41,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_interrupted = False
+
+
 def _terminate(signum, frame):
     # SIGTERM (a CI timeout, `kill`) ends a run like Ctrl-C: the log is finalized on the way out.
     raise KeyboardInterrupt
 
 
+def _interrupt_once(signum, frame):
+    # The program's handler for SIGINT and SIGTERM: the first one ends the command (the run's log is
+    # finalized on the way out); later ones are ignored, so that pressing Ctrl-C twice cannot cut the
+    # finalization or the interpreter's exit short (SIGKILL still ends the process).
+    global _interrupted
+    if _interrupted:
+        return
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The `cosim` program (argv None: sys.argv, as the console script and `python -m cosim.cli` call
+    it, with the program's signal handling) or a command run in-process (argv given: the caller's
+    SIGINT handling is kept, SIGTERM acts like Ctrl-C)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if hasattr(signal, "SIGTERM"):
+    if argv is None:
+        for name in ("SIGINT", "SIGTERM"):
+            if hasattr(signal, name):
+                signal.signal(getattr(signal, name), _interrupt_once)
+    elif hasattr(signal, "SIGTERM"):
         signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)

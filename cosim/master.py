@@ -37,7 +37,9 @@ from cosim.motion.phimaker import PhiMaker
 from cosim.motion.planner import TrajectoryPlanner
 from cosim.motion.preprocessor import DRIVING, DRIBBLING, MotionLimits, TrajectoryPreprocessor
 from cosim.motion.traction import detect_slip
-from cosim.scenario import Scenario
+from cosim.interrupts import DeferredInterrupts
+from cosim.output import OutputFile
+from cosim.scenario import Scenario, scenario_file
 from cosim.sensors import Accelerometer, AccelerometerParams, Encoders, Vision, VisionParams
 
 TICK_NS = 1_000_000
@@ -171,6 +173,12 @@ class Simulation:
         self.log_path = Path(log_path) if log_path else None
         self.validate_log = validate_log
         self.fmu_paths = fmu_paths or ensure_fmus()
+        # The log target: checked now (never an input file, never a directory), locked in start().
+        self._output = (OutputFile(self.log_path, [scenario_file(sc), *self.fmu_paths.values()])
+                        if self.log_path else None)
+        if self._output is not None:
+            self._output.probe()   # another run writing the target: refused before any work
+        self._interrupts = DeferredInterrupts()
         self.fmu_hashes = fmu_hashes()
         self.rng = np.random.default_rng(sc.seed)
         self.n_ticks = round(sc.duration_s * 1e9) // TICK_NS
@@ -421,14 +429,28 @@ class Simulation:
             raise CosimError("Simulation: already run; build a new Simulation for another run")
         self._started = True
         self.plant, self.motors, self.log = None, [], None
+        # Signals wait for the end of the start-up and of each tick (cosim.interrupts): a Ctrl-C never
+        # lands inside the log writer, so every finalized log's statistics, index and content agree.
+        intr = self._interrupts.install()
+        intr.critical = True
         try:
             self._start()
         except BaseException:
             for f in (self.plant, *self.motors):
                 if f is not None:
                     f.free()
-            if self.log is not None:
-                self.log.close()
+            try:
+                if self.log is not None:
+                    self.log.close()
+            finally:
+                if self._output is not None:
+                    self._output.abort()
+                intr.restore()
+            raise
+        try:
+            intr.check()
+        except KeyboardInterrupt:
+            self.finish("interrupted")
             raise
 
     def _start(self) -> None:
@@ -474,10 +496,11 @@ class Simulation:
         self._t_target: int | None = None
         self._last_target = None
         self._wall0 = time.perf_counter()
-        if self.log_path:
+        if self._output is not None:
             from cosim.logging.writer import McapLog
 
-            self.log = McapLog(self.log_path, self.metadata(), validate=self.validate_log)
+            path = self._output.open()   # refuses a second writer on the same target
+            self.log = McapLog(path, self.metadata(), validate=self.validate_log, **_log_options())
             self.log.write_event(0, "info", f"run start: {self.scenario.name}, seed {self.scenario.seed}")
 
     # ------------------------------------------------------------------ one tick
@@ -486,6 +509,7 @@ class Simulation:
         log -> motors and plant stepped to t_k+1."""
         k = self.k
         t_ns = k * TICK_NS
+        self._interrupts.critical = True
         out = self._plant_out = self.plant.get(self._vr_plant_out)
         x, y, phi, vx, vy = out[0:5]
         slip = out[15:18]
@@ -577,6 +601,7 @@ class Simulation:
             on_tick(state)
         self._step_fmus(t_ns, U)
         self.k += 1
+        self._interrupts.check()   # a signal that came during the tick acts now, between ticks
         return state
 
     def _slip_flags(self, est, f_meas):
@@ -772,6 +797,18 @@ class Simulation:
 
     # ------------------------------------------------------------------ whole run
     def finish(self, error: str | None = None) -> Summary:
+        """End the run: finalize the log and move it onto its target (also after an error or an
+        interrupt; the log's last /events message says why it ended), free the FMUs."""
+        intr = self._interrupts
+        intr.critical = True   # a further Ctrl-C waits until the log is finalized
+        try:
+            summary = self._finish(error)
+        finally:
+            intr.restore()
+        intr.check()
+        return summary
+
+    def _finish(self, error: str | None) -> Summary:
         wall = time.perf_counter() - self._wall0
         tx, ty = self.inputs.target[0], self.inputs.target[1]
         try:
@@ -785,15 +822,22 @@ class Simulation:
                           self._peak_slip, self._min_sf, self.k >= self.n_ticks and error is None,
                           str(self.log_path) if self.log_path else None, error,
                           q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m)
-        if self.log:
-            try:
-                level = "info" if error is None else "error"
-                self.log.write_event(self.log.last_time_ns, level,
-                                     f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
-            finally:
-                self.log.close()
-        for f in (self.plant, *self.motors):
-            f.free()
+        try:
+            if self.log:
+                try:
+                    level = "info" if error is None else "error"
+                    self.log.write_event(self.log.last_time_ns, level,
+                                         f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
+                finally:
+                    self.log.close()
+                self._output.commit()
+        except BaseException:
+            if self._output is not None and self._output.locked:
+                self._output.abort()
+            raise
+        finally:
+            for f in (self.plant, *self.motors):
+                f.free()
         return summary
 
     def run(self, on_tick: Callable[[TickState], None] | None = None,
@@ -818,6 +862,19 @@ class Simulation:
             self.finish(f"{type(exc).__name__}: {exc}")
             raise
         return self.finish(error)
+
+
+def _log_options() -> dict:
+    """McapLog options from the environment: COSIM_MCAP_CHUNK_SIZE (bytes, uncompressed) makes chunks
+    smaller, e.g. for tests that must interrupt a run while a chunk is being written."""
+    import os
+
+    text = os.environ.get("COSIM_MCAP_CHUNK_SIZE")
+    if not text:
+        return {}
+    if not text.isascii() or not text.isdigit() or not 1024 <= int(text) <= 1 << 30:
+        raise CosimError(f"COSIM_MCAP_CHUNK_SIZE: expected a number of bytes in [1024, 2**30], got {text!r}")
+    return {"chunk_size": int(text)}
 
 
 def run_scenario(scenario: Scenario, log_path: str | Path | None = None, **kw) -> Summary:

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.output import default_log_path
 
 
 def _progress(stream):
@@ -44,7 +45,8 @@ def cmd_run(args) -> int:
         overrides.append(f"duration={args.duration}")
     if overrides:
         sc = scn.apply_overrides(sc, overrides)
-    out = Path(args.out) if args.out else Path("logs") / f"{sc.name}.mcap"
+    # The default name comes from the scenario's name, sanitized so that it stays in logs/.
+    out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
         sim = Simulation(sc, out)
     except (ValueError, TypeError, ArithmeticError) as exc:

@@ -179,6 +179,15 @@ def load(name_or_path: str | Path) -> Scenario:
     return from_dict(d, source)
 
 
+def scenario_file(sc: Scenario) -> Path | None:
+    """The file a scenario was read from (a built-in's TOML too), or None for one built in code."""
+    src = sc.source
+    if src.startswith("builtin:"):
+        return BUILTIN_DIR / f"{src[len('builtin:'):]}.toml"
+    p = Path(src)
+    return p if src != "<code>" and p.is_file() else None
+
+
 def builtin_names() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 

@@ -165,7 +165,8 @@ def test_sigterm_ends_a_run_with_a_finalized_log(tmp_path, fmus):
                              "--out", str(out), "--quiet"], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while (not out.exists() or out.stat().st_size < 200_000) and time.monotonic() < deadline:
+    partial = out.with_name(out.name + ".partial")   # the log is written beside its target
+    while (not partial.exists() or partial.stat().st_size < 200_000) and time.monotonic() < deadline:
         time.sleep(0.1)   # wait until it has logged something
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
