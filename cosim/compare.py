@@ -124,6 +124,8 @@ class Comparison:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        from cosim.logging.columns import envelope
+
         out = Path(out_dir)
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -133,10 +135,11 @@ class Comparison:
         fig, axs = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
         for ax, axis in zip(axs, ("x", "y", "phi")):
             true = self.truth[axis]
-            ax.plot(t, true, "k", lw=1.2, label="truth")
+            # Lines decimated to the min/max of ~2000 time bins: a long log draws in seconds.
+            ax.plot(*envelope(t, true), "k", lw=1.2, label="truth")
             for src, est in self.estimates.items():
                 if axis in est:
-                    ax.plot(t, est[axis], lw=0.7, alpha=0.8, label=src)
+                    ax.plot(*envelope(t, est[axis]), lw=0.7, alpha=0.8, label=src)
             span = max(1.0, 1.5 * float(np.nanmax(np.abs(true))))
             ax.set_ylim(-span, span)          # double differencing's spikes would hide the rest
             ax.set_ylabel(f"a_{axis} local" if axis != "phi" else "phiddot")
@@ -156,16 +159,17 @@ class Comparison:
         axs[0].legend(fontsize=7)
         paths.append(self._save(fig, out / "accel_error_hist.png"))
         fig, axs = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-        axs[0].plot(t, self.true_slip, "k", lw=0.8, label="max |wheel slip| (truth)")
+        axs[0].plot(*envelope(t, self.true_slip), "k", lw=0.8, label="max |wheel slip| (truth)")
         axs[0].axhline(self.stable_slip, color="r", ls="--", lw=0.8, label="Burckhardt peak slip")
         axs[0].legend(fontsize=8)
-        axs[1].fill_between(t, 0, self.flags.astype(float), step="mid", alpha=0.5, label="/observer slip (x or y)")
+        axs[1].fill_between(*envelope(t, self.flags.astype(float)), 0, step="mid", alpha=0.5,
+                            label="/observer slip (x or y)")
         axs[1].legend(fontsize=8)
         axs[1].set_xlabel("t (s)")
         paths.append(self._save(fig, out / "slip.png"))
         fig, ax = plt.subplots(figsize=(11, 4))
-        ax.plot(t, self.pos_err[:, 0] * 1e3, lw=0.8, label="x error")
-        ax.plot(t, self.pos_err[:, 1] * 1e3, lw=0.8, label="y error")
+        ax.plot(*envelope(t, self.pos_err[:, 0] * 1e3), lw=0.8, label="x error")
+        ax.plot(*envelope(t, self.pos_err[:, 1] * 1e3), lw=0.8, label="y error")
         if self.vision_std is not None:
             for s in (1, -1):
                 ax.axhline(s * self.vision_std.max() * 1e3, color="k", ls=":", lw=0.8)
@@ -215,6 +219,24 @@ def _lag(est: np.ndarray, true: np.ndarray, mask: np.ndarray) -> int:
     return best
 
 
+CAL_MAX_TICKS = 60_000   # ticks the mount calibration fits on at most (60 s at 1 kHz)
+CAL_BLOCK = 500          # ... in contiguous blocks (the fitted lag pairs tick k with k + lag)
+
+
+def _calibration_blocks(n: int) -> np.ndarray:
+    """The ticks the mount calibration may use: all of a log up to CAL_MAX_TICKS; of a longer one,
+    blocks of CAL_BLOCK ticks spread evenly over the whole log, CAL_MAX_TICKS in all. A 10-minute
+    log's fit then costs what a 1-minute log's does (seconds, not a minute and a gigabyte) and still
+    sees every part of the run."""
+    keep = np.ones(n, dtype=bool)
+    if n <= CAL_MAX_TICKS:
+        return keep
+    blocks = -(-n // CAL_BLOCK)
+    every = -(-blocks * CAL_BLOCK // CAL_MAX_TICKS)
+    block_of = np.arange(n) // CAL_BLOCK
+    return block_of % every == 0
+
+
 def _calibrated_accel(f, obs, g, r_nominal):
     from observers.accel_compensation import AccelCompensator, AccelMount
     from observers.calibration import calibrate_mount, calibrate_mount_reduced
@@ -225,6 +247,7 @@ def _calibrated_accel(f, obs, g, r_nominal):
     # leaves out every tick within 100 ms of an observer slip flag (the log's own, not the truth).
     flagged = np.asarray(obs["slip_x"], dtype=bool) | np.asarray(obs["slip_y"], dtype=bool)
     use = ~(np.convolve(flagged.astype(float), np.ones(201), mode="same") > 0)
+    use &= _calibration_blocks(len(use))
     try:
         cal = calibrate_mount(f, a, w, al, g=g, r_z=r_nominal[2], skip=skip, phi=phi, use=use)
         kind = "full (rotation, r_xy, bias)"
@@ -240,7 +263,8 @@ def _calibrated_accel(f, obs, g, r_nominal):
 
 def compare_log(log: str | Path) -> Comparison:
     """Read a log and compute every figure of `cosim compare` (see the module docstring)."""
-    from cosim.logging.reader import log_summary, read_topics_arrays
+    from cosim.logging.columns import read_columns
+    from cosim.logging.reader import log_summary
     from observers.noise_models import SensorModel
     from observers.odometry import double_difference
 
@@ -250,8 +274,17 @@ def compare_log(log: str | Path) -> Comparison:
     if missing:
         raise CosimError(f"log: {log} has no messages on {', '.join(missing)}; `cosim compare` needs "
                          f"{', '.join(NEEDED)} (a run with estimator.kind = 'observer')")
-    topics = list(NEEDED) + [t for t in ("/sensors/vision", "/fused") if t in present]
-    d = read_topics_arrays(log, topics)
+    # One pass over the log for just the fields used (cosim.logging.columns): a 10-minute log in
+    # ~10 s and ~300 MB instead of every field of every message as Python objects.
+    wanted = {"/plant/truth": ["x", "y", "phi", "ax_local", "ay_local", "phiddot"],
+              "/plant/wheels": ["slip"], "/sensors/encoders": ["counts"],
+              "/sensors/accelerometer": ["f", "a_body_x", "a_body_y"],
+              "/observer": ["x", "y", "phi", "phidot", "phiddot", "a_local", "slip_x", "slip_y"]}
+    if "/sensors/vision" in present:
+        wanted["/sensors/vision"] = ["x", "y", "t_taken"]
+    if "/fused" in present:
+        wanted["/fused"] = ["phi", "ax", "ay"]
+    d = read_columns(log, wanted)
     tr, wh, enc, acc, obs = (d[t] for t in NEEDED)
     t_ns = tr["t_ns"]
     for name, cols in (("/plant/wheels", wh), ("/sensors/encoders", enc),

@@ -1,0 +1,289 @@
+"""Fast, bounded-memory reading of a few fields of a few topics of a (long) log, and decimation for
+plotting: what `cosim plot` and `cosim compare` use.
+
+`read_columns(path, {"/plant/truth": ["x", "ax_local"], ...})` makes one pass over the file: each
+chunk is read and decompressed once (its CRC checked), the messages of the wanted channels are found
+through the chunk's message index (a sequential scan of the chunk where a writer left no index), only
+they are decoded, and only the wanted fields are kept, in numpy arrays sized from the log's
+statistics. Nothing per message survives the chunk it came from, so memory is the arrays themselves
+(a 10-minute log at 1 kHz: 600 000 rows, 4.8 MB per float column) plus one chunk.
+
+Compared with `cosim.logging.reader.read_topics_arrays` (the general reader, every field of every
+message as Python objects first): about 10x faster and 20x less memory on a 10-minute log
+(benchmarks/bench_long_log.py).
+
+`envelope(t, y, bins)` decimates a series for drawing: the minimum and the maximum of every time bin,
+in time order, so a one-tick spike or flag stays visible at any zoom the figure can show.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Mapping, Sequence
+from operator import itemgetter
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+from cosim.errors import CosimError
+from cosim.logging.reader import _open_log
+from cosim.logging.topics import TOPICS
+from cosim.logging.writer import EPOCH_NS
+
+_OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x05, 0x06, 0x07
+_RECORD_HEAD = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")       # start, end, uncompressed size, uncompressed crc
+_MESSAGE_HEAD = struct.Struct("<HIQQ")     # channel, sequence, log time, publish time
+_LEN_BYTES = np.arange(1, 9)              # a record's length: the 8 bytes after its opcode
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        try:
+            import lz4.frame
+        except ImportError:
+            raise CosimError("log: lz4-compressed chunks need the lz4 package") from None
+        return lz4.frame.decompress(data)
+    raise CosimError(f"log: unknown chunk compression {compression!r}")
+
+
+class _Sink:
+    """The wanted fields of one topic: rows are buffered per chunk, then moved into numpy arrays."""
+
+    def __init__(self, topic: str, fields: Sequence[str], capacity: int):
+        self.topic, self.fields = topic, list(fields)
+        self.getter = itemgetter(*self.fields) if len(self.fields) > 1 else (lambda d, k=self.fields[0]: (d[k],))
+        self.capacity = max(capacity, 16)
+        self.n = 0
+        self.t_ns = np.empty(self.capacity, dtype=np.int64)
+        self.columns: dict[str, np.ndarray] = {}
+        self.rows: list[tuple] = []
+        self.times: list[int] = []
+        entry = TOPICS.get(topic)
+        self.kinds = {f.name: f for f in entry.fields} if entry is not None else {}
+
+    def add(self, log_time: int, data: bytes) -> None:
+        self.add_block([log_time], [data])
+
+    def add_block(self, times, payloads) -> None:
+        """Decode the JSON payloads (bytes or memoryviews) logged at `times` and keep the fields."""
+        getter, loads = self.getter, orjson.loads
+        try:
+            self.rows.extend([getter(loads(p)) for p in payloads])
+        except KeyError as exc:
+            raise CosimError(f"log: a {self.topic} message has no field {exc.args[0]!r}") from None
+        except TypeError:
+            raise CosimError(f"log: a {self.topic} message is not a JSON object") from None
+        except orjson.JSONDecodeError as exc:
+            raise CosimError(f"log: a {self.topic} message is not valid JSON: {exc}") from None
+        self.times.extend(times)
+
+    def flush(self) -> None:
+        m = len(self.rows)
+        if not m:
+            return
+        if self.n + m > self.capacity:  # statistics smaller than the content: grow
+            self.capacity = max(2 * self.capacity, self.n + m)
+            self.t_ns = np.resize(self.t_ns, self.capacity)
+            for k, col in self.columns.items():
+                self.columns[k] = np.resize(col, (self.capacity, *col.shape[1:]))
+        sl = slice(self.n, self.n + m)
+        self.t_ns[sl] = self.times
+        for j, name in enumerate(self.fields):
+            block = _as_array([r[j] for r in self.rows], f"{self.topic}.{name}")
+            col = self.columns.get(name)
+            if col is None:
+                col = self.columns[name] = np.zeros((self.capacity, *block.shape[1:]), dtype=block.dtype)
+            elif col.shape[1:] != block.shape[1:]:
+                raise CosimError(f"log: {self.topic}.{name} changes shape within the log")
+            elif col.dtype == bool and block.dtype != bool:
+                col = self.columns[name] = col.astype(float)
+            col[sl] = block
+        self.n += m
+        self.rows, self.times = [], []
+
+    def result(self) -> dict[str, np.ndarray]:
+        self.flush()
+        n = self.n
+        t_ns = self.t_ns[:n] - EPOCH_NS
+        out = {"t_ns": t_ns, "t": t_ns * 1e-9}
+        order = None
+        if n > 1 and np.any(np.diff(t_ns) < 0):  # chunks that overlap in time
+            order = np.argsort(t_ns, kind="stable")
+            out = {"t_ns": t_ns[order], "t": t_ns[order] * 1e-9}
+        for name in self.fields:
+            col = self.columns.get(name)
+            if col is None:   # no message: an empty column of the catalogue's shape
+                f = self.kinds.get(name)
+                shape = (0,) if f is None or f.size is None else (0, f.size)
+                col = np.zeros(shape, dtype=bool if f is not None and f.type == "boolean" else float)
+            col = col[:n]
+            out[name] = col[order] if order is not None else col
+        return out
+
+
+def _as_array(values: list, where: str) -> np.ndarray:
+    first = values[0]
+    if isinstance(first, bool):
+        try:
+            return np.array(values, dtype=bool) if all(isinstance(v, bool) for v in values) else \
+                np.array([np.nan if v is None else float(v) for v in values])
+        except (TypeError, ValueError):
+            raise CosimError(f"log: {where} has non-boolean values") from None
+    try:
+        return np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        pass
+    try:  # nulls (NaN written as null), in scalars or arrays
+        if isinstance(first, list) or any(isinstance(v, list) for v in values):
+            return np.array([[np.nan if x is None else x for x in v] for v in values], dtype=float)
+        return np.array([np.nan if v is None else v for v in values], dtype=float)
+    except (TypeError, ValueError):
+        raise CosimError(f"log: {where} is not numeric or has arrays of different lengths") from None
+
+
+def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[str, dict[str, np.ndarray]]:
+    """{topic: {"t_ns", "t", field: array}} for the wanted fields of the wanted topics, one pass.
+
+    Scalars give (n,) arrays, arrays of k give (n, k); numbers are float64 (null -> nan), booleans
+    bool. A wanted topic that the log does not hold gives empty columns if it is in the catalogue,
+    else an error; so does a field a message lacks.
+    """
+    with _open_log(path) as (f, reader):
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None:
+            raise CosimError(f"log: {path} has no summary section")
+        counts = summary.statistics.channel_message_counts
+        sinks: dict[int, _Sink] = {}
+        by_topic: dict[str, list[_Sink]] = {}
+        for cid, channel in summary.channels.items():
+            if channel.topic in wanted:
+                sink = _Sink(channel.topic, wanted[channel.topic], counts.get(cid, 0))
+                sinks[cid] = sink
+                by_topic.setdefault(channel.topic, []).append(sink)
+        for topic in wanted:
+            if topic not in by_topic and topic not in TOPICS:
+                raise CosimError(f"topic: {topic!r} is not in {path} nor in the topic catalogue")
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if sinks.keys().isdisjoint(ci.message_index_offsets) and ci.message_index_offsets:
+                continue   # no wanted channel in this chunk
+            _read_chunk(f, ci, sinks, path)
+            for sink in sinks.values():
+                sink.flush()
+    out = {}
+    for topic, fields in wanted.items():
+        parts = by_topic.get(topic)
+        if not parts:
+            out[topic] = _Sink(topic, fields, 0).result()
+        elif len(parts) == 1:
+            out[topic] = parts[0].result()
+        else:  # one topic on several channels: merge in time order
+            res = [p.result() for p in parts]
+            t_ns = np.concatenate([r["t_ns"] for r in res])
+            order = np.argsort(t_ns, kind="stable")
+            out[topic] = {k: np.concatenate([r[k] for r in res])[order] for k in res[0]}
+    return out
+
+
+def _read_chunk(f, ci, sinks: dict[int, _Sink], path) -> None:
+    f.seek(ci.chunk_start_offset)
+    raw = f.read(ci.chunk_length)
+    if len(raw) != ci.chunk_length:
+        raise CosimError(f"log: {path} is truncated (a chunk ends past the end of the file)")
+    opcode, length = _RECORD_HEAD.unpack_from(raw, 0)
+    if opcode != _OP_CHUNK:
+        raise CosimError(f"log: {path} is corrupt: no chunk at offset {ci.chunk_start_offset}")
+    _, _, size, crc = _CHUNK_HEAD.unpack_from(raw, 9)
+    pos = 9 + _CHUNK_HEAD.size
+    (n,) = struct.unpack_from("<I", raw, pos)
+    compression = raw[pos + 4: pos + 4 + n].decode("utf-8", "replace")
+    pos += 4 + n
+    (rec_len,) = struct.unpack_from("<Q", raw, pos)
+    pos += 8
+    data = _decompress(compression, raw[pos: pos + rec_len], size)
+    if len(data) != size:
+        raise CosimError(f"log: {path} is corrupt: a chunk at {ci.chunk_start_offset} has the wrong size")
+    if crc and zlib.crc32(data) != crc:
+        raise CosimError(f"log: {path} is corrupt: CRC mismatch in the chunk at {ci.chunk_start_offset}")
+    wanted = [c for c in ci.message_index_offsets if c in sinks]
+    view = memoryview(data)
+    raw_bytes = np.frombuffer(data, dtype=np.uint8)
+    if ci.message_index_offsets:
+        f.seek(ci.chunk_start_offset + ci.chunk_length)
+        index = f.read(ci.message_index_length)
+        base = ci.chunk_start_offset + ci.chunk_length
+        for cid in wanted:
+            at = ci.message_index_offsets[cid] - base
+            op, _ = _RECORD_HEAD.unpack_from(index, at)
+            channel, body_len = struct.unpack_from("<HI", index, at + 9)
+            if op != _OP_MESSAGE_INDEX or channel != cid:
+                raise CosimError(f"log: {path} is corrupt: bad message index for channel {cid}")
+            pairs = np.frombuffer(index, dtype="<u8", count=body_len // 8, offset=at + 15).reshape(-1, 2)
+            # A message record: opcode, length (u64), channel, sequence, log time, publish time, data.
+            # The lengths of all of them at once: the 8 bytes after each opcode, gathered by numpy.
+            offsets = pairs[:, 1].astype(np.int64)
+            if len(offsets) and int(offsets.max()) + 31 > len(data):
+                raise CosimError(f"log: {path} is corrupt: a message index points past its chunk")
+            lengths = raw_bytes[offsets[:, None] + _LEN_BYTES].view("<u8")[:, 0].astype(np.int64)
+            ends = offsets + 9 + lengths
+            payloads = [view[o: e] for o, e in zip((offsets + 31).tolist(), ends.tolist())]
+            sinks[cid].add_block(pairs[:, 0].tolist(), payloads)
+        return
+    # No message index: scan the chunk's records.
+    pos, end = 0, len(data)
+    while pos + 9 <= end:
+        op, rlen = _RECORD_HEAD.unpack_from(data, pos)
+        if op == _OP_MESSAGE:
+            cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, pos + 9)
+            sink = sinks.get(cid)
+            if sink is not None:
+                sink.add(log_time, data[pos + 31: pos + 9 + rlen])
+        pos += 9 + rlen
+
+
+def envelope(t: np.ndarray, y: np.ndarray, bins: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate (t, y) to at most ~2 * bins points: per equal-count bin, its minimum and maximum in
+    time order (NaN-aware). y may be (n,) or (n, k) (each column on its own). Short series are
+    returned as they are."""
+    t = np.asarray(t)
+    y = np.asarray(y)
+    n = len(t)
+    if n <= 2 * bins:
+        return t, y
+    per = -(-n // bins)
+    m = n // per * per
+    if y.dtype == bool:
+        y = y.astype(float)
+    tb = t[:m].reshape(-1, per)
+    yb = y[:m].reshape(-1, per, *y.shape[1:])
+    with np.errstate(invalid="ignore"):
+        filled_lo = np.where(np.isnan(yb), np.inf, yb)
+        filled_hi = np.where(np.isnan(yb), -np.inf, yb)
+    i_lo = filled_lo.argmin(axis=1)
+    i_hi = filled_hi.argmax(axis=1)
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    rows = np.arange(len(tb))
+    if y.ndim == 1:
+        tt = np.stack([tb[rows, first], tb[rows, second]], axis=1).ravel()
+        yy = np.stack([yb[rows, first], yb[rows, second]], axis=1).ravel()
+    else:  # one time axis for all columns: the bin's extremes of each column at the bin's start/end
+        tt = np.stack([tb[:, 0], tb[:, -1]], axis=1).ravel()
+        lo = np.take_along_axis(yb, i_lo[:, None, :], axis=1)[:, 0]
+        hi = np.take_along_axis(yb, i_hi[:, None, :], axis=1)[:, 0]
+        first_is_lo = i_lo <= i_hi
+        a = np.where(first_is_lo, lo, hi)
+        b = np.where(first_is_lo, hi, lo)
+        yy = np.stack([a, b], axis=1).reshape(-1, *y.shape[1:])
+    if m < n:  # the tail that did not fill a bin
+        tt = np.concatenate([tt, t[m:]])
+        yy = np.concatenate([yy, y[m:]])
+    return tt, yy
