@@ -8,6 +8,7 @@ CosimError with a one-line message.
 from __future__ import annotations
 
 import os
+import stat
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -30,6 +31,15 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
     """Open and check a log file; translate every failure into a one-line CosimError."""
     path = Path(path)
     try:
+        # A FIFO or a pipe (`cosim info /dev/stdin`, `<(cat x.mcap)`) would block open() or fail the
+        # seeks of the indexed reader: refuse it at once, without opening it.
+        st = os.stat(path)
+        if stat.S_ISDIR(st.st_mode):
+            raise CosimError(f"log: {path} is a directory, not an MCAP file")
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else "not a regular file"
+            raise CosimError(f"log: {path} is {kind}; logs are read by seeking to their summary, so a "
+                             f"regular file is needed (save the stream to a file first)")
         f = open(path, "rb")
     except FileNotFoundError:
         raise CosimError(f"log: no such file: {path}") from None

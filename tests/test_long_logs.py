@@ -1,0 +1,176 @@
+"""Long logs (issue 13): the column reader behind `cosim plot` / `cosim compare` gives exactly what
+the general reader gives, also for files without message indexes; the min/max decimation keeps every
+extreme; `cosim info` refuses a FIFO at once; extracted-FMU folders do not outlive their process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.errors import CosimError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def small_chunk_log(tmp_path_factory, fmus):
+    """A real 0.6 s wet-patch run whose 16 KB chunks give ~100 chunks."""
+    out = tmp_path_factory.mktemp("long") / "wp.mcap"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "COSIM_MCAP_CHUNK_SIZE": "16384"}
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "wet-patch", "--duration", "0.6",
+                        "--out", str(out), "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+WANTED = {"/plant/truth": ["x", "ax_local", "vy"], "/plant/wheels": ["slip", "N"],
+          "/traction": ["safety_factor", "slip_x"], "/sensors/encoders": ["counts"],
+          "/sensors/vision": ["x", "t_taken"], "/observer": ["a_local", "slip_y"]}
+
+
+def test_columns_equal_the_general_reader(small_chunk_log):
+    from cosim.logging.columns import read_columns
+    from cosim.logging.reader import log_summary, read_topics_arrays
+
+    assert log_summary(small_chunk_log).chunk_count > 50
+    fast = read_columns(small_chunk_log, WANTED)
+    ref = read_topics_arrays(small_chunk_log, list(WANTED))
+    for topic, fields in WANTED.items():
+        assert len(fast[topic]["t_ns"]) > 10
+        np.testing.assert_array_equal(fast[topic]["t_ns"], ref[topic]["t_ns"])
+        for name in fields:
+            a, b = fast[topic][name], ref[topic][name]
+            assert a.shape == b.shape and a.dtype == b.dtype, (topic, name, a.dtype, b.dtype)
+            np.testing.assert_array_equal(a, b)
+
+
+def test_columns_without_message_indexes_and_with_nulls(tmp_path):
+    """A file by the official mcap writer with chunk indexes only (no message index): the chunks are
+    scanned; JSON nulls become NaN; a wanted field a message lacks is a one-line error."""
+    import orjson
+    from mcap.writer import IndexType, Writer
+
+    from cosim.logging.columns import read_columns
+    from cosim.logging.writer import EPOCH_NS
+
+    path = tmp_path / "noindex.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=2048, index_types=IndexType.CHUNK)
+        w.start()
+        sid = w.register_schema("turtle.PlantTruth", "jsonschema", b"{}")
+        truth = w.register_channel("/plant/truth", "json", sid)
+        other = w.register_channel("/other", "json", sid)
+        for k in range(500):
+            t = EPOCH_NS + k * 1_000_000
+            x = None if k % 7 == 0 else k * 0.5
+            w.add_message(truth, t, orjson.dumps({"x": x, "w": [k, None, 2 * k]}), t)
+            w.add_message(other, t, orjson.dumps({"y": 1}), t)
+        w.finish()
+    d = read_columns(path, {"/plant/truth": ["x", "w"]})["/plant/truth"]
+    assert len(d["t"]) == 500 and d["t_ns"][-1] == 499_000_000
+    assert np.isnan(d["x"][::7]).all() and d["x"][1] == 0.5
+    assert d["w"].shape == (500, 3) and np.isnan(d["w"][:, 1]).all() and d["w"][10, 2] == 20
+    with pytest.raises(CosimError, match="has no field 'nope'"):
+        read_columns(path, {"/plant/truth": ["nope"]})
+    with pytest.raises(CosimError, match="not in .* nor in the topic catalogue"):
+        read_columns(path, {"/nowhere": ["x"]})
+
+
+def test_envelope_keeps_every_extreme():
+    from cosim.logging.columns import envelope
+
+    rng = np.random.default_rng(3)
+    n = 600_001
+    t = np.arange(n) * 1e-3
+    y = rng.normal(size=n)
+    y[123_457] = 50.0      # a one-tick spike
+    y[400_000] = -40.0
+    y[5] = np.nan
+    tt, yy = envelope(t, y, bins=2000)
+    assert len(tt) <= 4400 and np.all(np.diff(tt) >= 0)
+    assert np.nanmax(yy) == 50.0 and np.nanmin(yy) == -40.0
+    assert tt[np.nanargmax(yy)] == t[123_457]
+    # per bin, the envelope holds the bin's true min and max
+    per = -(-n // 2000)
+    for b in (0, 17, n // per - 1):
+        seg = y[b * per:(b + 1) * per]
+        assert np.nanmax(seg) in yy and np.nanmin(seg) in yy
+    y2 = np.column_stack([y, -y])
+    tt2, yy2 = envelope(t, y2, bins=2000)
+    assert yy2.shape[1] == 2 and np.nanmax(yy2[:, 1]) == 40.0 and np.nanmin(yy2[:, 1]) == -50.0
+    short_t, short_y = envelope(t[:100], y[:100])
+    assert len(short_t) == 100
+
+
+def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log):
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "info", str(fifo)], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=30)
+    assert time.monotonic() - t0 < 20
+    assert r.returncode == 2 and r.stderr.strip() == (
+        f"cosim: error: log: {fifo} is a pipe (FIFO); logs are read by seeking to their summary, so a "
+        f"regular file is needed (save the stream to a file first)")
+    # A log piped to stdin: the same plain message, not "not an MCAP file".
+    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "info", "/dev/stdin"], cwd=ROOT, env=env,
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, err = p.communicate(input=small_chunk_log.read_bytes()[:65536], timeout=30)
+    assert p.returncode == 2 and b"is a pipe (FIFO)" in err and b"Traceback" not in err
+    # stdin redirected from the file itself is a regular file: it works.
+    with open(small_chunk_log, "rb") as src:
+        r = subprocess.run([sys.executable, "-m", "cosim.cli", "info", "/dev/stdin"], cwd=ROOT, env=env,
+                           stdin=src, capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0 and "/plant/truth" in r.stdout
+
+
+def _fmu_dirs(tmp: Path) -> list[Path]:
+    return sorted(p for p in tmp.iterdir() if p.name.startswith("cosim-fmu-"))
+
+
+def test_extracted_fmus_are_removed_at_exit_and_after_a_kill(tmp_path, fmus):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp)}
+    run = [sys.executable, "-m", "cosim.cli", "run", "x-move", "--quiet"]
+    # A killed run (SIGKILL: no exit handler) leaves its two folders behind...
+    out = tmp_path / "k.mcap"
+    proc = subprocess.Popen([*run, "--duration", "30", "--out", str(out)], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not out.with_name("k.mcap.partial").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    left = _fmu_dirs(tmp)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert len(left) == 2 and all((d / ".owner.lock").exists() for d in left)
+    assert _fmu_dirs(tmp) == left
+    # ... the next start finds them by their free locks and removes them; a live process's folders
+    # are not touched by another's clean-up ...
+    from cosim.fmu import clean_stale_extractions
+
+    live = subprocess.Popen([*run, "--duration", "30", "--out", str(tmp_path / "live.mcap")], cwd=ROOT,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "live.mcap.partial").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        # the live run cleaned the killed run's folders when it started ("the next start")
+        live_dirs = _fmu_dirs(tmp)
+        assert len(live_dirs) == 2 and not set(live_dirs) & set(left)
+        assert clean_stale_extractions(str(tmp)) == []
+        assert _fmu_dirs(tmp) == live_dirs
+    finally:
+        live.send_signal(signal.SIGINT)
+        live.wait(timeout=60)
+    # ... and which removes its own at exit (Ctrl-C included).
+    assert live.returncode == 130 and _fmu_dirs(tmp) == []
