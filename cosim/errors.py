@@ -9,6 +9,9 @@ def require_finite(name: str, value: float) -> float:
     """Return value as float, or raise CosimError naming the field if it is not a finite number."""
     import math
 
+    # float() would read "6", " 6 ", "1_0", "inf" and full-width digits "６": a string is not a number.
+    if isinstance(value, (str, bytes, bytearray, bool)):
+        raise CosimError(f"{name}: expected a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):

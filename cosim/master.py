@@ -196,7 +196,7 @@ class Simulation:
 
     def _setup_robot(self, robot: dict) -> None:
         rid = robot.pop("robot_id", 2)
-        if isinstance(rid, bool) or rid not in (1, 2, 3, 4, 5, 6):
+        if type(rid) is not int or rid not in (1, 2, 3, 4, 5, 6):
             raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {rid!r}")
         self.robot_id = int(rid)
         self._pose0 = [_num(f"robot.{k}", robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0")]
@@ -260,6 +260,12 @@ class Simulation:
 
         self._FmuInstance = FmuInstance
         x0, y0, phi0 = self._pose0
+        # One source of truth for the start pose: [robot] x0, y0, phi0 sets the plant's initial state
+        # and the estimator's, so the plant's own x0/y0/phi0 parameters are not settable.
+        for name in ("x0", "y0", "phi0"):
+            if name in plant:
+                raise CosimError(f"plant.{name}: the start pose is set once, as robot.{name} (it sets both "
+                                 f"the plant and the estimator); remove plant.{name}")
         self.plant_params = {"x0": x0, "y0": y0, "phi0": phi0, **plant}
         self.motor_params = dict(motor)
         self.plant_defaults = FmuInstance.default_parameters(self.fmu_paths["TurtlePlant"])

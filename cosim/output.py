@@ -86,8 +86,8 @@ class OutputFile:
                                  f"choose another output file")
         try:
             st = os.stat(t)
-        except FileNotFoundError:
-            return
+        except (FileNotFoundError, NotADirectoryError):
+            return   # created by open() (whose error names the folder that cannot be made)
         except OSError as exc:
             raise CosimError(f"{what}: cannot use {self.requested}: {exc.strerror or exc}") from None
         if stat.S_ISDIR(st.st_mode):

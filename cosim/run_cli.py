@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
 from cosim.errors import CosimError
 from cosim.output import default_log_path
+
+
+_DECIMAL_INT = re.compile(r"[0-9]+", re.ASCII)
+_DECIMAL = re.compile(r"([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?", re.ASCII)
 
 
 def _progress(stream):
@@ -39,10 +44,15 @@ def cmd_run(args) -> int:
     overrides = list(args.set or [])
     # --seed and --duration go through the scenario's validation, as --set seed=... would: one
     # message naming the field ("seed: expected a non-negative integer, got 'x'") for any bad value.
+    # Both must be plain decimal numbers (not TOML: `--duration 0x10` or `1_0` are refused).
     if args.seed is not None:
+        if not _DECIMAL_INT.fullmatch(args.seed):
+            raise CosimError(f"--seed: expected a non-negative decimal integer, got {args.seed!r}")
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:
-        overrides.append(f"duration={args.duration}")
+        if not _DECIMAL.fullmatch(args.duration):
+            raise CosimError(f"--duration: expected a decimal number of seconds (e.g. 2.5), got {args.duration!r}")
+        overrides.append(f"duration={float(args.duration)!r}")
     if overrides:
         sc = scn.apply_overrides(sc, overrides)
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.

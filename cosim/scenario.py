@@ -87,6 +87,33 @@ def _number(path: str, v: Any) -> float:
     return float(v)
 
 
+def _flatten_once(section: str, sec: dict[str, Any]) -> dict[str, Any]:
+    """A section keyed by dotted variable names, flattened; a name given twice (`"mu.c1" = 0.5`
+    beside `[plant.mu] c1 = 0.6`) is an error, not a silent choice of one."""
+    flat = _flatten(sec)
+    leaves = _count_leaves(sec)
+    if leaves != len(flat):
+        seen: dict[str, int] = {}
+        for key in _leaf_names(sec):
+            seen[key] = seen.get(key, 0) + 1
+        twice = sorted(k for k, n in seen.items() if n > 1)
+        raise CosimError(f"{section}.{twice[0]}: given twice (as a dotted name and as a nested table); "
+                         f"give it once")
+    return flat
+
+
+def _count_leaves(d: dict) -> int:
+    return sum(_count_leaves(v) if isinstance(v, dict) else 1 for v in d.values())
+
+
+def _leaf_names(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _leaf_names(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}"
+
+
 def _parse_event(i: int, ev: Any) -> Event:
     where = f"events[{i}]"
     if not isinstance(ev, dict):
@@ -111,7 +138,7 @@ def _parse_event(i: int, ev: Any) -> Event:
     for k, v in data.items():
         if kind == "surface" and k == "wheels":
             if (not isinstance(v, list) or not v
-                    or any(isinstance(w, bool) or w not in (1, 2, 3) for w in v)):
+                    or any(type(w) is not int or w not in (1, 2, 3) for w in v)):
                 raise CosimError(f"{where}.surface.wheels: expected a list of wheel numbers 1..3, got {v!r}")
             out[k] = [int(w) for w in v]
         else:
@@ -149,7 +176,7 @@ def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
         sec = d.get(s, {})
         if not isinstance(sec, dict):
             raise CosimError(f"{s}: expected a table, got {sec!r}")
-        sections[s] = _flatten(sec) if s in FLAT_SECTIONS else copy.deepcopy(sec)
+        sections[s] = _flatten_once(s, sec) if s in FLAT_SECTIONS else copy.deepcopy(sec)
     events_raw = d.get("events", [])
     if not isinstance(events_raw, list):
         raise CosimError(f"events: expected an array of tables, got {events_raw!r}")
@@ -193,7 +220,10 @@ def builtin_names() -> list[str]:
 
 
 def parse_value(text: str) -> Any:
-    """A --set value: TOML scalar syntax (numbers, true/false, "strings"), bare words as strings."""
+    """A --set value: TOML scalar syntax (numbers, true/false, "strings"), bare words as strings.
+
+    Numbers are TOML's: 6, 0.5, 1e-3, and TOML integers such as 0x10 or 1_000. Anything else is a
+    string, and a string is never accepted where a number is expected ("6", a full-width digit)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -209,6 +239,9 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
         key, text = item.split("=", 1)
         key = key.strip()
         value = parse_value(text.strip())
+        if isinstance(value, (dict, list)):
+            raise CosimError(f"--set {key}: expected one value (a number, true/false or a \"string\"), "
+                             f"got {text.strip()!r}; set each field by its own dotted name")
         top, _, rest = key.partition(".")
         if top in ("duration", "seed", "name", "description") and not rest:
             d[top] = value

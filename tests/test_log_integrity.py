@@ -21,6 +21,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
+from cosim.errors import CosimError
+
 ROOT = Path(__file__).resolve().parent.parent
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
 PER_TICK = ("/plant/truth", "/plant/wheels", "/motors", "/sensors/encoders", "/sensors/accelerometer",
@@ -31,19 +33,27 @@ def _env(**extra):
     return {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", **extra}
 
 
-def _start(out: Path, *args, chunk: int | None = None, scenario: str = "sprint", duration: str = "60"):
-    env = _env(**({"COSIM_MCAP_CHUNK_SIZE": str(chunk)} if chunk else {}))
+def _start(out: Path, *args, chunk: int | None = None, scenario: str = "sprint", duration: str = "60",
+           tmpdir: Path | None = None):
+    env = _env(**({"COSIM_MCAP_CHUNK_SIZE": str(chunk)} if chunk else {}),
+               **({"TMPDIR": str(tmpdir)} if tmpdir else {}))
     return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", scenario, "--duration", duration,
                              "--out", str(out), "--quiet", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for_ticks(out: Path, proc, min_bytes: int = 150_000, timeout: float = 60.0) -> None:
-    """Wait until the run is logging ticks: its partial file has grown past the start-up records."""
+def _wait_for_ticks(out: Path, proc, min_bytes: int = 150_000, timeout: float = 60.0,
+                    newer_than: float = 0.0) -> None:
+    """Wait until the run is logging ticks: its partial file has grown past the start-up records
+    (and was written after `newer_than`, not a stale one left by a killed run)."""
     partial = out.with_name(out.name + ".partial")
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
-        if partial.exists() and partial.stat().st_size >= min_bytes:
+        try:
+            st = partial.stat()
+        except FileNotFoundError:
+            st = None
+        if st is not None and st.st_size >= min_bytes and st.st_mtime > newer_than:
             return
         time.sleep(0.02)
     raise AssertionError(f"the run did not start logging (rc {proc.poll()})")
@@ -89,29 +99,67 @@ def check_log_consistent(path: Path) -> int:
     return k
 
 
-def test_random_interrupts_leave_consistent_logs(tmp_path, fmus):
-    """SIGINT (once or twice in quick succession) and SIGTERM at random moments of runs whose 16 KB
-    chunks are flushed every few ticks, so that many signals land while a chunk is being written."""
+def _fmu_dirs(tmp: Path) -> list[Path]:
+    return sorted(p for p in tmp.iterdir() if p.name.startswith("cosim-fmu-"))
+
+
+def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
+    """Real `cosim run` processes with 16 KB chunks (flushed every few ticks, so that many signals
+    land while a chunk is being written), in two batches, all with their own TMPDIR:
+
+    batch 1: SIGINT at a random moment, SIGINT three times in quick succession, SIGTERM, and one
+      SIGKILL on a target that already holds a previous log; while they run, a second writer on
+      one of their targets is refused;
+    batch 2: SIGTERM twice, and SIGINT to a run on the killed run's target (its stale lock must not
+      block it; its stale extracted FMUs are removed when batch 2 starts, the live runs' are not).
+    Every finalized log: statistics == index == stream read == ticks the run reached.
+    """
+    from cosim.cli import main
+
     rng = random.Random(13)
-    plan = [(signal.SIGINT, 1)] * 4 + [(signal.SIGINT, 2), (signal.SIGINT, 3), (signal.SIGTERM, 1),
-                                       (signal.SIGTERM, 2)]
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    killed = tmp_path / "killed.mcap"
+    killed.write_bytes(b"previous log")
+    batches = [[("SIGINT", 1, None), ("SIGINT", 3, None), ("SIGTERM", 1, None), ("SIGKILL", 1, killed)],
+               [("SIGTERM", 2, None), ("SIGINT", 1, killed)]]
     results = []
-    for batch in (plan[:4], plan[4:]):
+    for b, batch in enumerate(batches):
         procs = []
-        for i, (sig, times) in enumerate(batch):
-            out = tmp_path / f"{len(results) + i}-{sig.name}-{times}.mcap"
-            procs.append((out, sig, times, _start(out, chunk=16384)))
-        for out, sig, times, proc in procs:
-            _wait_for_ticks(out, proc)
+        started = time.time()
+        for i, (sig, times, target) in enumerate(batch):
+            out = target or tmp_path / f"{b}{i}-{sig}-{times}.mcap"
+            procs.append((out, sig, times, _start(out, chunk=16384, tmpdir=tmp)))
+        for out, _, _, proc in procs:
+            _wait_for_ticks(out, proc, newer_than=started + 0.01)
+        # every live run has its own two extracted FMUs; a start never removed a live run's
+        assert len(_fmu_dirs(tmp)) == 2 * len(procs)
+        if b == 0:
+            first = procs[0]
+            assert main(["run", "wet-patch", "--duration", "0.2", "--out", str(first[0]), "--quiet"]) == 2
+            assert capsys.readouterr().err.strip() == (
+                f"cosim: error: --out: {first[0]} is being written by another run (pid {first[3].pid}); "
+                f"wait for it to end or choose another --out")
         for out, sig, times, proc in procs:
             time.sleep(rng.uniform(0.0, 0.3))
             for _ in range(times):
-                proc.send_signal(sig)
+                proc.send_signal(getattr(signal, sig))
                 time.sleep(rng.uniform(0.0, 0.01))
         for out, sig, times, proc in procs:
             _, err = proc.communicate(timeout=60)
-            results.append((out, proc.returncode, err))
-    for out, rc, err in results:
+            results.append((out, sig, proc.returncode, err))
+        if b == 0:
+            # The killed run: the previous log untouched, its partial file, its (unlocked) lock file
+            # and its two FMU folders left; everyone else's folders removed at exit.
+            assert killed.read_bytes() == b"previous log"
+            assert killed.with_name("killed.mcap.partial").exists()
+            assert killed.with_name("killed.mcap.lock").exists()
+            assert len(_fmu_dirs(tmp)) == 2
+    assert _fmu_dirs(tmp) == []   # the killed run's, removed by the next start; the rest at exit
+    for out, sig, rc, err in results:
+        if sig == "SIGKILL":
+            assert rc == -signal.SIGKILL
+            continue
         assert rc == 130 and "Traceback" not in err, (out.name, rc, err)
         assert err.strip().splitlines()[-1] == "cosim: interrupted", err
         assert out.exists(), f"{out.name}: the finalized log was not moved onto its target"
@@ -121,53 +169,25 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus):
         assert 100 < k < 60_000, (out.name, k)
 
 
-def test_a_completed_run_is_consistent_and_atomic(tmp_path, fmus):
+def test_a_completed_run_is_consistent_and_atomic(tmp_path, fmus, monkeypatch):
+    from cosim.cli import main
+
     out = tmp_path / "done.mcap"
-    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", "0.3",
-                        "--out", str(out), "--quiet"], cwd=ROOT, env=_env(COSIM_MCAP_CHUNK_SIZE="8192"),
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    monkeypatch.setenv("COSIM_MCAP_CHUNK_SIZE", "8192")
+    assert main(["run", "x-move", "--duration", "0.3", "--out", str(out), "--quiet"]) == 0
     assert check_log_consistent(out) == 300
     assert sorted(p.name for p in tmp_path.iterdir()) == ["done.mcap"]
+    # A second writer in this very process (flock locks are per open file): refused too.
+    from cosim.output import OutputFile
 
-
-def test_a_second_writer_on_the_same_target_is_refused(tmp_path, fmus, capsys):
-    from cosim.cli import main
-    from cosim.logging.reader import log_summary
-
-    out = tmp_path / "S.mcap"
-    first = _start(out, scenario="x-move", duration="30")
+    holder = OutputFile(out)
+    holder.open()
     try:
-        _wait_for_ticks(out, first, min_bytes=1)
-        assert main(["run", "wet-patch", "--duration", "0.2", "--out", str(out), "--quiet"]) == 2
-        err = capsys.readouterr().err
-        assert err.strip() == (f"cosim: error: --out: {out} is being written by another run "
-                               f"(pid {first.pid}); wait for it to end or choose another --out")
-        assert not out.exists()            # the target appears only when the first run is finalized
+        with pytest.raises(CosimError, match="is being written by another run"):
+            OutputFile(out).open()
     finally:
-        first.send_signal(signal.SIGINT)
-        first.communicate(timeout=60)
-    assert first.returncode == 130
-    check_log_consistent(out)  # the first run's log, whole and alone
-    assert log_summary(out).metadata["scenario"]["name"] == "x-move"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["S.mcap"]
-
-
-def test_a_killed_run_leaves_the_old_target_and_no_stale_lock(tmp_path, fmus):
-    from cosim.cli import main
-
-    out = tmp_path / "k.mcap"
-    out.write_bytes(b"previous log")
-    proc = _start(out, scenario="x-move", duration="30")
-    _wait_for_ticks(out, proc, min_bytes=1)
-    proc.kill()
-    proc.communicate(timeout=30)
-    assert out.read_bytes() == b"previous log"   # never half-replaced
-    assert out.with_name("k.mcap.partial").exists() and out.with_name("k.mcap.lock").exists()
-    # The kernel dropped the dead run's lock: the next run on the target goes ahead.
-    assert main(["run", "x-move", "--duration", "0.2", "--out", str(out), "--quiet"]) == 0
-    assert check_log_consistent(out) == 200
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["k.mcap"]
+        holder.abort()
+    assert out.exists() and not (tmp_path / "done.mcap.lock").exists()
 
 
 @pytest.mark.parametrize("which", ["scenario", "builtin", "fmu"])
@@ -200,7 +220,7 @@ def test_out_into_a_directory_is_an_error(tmp_path, fmus, capsys):
     assert "is a directory" in capsys.readouterr().err
 
 
-def test_default_log_name_stays_in_logs(tmp_path, fmus):
+def test_default_log_name_stays_in_logs(tmp_path, fmus, monkeypatch):
     from cosim.output import default_log_path, safe_log_name
 
     assert safe_log_name("../../x") == "_.._x.mcap"
@@ -211,10 +231,11 @@ def test_default_log_name_stays_in_logs(tmp_path, fmus):
         p = default_log_path(name)
         assert p.parent == Path("logs") and "/" not in p.name and not p.name.startswith(".")
     # For real: a scenario named "../../escape" run from tmp_path writes tmp_path/logs/...
+    from cosim.cli import main
+
     sc = tmp_path / "evil.toml"
     sc.write_text('name = "../../escape"\nduration = 0.05\n')
-    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(sc), "--quiet"], cwd=tmp_path,
-                       env=_env(), capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(sc), "--quiet"]) == 0
     assert [p.name for p in (tmp_path / "logs").iterdir()] == ["_.._escape.mcap"]
     assert not (tmp_path.parent.parent / "escape.mcap").exists()

@@ -1,13 +1,11 @@
 """Long logs (issue 13): the column reader behind `cosim plot` / `cosim compare` gives exactly what
 the general reader gives, also for files without message indexes; the min/max decimation keeps every
-extreme; `cosim info` refuses a FIFO at once; extracted-FMU folders do not outlive their process."""
+extreme; `cosim info`, `plot` and `compare` refuse a FIFO or a pipe at once. (Extracted-FMU folders:
+tests/test_log_integrity.py, with the killed runs.)"""
 
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,12 +20,16 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def small_chunk_log(tmp_path_factory, fmus):
     """A real 0.6 s wet-patch run whose 16 KB chunks give ~100 chunks."""
+    from cosim.master import Simulation
+    from cosim.scenario import apply_overrides, load
+
     out = tmp_path_factory.mktemp("long") / "wp.mcap"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "COSIM_MCAP_CHUNK_SIZE": "16384"}
-    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "wet-patch", "--duration", "0.6",
-                        "--out", str(out), "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 0, r.stderr
+    os.environ["COSIM_MCAP_CHUNK_SIZE"] = "16384"
+    try:
+        s = Simulation(apply_overrides(load("wet-patch"), ["duration=0.6"]), out).run()
+    finally:
+        del os.environ["COSIM_MCAP_CHUNK_SIZE"]
+    assert s.completed
     return out
 
 
@@ -110,67 +112,29 @@ def test_envelope_keeps_every_extreme():
     assert len(short_t) == 100
 
 
-def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log):
+def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log, capsys):
+    from cosim.cli import main
+
     fifo = tmp_path / "pipe.mcap"
-    os.mkfifo(fifo)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    os.mkfifo(fifo)          # nobody writes it: opening it would block forever
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "cosim.cli", "info", str(fifo)], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=30)
-    assert time.monotonic() - t0 < 20
-    assert r.returncode == 2 and r.stderr.strip() == (
+    assert main(["info", str(fifo)]) == 2
+    assert time.monotonic() - t0 < 5
+    assert capsys.readouterr().err.strip() == (
         f"cosim: error: log: {fifo} is a pipe (FIFO); logs are read by seeking to their summary, so a "
         f"regular file is needed (save the stream to a file first)")
-    # A log piped to stdin: the same plain message, not "not an MCAP file".
-    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "info", "/dev/stdin"], cwd=ROOT, env=env,
-                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    _, err = p.communicate(input=small_chunk_log.read_bytes()[:65536], timeout=30)
-    assert p.returncode == 2 and b"is a pipe (FIFO)" in err and b"Traceback" not in err
-    # stdin redirected from the file itself is a regular file: it works.
-    with open(small_chunk_log, "rb") as src:
-        r = subprocess.run([sys.executable, "-m", "cosim.cli", "info", "/dev/stdin"], cwd=ROOT, env=env,
-                           stdin=src, capture_output=True, text=True, timeout=30)
-    assert r.returncode == 0 and "/plant/truth" in r.stdout
-
-
-def _fmu_dirs(tmp: Path) -> list[Path]:
-    return sorted(p for p in tmp.iterdir() if p.name.startswith("cosim-fmu-"))
-
-
-def test_extracted_fmus_are_removed_at_exit_and_after_a_kill(tmp_path, fmus):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp)}
-    run = [sys.executable, "-m", "cosim.cli", "run", "x-move", "--quiet"]
-    # A killed run (SIGKILL: no exit handler) leaves its two folders behind...
-    out = tmp_path / "k.mcap"
-    proc = subprocess.Popen([*run, "--duration", "30", "--out", str(out)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while not out.with_name("k.mcap.partial").exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    left = _fmu_dirs(tmp)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=30)
-    assert len(left) == 2 and all((d / ".owner.lock").exists() for d in left)
-    assert _fmu_dirs(tmp) == left
-    # ... the next start finds them by their free locks and removes them; a live process's folders
-    # are not touched by another's clean-up ...
-    from cosim.fmu import clean_stale_extractions
-
-    live = subprocess.Popen([*run, "--duration", "30", "--out", str(tmp_path / "live.mcap")], cwd=ROOT,
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # A log given through a pipe (`cat LOG | cosim info /dev/stdin`): the same plain message.
+    r, w = os.pipe()
     try:
-        deadline = time.monotonic() + 60
-        while not (tmp_path / "live.mcap.partial").exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        # the live run cleaned the killed run's folders when it started ("the next start")
-        live_dirs = _fmu_dirs(tmp)
-        assert len(live_dirs) == 2 and not set(live_dirs) & set(left)
-        assert clean_stale_extractions(str(tmp)) == []
-        assert _fmu_dirs(tmp) == live_dirs
+        os.write(w, small_chunk_log.read_bytes()[:4096])
+        assert main(["info", f"/dev/fd/{r}"]) == 2
+        assert "is a pipe (FIFO)" in capsys.readouterr().err
     finally:
-        live.send_signal(signal.SIGINT)
-        live.wait(timeout=60)
-    # ... and which removes its own at exit (Ctrl-C included).
-    assert live.returncode == 130 and _fmu_dirs(tmp) == []
+        os.close(r)
+        os.close(w)
+    for cmd in (["plot", str(fifo), "--out", str(tmp_path / "p.png")], ["compare", str(fifo)]):
+        assert main(cmd) == 2 and "is a pipe (FIFO)" in capsys.readouterr().err
+    # A regular file behind /dev/stdin-like paths works.
+    with open(small_chunk_log, "rb") as f:
+        assert main(["info", f"/dev/fd/{f.fileno()}"]) == 0
+    assert "/plant/truth" in capsys.readouterr().out

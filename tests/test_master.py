@@ -475,7 +475,7 @@ _MEMORY_SCRIPT = textwrap.dedent("""
     for k in range(1, sim.n_ticks + 1):
         sim.step()
         if k in (5000, 20000):
-            marks[k] = (rss(), os.path.getsize(sys.argv[1]))
+            marks[k] = (rss(), os.path.getsize(sys.argv[1] + ".partial"))  # written beside its target
     s = sim.finish()
     print(s.completed, marks[5000][0], marks[20000][0], marks[5000][1], os.path.getsize(sys.argv[1]))
 """)

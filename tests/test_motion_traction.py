@@ -75,17 +75,32 @@ def test_mask_slip_ignores_slip_near_v_max():
 
 
 def test_overrides_and_modes():
-    opts = apply_overrides(MotionOptions(), {"planner.clamp_accel": "true", "traction.eps_slip": "0.3",
-                                             "traction.hold_ticks": "12"})
+    opts = apply_overrides(MotionOptions(), {"planner.clamp_accel": True, "traction.eps_slip": 0.3,
+                                             "traction.hold_ticks": 12})
     assert opts.planner.clamp_accel is True and opts.traction.eps_slip == 0.3
     assert opts.traction.hold_ticks == 12
+    assert apply_overrides(MotionOptions(), {"traction.eps_slip": 1}).traction.eps_slip == 1.0  # an int is a number
     fixed = MotionOptions.from_mode("fixed").as_dict()
     report = MotionOptions.from_mode("report").as_dict()
     flags = [k for k, v in fixed.items() if isinstance(v, bool)]
     assert flags and all(fixed[k] for k in flags) and not any(report[k] for k in flags)
-    for bad, match in (({"planner.clamp": "1"}, "planner.clamp"), ({"planner.clamp_accel": "maybe"}, "maybe"),
-                       ({"traction.eps_slip": "nan"}, "eps_slip"), ({"traction.hold_ticks": "1.5"}, "hold_ticks"),
-                       ({"mode": "best"}, "best"), ({"planner.sample_time": "0"}, "sample_time")):
+    # Strict types (issue 13): strings are not numbers or flags, floats are not tick counts; the
+    # planner's sample time is the master's tick, not settable; thresholds within sane ranges.
+    for bad, match in (({"planner.clamp": True}, "planner.clamp"), ({"planner.clamp_accel": "maybe"}, "maybe"),
+                       ({"planner.clamp_accel": "true"}, "clamp_accel: expected true or false"),
+                       ({"planner.clamp_accel": 1}, "clamp_accel: expected true or false"),
+                       ({"traction.eps_slip": "0.3"}, "eps_slip: expected a number, got '0.3'"),
+                       ({"traction.eps_slip": "\uff16"}, "eps_slip: expected a number"),
+                       ({"traction.eps_slip": float("nan")}, "eps_slip"),
+                       ({"traction.hold_ticks": 1.5}, "hold_ticks"), ({"traction.hold_ticks": 12.0}, "hold_ticks"),
+                       ({"traction.hold_ticks": "12"}, "hold_ticks: expected an integer"),
+                       ({"mode": "best"}, "best"), ({"planner.sample_time": 1e-300}, "sample_time: not settable"),
+                       ({"planner.sample_time": 0.001}, "sample_time: not settable"),
+                       ({"planner.eps_position": 1e-300}, r"eps_position: must be in \[0.0001, 0.1\] m"),
+                       ({"planner.sync_precision": 5.0}, "sync_precision: must be in"),
+                       ({"planner.parking_gain": 0.5}, "parking_gain: must be in"),
+                       ({"traction.sf_min": 0.0}, "sf_min: must be in"),
+                       ({"traction.eps_slip": 1e9}, "eps_slip: must be in")):
         with pytest.raises(CosimError, match=match):
             apply_overrides(MotionOptions(), bad)
 

@@ -35,7 +35,7 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
         # seeks of the indexed reader: refuse it at once, without opening it.
         st = os.stat(path)
         if stat.S_ISDIR(st.st_mode):
-            raise CosimError(f"log: {path} is a directory, not an MCAP file")
+            raise CosimError(f"log: cannot open {path}: it is a directory, not an MCAP file")
         if not stat.S_ISREG(st.st_mode):
             kind = "a pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else "not a regular file"
             raise CosimError(f"log: {path} is {kind}; logs are read by seeking to their summary, so a "

@@ -109,31 +109,53 @@ class MotionOptions:
         return out
 
 
-def _parse(key: str, text, kind):
+#: Fields a scenario may not set: the planner's SAMPLE_TIME is the master's tick (1 ms), not a knob
+#: (planner.sample_time = 1e-300 ran with overflow warnings to a robot at 3.7 m/s with v_max 1).
+NOT_SETTABLE = {"planner.sample_time": "it is the master's 1 ms tick"}
+
+#: Sane ranges of the thresholds a scenario may set: (low, high, unit), both ends included. They keep
+#: each threshold within a factor of ~10-100 of the report's value and inside what its role allows
+#: (a factor in (0, 1], a gain >= 1, a tick count that fits in a run).
+RANGES = {
+    "planner.hysteresis_band": (0.0, 1.0, "m/s"),
+    "planner.eps_position": (1e-4, 0.1, "m"),
+    "planner.eps_velocity": (1e-4, 0.5, "m/s"),
+    "planner.eps_velocity2": (1e-3, 2.0, "m/s"),
+    "planner.sync_precision": (1e-4, 0.1, "s"),
+    "planner.parking_gain": (1.0, 10.0, ""),
+    "traction.eps_slip": (0.01, 10.0, "m/s^2"),
+    "traction.eps_sf_last": (1e-4, 0.5, ""),
+    "traction.eps_dsf_last": (1e-4, 0.5, ""),
+    "traction.eps_stand_val": (0.01, 0.5, ""),
+    "traction.sf_min": (0.01, 1.0, ""),
+    "traction.roundmax": (0, 1000, "ticks"),
+    "traction.hold_ticks": (0, 100_000, "ticks"),
+    "traction.settle_ticks": (0, 100_000, "ticks"),
+}
+
+
+def _parse(key: str, value, kind):
+    """A value of the field's own type: true/false for a bool, an integer for an int, a number (an
+    integer or a float, never a string such as "6") for a float."""
     if kind is bool:
-        if isinstance(text, bool):
-            return text
-        s = str(text).strip().lower()
-        if s in ("true", "1", "yes", "on"):
-            return True
-        if s in ("false", "0", "no", "off"):
-            return False
-        raise CosimError(f"{key}: expected true or false, got {text!r}")
-    try:
-        if kind is int:
-            if isinstance(text, float) and not text.is_integer():
-                raise ValueError
-            return int(text)
-        value = float(text)
-    except (TypeError, ValueError):
-        raise CosimError(f"{key}: expected {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+        if isinstance(value, bool):
+            return value
+        raise CosimError(f"{key}: expected true or false, got {value!r}")
+    if kind is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise CosimError(f"{key}: expected an integer, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CosimError(f"{key}: expected a number, got {value!r}")
+    value = float(value)
     if value != value or value in (float("inf"), float("-inf")):
-        raise CosimError(f"{key}: expected a finite number, got {text!r}")
+        raise CosimError(f"{key}: expected a finite number, got {value!r}")
     return value
 
 
 def apply_overrides(options: MotionOptions, overrides: dict) -> MotionOptions:
-    """Set fields from {"planner.clamp_accel": "true", "mode": "fixed", ...} (values may be strings).
+    """Set fields from {"planner.clamp_accel": True, "mode": "fixed", ...} (values of the fields'
+    types, as TOML gives them: no strings for numbers or flags).
 
     "mode" is applied first (it resets every fix), then the other keys. Unknown keys, wrong types
     and out-of-range values raise CosimError naming the key and value. Returns `options`.
@@ -148,10 +170,17 @@ def apply_overrides(options: MotionOptions, overrides: dict) -> MotionOptions:
         fields = {f.name: f for f in dataclasses.fields(target)} if target is not None else {}
         if name not in fields:
             raise CosimError(f"{key}: unknown motion option (known: {', '.join(options.as_dict())})")
+        if key in NOT_SETTABLE:
+            raise CosimError(f"{key}: not settable ({NOT_SETTABLE[key]})")
         kind = type(getattr(target, name))
         value = _parse(key, text, kind)
         if kind is not bool and value < 0:
             raise CosimError(f"{key}: expected a value >= 0, got {text!r}")
+        if key in RANGES:
+            lo, hi, unit = RANGES[key]
+            if not lo <= value <= hi:
+                raise CosimError(f"{key}: must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}, "
+                                 f"got {text!r}")
         setattr(target, name, value)
     validate(options)
     return options
