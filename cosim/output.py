@@ -140,9 +140,10 @@ class OutputFile:
                 raise CosimError(f"{self.what}: {self.requested} is being written by another run"
                                  f"{f' (pid {other})' if other else ''}; wait for it to end or choose "
                                  f"another --out") from None
-            except OSError as exc:  # a filesystem without flock
-                os.close(fd)
-                raise CosimError(f"{self.what}: cannot lock {self.lock_path}: {exc.strerror or exc}") from None
+            except OSError:
+                # A filesystem without flock (some network or FUSE mounts): the run goes ahead,
+                # still atomic, but a second writer cannot be detected there.
+                return fd
             # The holder we raced with may have removed the file after we opened it: then our lock is
             # on a deleted inode, which nobody else would see. Retry on the current file.
             try:
