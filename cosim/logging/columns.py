@@ -18,8 +18,10 @@ in time order, so a one-tick spike or flag stays visible at any zoom the figure 
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Mapping, Sequence
 from operator import itemgetter
 from pathlib import Path
@@ -172,12 +174,19 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
         for topic in wanted:
             if topic not in by_topic and topic not in TOPICS:
                 raise CosimError(f"topic: {topic!r} is not in {path} nor in the topic catalogue")
-        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            if sinks.keys().isdisjoint(ci.message_index_offsets) and ci.message_index_offsets:
-                continue   # no wanted channel in this chunk
-            _read_chunk(f, ci, sinks, path)
-            for sink in sinks.values():
-                sink.flush()
+        chunks = [ci for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+                  if not ci.message_index_offsets or not sinks.keys().isdisjoint(ci.message_index_offsets)]
+        # Reading, decompressing and checking the next chunk (zstd, crc32 and pread release the GIL)
+        # overlaps with decoding this one's messages in the main thread.
+        fd = f.fileno()
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-read") as pool:
+            ahead = pool.submit(_load_chunk, fd, chunks[0], path) if chunks else None
+            for i, ci in enumerate(chunks):
+                data, index = ahead.result()
+                ahead = pool.submit(_load_chunk, fd, chunks[i + 1], path) if i + 1 < len(chunks) else None
+                _decode_chunk(data, index, ci, sinks, path)
+                for sink in sinks.values():
+                    sink.flush()
     out = {}
     for topic, fields in wanted.items():
         parts = by_topic.get(topic)
@@ -193,9 +202,9 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
     return out
 
 
-def _read_chunk(f, ci, sinks: dict[int, _Sink], path) -> None:
-    f.seek(ci.chunk_start_offset)
-    raw = f.read(ci.chunk_length)
+def _load_chunk(fd: int, ci, path) -> tuple[bytes, bytes]:
+    """A chunk's records, decompressed and CRC-checked, and its message index records (raw)."""
+    raw = os.pread(fd, ci.chunk_length, ci.chunk_start_offset)
     if len(raw) != ci.chunk_length:
         raise CosimError(f"log: {path} is truncated (a chunk ends past the end of the file)")
     opcode, length = _RECORD_HEAD.unpack_from(raw, 0)
@@ -213,12 +222,20 @@ def _read_chunk(f, ci, sinks: dict[int, _Sink], path) -> None:
         raise CosimError(f"log: {path} is corrupt: a chunk at {ci.chunk_start_offset} has the wrong size")
     if crc and zlib.crc32(data) != crc:
         raise CosimError(f"log: {path} is corrupt: CRC mismatch in the chunk at {ci.chunk_start_offset}")
+    index = b""
+    if ci.message_index_offsets:
+        index = os.pread(fd, ci.message_index_length, ci.chunk_start_offset + ci.chunk_length)
+        if len(index) != ci.message_index_length:
+            raise CosimError(f"log: {path} is truncated (a message index ends past the end of the file)")
+    return data, index
+
+
+def _decode_chunk(data: bytes, index: bytes, ci, sinks: dict[int, _Sink], path) -> None:
+    """Hand the wanted channels' messages of one chunk to their sinks."""
     wanted = [c for c in ci.message_index_offsets if c in sinks]
     view = memoryview(data)
     raw_bytes = np.frombuffer(data, dtype=np.uint8)
     if ci.message_index_offsets:
-        f.seek(ci.chunk_start_offset + ci.chunk_length)
-        index = f.read(ci.message_index_length)
         base = ci.chunk_start_offset + ci.chunk_length
         for cid in wanted:
             at = ci.message_index_offsets[cid] - base
