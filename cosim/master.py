@@ -838,8 +838,9 @@ class Simulation:
                     self.log.close()
                 self._output.commit()
         except BaseException:
+            # Not finalized or not moved (a full disk...): the partial file stays for recovery.
             if self._output is not None and self._output.locked:
-                self._output.abort()
+                self._output.abandon()
             raise
         finally:
             for f in (self.plant, *self.motors):

@@ -8,6 +8,7 @@ writer):
     ... McapLog(out.partial) ... log.close()
     out.commit()               # fsync, rename logs/sprint.mcap.partial -> logs/sprint.mcap, unlock
     # or out.abort()           # nothing worth keeping: remove the partial file, unlock
+    # or out.abandon()         # the log could not be finalized: unlock, keep the partial file
 
 - One writer per target: `open()` takes an exclusive lock (flock) on `TARGET.lock` beside the target
   and refuses, with one line naming the other run's pid, when another process holds it. The kernel
@@ -202,6 +203,12 @@ class OutputFile:
             pass
         finally:
             self._release()
+
+    def abandon(self) -> Path:
+        """Release the lock and leave the partial file where it is: the log could not be finalized
+        (e.g. the disk is full) and what it holds may still be recovered. Returns its path."""
+        self._release()
+        return self.write_path
 
     @property
     def locked(self) -> bool:
