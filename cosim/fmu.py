@@ -144,12 +144,15 @@ def _extraction_dir(identifier: str) -> str:
         _stale_cleaned = True
         clean_stale_extractions()
     tmp = tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{identifier}-")
-    fd = os.open(os.path.join(tmp, OWNER_LOCK), os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    # The lock is taken before the lock file gets its name, so a clean-up never sees it unlocked.
+    staging = os.path.join(tmp, OWNER_LOCK + ".new")
+    fd = os.open(staging, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
     _TMPDIRS.append((tmp, fd))
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:  # a temp filesystem without flock: the folder is still removed at exit
         pass
+    os.rename(staging, os.path.join(tmp, OWNER_LOCK))
     return tmp
 
 
