@@ -104,15 +104,15 @@ def _fmu_dirs(tmp: Path) -> list[Path]:
 
 
 def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
-    """Real `cosim run` processes with 16 KB chunks (flushed every few ticks, so that many signals
-    land while a chunk is being written), in two batches, all with their own TMPDIR:
+    """Real `cosim run` processes with 16 KB chunks (flushed every few ticks, so that a signal often
+    lands while a chunk is being written), all with their own TMPDIR:
 
-    batch 1: SIGINT at a random moment, SIGINT three times in quick succession, SIGTERM, and one
-      SIGKILL on a target that already holds a previous log; while they run, a second writer on
-      one of their targets is refused;
-    batch 2: SIGTERM twice, and SIGINT to a run on the killed run's target (its stale lock must not
-      block it; its stale extracted FMUs are removed when batch 2 starts, the live runs' are not).
-    Every finalized log: statistics == index == stream read == ticks the run reached.
+    A gets SIGINT once, B three times in quick succession, at random moments; K is killed (SIGKILL)
+    on a target that holds a previous log; then D runs on K's target (K's stale lock must not block
+    it, K's extracted FMUs are removed when D starts, A's and B's are not: they are paused with
+    SIGSTOP meanwhile, holding their locks and folders) and gets SIGTERM twice.
+    While A runs, a second writer on its target is refused. Every finalized log: statistics ==
+    index == stream read == ticks the run reached; no partial or lock file and no FMU folder left.
     """
     from cosim.cli import main
 
@@ -121,45 +121,42 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
     tmp.mkdir()
     killed = tmp_path / "killed.mcap"
     killed.write_bytes(b"previous log")
-    batches = [[("SIGINT", 1, None), ("SIGINT", 3, None), ("SIGTERM", 1, None), ("SIGKILL", 1, killed)],
-               [("SIGTERM", 2, None), ("SIGINT", 1, killed)]]
-    results = []
-    for b, batch in enumerate(batches):
-        procs = []
-        started = time.time()
-        for i, (sig, times, target) in enumerate(batch):
-            out = target or tmp_path / f"{b}{i}-{sig}-{times}.mcap"
-            procs.append((out, sig, times, _start(out, chunk=16384, tmpdir=tmp)))
-        for out, _, _, proc in procs:
-            _wait_for_ticks(out, proc, newer_than=started + 0.01)
-        # every live run has its own two extracted FMUs; a start never removed a live run's
-        assert len(_fmu_dirs(tmp)) == 2 * len(procs)
-        if b == 0:
-            first = procs[0]
-            assert main(["run", "wet-patch", "--duration", "0.2", "--out", str(first[0]), "--quiet"]) == 2
-            assert capsys.readouterr().err.strip() == (
-                f"cosim: error: --out: {first[0]} is being written by another run (pid {first[3].pid}); "
-                f"wait for it to end or choose another --out")
-        for out, sig, times, proc in procs:
-            time.sleep(rng.uniform(0.0, 0.3))
-            for _ in range(times):
-                proc.send_signal(getattr(signal, sig))
-                time.sleep(rng.uniform(0.0, 0.01))
-        for out, sig, times, proc in procs:
-            _, err = proc.communicate(timeout=60)
-            results.append((out, sig, proc.returncode, err))
-        if b == 0:
-            # The killed run: the previous log untouched, its partial file, its (unlocked) lock file
-            # and its two FMU folders left; everyone else's folders removed at exit.
-            assert killed.read_bytes() == b"previous log"
-            assert killed.with_name("killed.mcap.partial").exists()
-            assert killed.with_name("killed.mcap.lock").exists()
-            assert len(_fmu_dirs(tmp)) == 2
-    assert _fmu_dirs(tmp) == []   # the killed run's, removed by the next start; the rest at exit
-    for out, sig, rc, err in results:
-        if sig == "SIGKILL":
-            assert rc == -signal.SIGKILL
-            continue
+    runs = {name: (tmp_path / f"{name}.mcap", sig, times)
+            for name, sig, times in (("A", "SIGINT", 1), ("B", "SIGINT", 3))}
+    procs = {name: _start(out, chunk=16384, tmpdir=tmp) for name, (out, _, _) in runs.items()}
+    procs["K"] = _start(killed, chunk=16384, tmpdir=tmp)
+    for name, proc in procs.items():
+        _wait_for_ticks(killed if name == "K" else runs[name][0], proc)
+        proc.send_signal(signal.SIGSTOP)   # paused (locks and folders held), short logs, free CPU
+    assert len(_fmu_dirs(tmp)) == 6   # each live run has its own two extracted FMUs
+    out_a = runs["A"][0]
+    assert main(["run", "wet-patch", "--duration", "0.2", "--out", str(out_a), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"cosim: error: --out: {out_a} is being written by another run (pid {procs['A'].pid}); "
+        f"wait for it to end or choose another --out")
+    # K killed: the previous log untouched; its partial file, its (unlocked) lock file and its two
+    # FMU folders left.
+    procs.pop("K").kill()
+    time.sleep(0.2)
+    assert killed.read_bytes() == b"previous log"
+    assert killed.with_name("killed.mcap.partial").exists() and killed.with_name("killed.mcap.lock").exists()
+    assert len(_fmu_dirs(tmp)) == 6
+    started = time.time()
+    runs["D"] = (killed, "SIGTERM", 2)
+    procs["D"] = _start(killed, chunk=16384, tmpdir=tmp)
+    _wait_for_ticks(killed, procs["D"], newer_than=started + 0.01)
+    assert len(_fmu_dirs(tmp)) == 6   # K's two removed by D's start; A's and B's untouched
+    for name in ("A", "B"):
+        procs[name].send_signal(signal.SIGCONT)
+    for name, proc in procs.items():
+        time.sleep(rng.uniform(0.0, 0.3))
+        for _ in range(runs[name][2]):
+            proc.send_signal(getattr(signal, runs[name][1]))
+            time.sleep(rng.uniform(0.0, 0.01))
+    results = [(runs[name][0], proc.returncode, proc.communicate(timeout=60)[1]) for name, proc in procs.items()]
+    assert _fmu_dirs(tmp) == []   # removed at exit, Ctrl-C and SIGTERM included
+    for out, _, err in results:
+        rc = [p for n, p in procs.items() if runs[n][0] == out][0].returncode
         assert rc == 130 and "Traceback" not in err, (out.name, rc, err)
         assert err.strip().splitlines()[-1] == "cosim: interrupted", err
         assert out.exists(), f"{out.name}: the finalized log was not moved onto its target"
