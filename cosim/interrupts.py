@@ -48,12 +48,18 @@ class DeferredInterrupts:
         self._act(signum, frame)
 
     def _act(self, signum, frame) -> None:
+        """What the previous handler does; a KeyboardInterrupt carries the signal's name."""
+        name = signal.Signals(signum).name
         prev = self._previous.get(signum)
         if callable(prev):
-            prev(signum, frame)
-        elif prev == signal.SIG_IGN:
+            try:
+                prev(signum, frame)
+            except KeyboardInterrupt:
+                raise KeyboardInterrupt(name) from None
             return
-        raise KeyboardInterrupt
+        if prev == signal.SIG_IGN:
+            return
+        raise KeyboardInterrupt(name)
 
     def check(self) -> None:
         """End a critical section: raise KeyboardInterrupt if a signal came during it."""

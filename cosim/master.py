@@ -455,8 +455,8 @@ class Simulation:
             raise
         try:
             intr.check()
-        except KeyboardInterrupt:
-            self.finish("interrupted")
+        except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
+            self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
             raise
 
     def _start(self) -> None:
@@ -862,8 +862,8 @@ class Simulation:
                     progress(self.k, n)
         except CosimError as exc:
             error = str(exc)
-        except KeyboardInterrupt:
-            self.finish("interrupted")
+        except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
+            self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
             raise
         except BaseException as exc:
             self.finish(f"{type(exc).__name__}: {exc}")

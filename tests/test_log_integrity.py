@@ -103,6 +103,14 @@ def _fmu_dirs(tmp: Path) -> list[Path]:
     return sorted(p for p in tmp.iterdir() if p.name.startswith("cosim-fmu-"))
 
 
+def _last_event(path: Path) -> str:
+    import orjson
+
+    with open(path, "rb") as f:
+        msgs = [m for _, _, m in make_reader(f).iter_messages(topics=["/events"])]
+    return orjson.loads(msgs[-1].data)["message"]
+
+
 def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
     """Real `cosim run` processes with 16 KB chunks (flushed every few ticks, so that a signal often
     lands while a chunk is being written), all with their own TMPDIR:
@@ -164,6 +172,8 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
         assert not out.with_name(out.name + ".lock").exists()
         k = check_log_consistent(out)
         assert 100 < k < 60_000, (out.name, k)
+        sig = [runs[n][1] for n in procs if runs[n][0] == out][0]
+        assert _last_event(out) == f"run end at {k / 1000:.3f} s: interrupted ({sig})"
 
 
 def test_a_completed_run_is_consistent_and_atomic(tmp_path, fmus, monkeypatch):
