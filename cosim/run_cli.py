@@ -44,7 +44,20 @@ def cmd_run(args) -> int:
     overrides = list(args.set or [])
     # --seed and --duration go through the scenario's validation, as --set seed=... would: one
     # message naming the field ("seed: expected a non-negative integer, got 'x'") for any bad value.
-    # Both must be plain decimal numbers (not TOML: `--duration 0x10` or `1_0` are refused).
+    # Both must be plain decimal numbers (not TOML: `--duration 0x10` or `1_0` are refused); given
+    # beside `--set seed=...` they would set the same value twice (refused by apply_overrides).
+    # One value per field on the command line: a key given twice is a mistake, not "the last wins"
+    # (a script composing override lists for `apply_overrides` keeps last-wins).
+    set_keys: dict[str, str] = {}
+    for item in overrides:
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if key in set_keys:
+            raise CosimError(f"--set {key}: given twice ({set_keys[key]!r}, then {text.strip()!r}); give it once")
+        set_keys[key] = text.strip()
+    for option, key in (("--seed", "seed"), ("--duration", "duration")):
+        if getattr(args, key) is not None and key in set_keys:
+            raise CosimError(f"{option}: {key} is also given by --set {key}=...; give it once")
     if args.seed is not None:
         if not _DECIMAL_INT.fullmatch(args.seed):
             raise CosimError(f"--seed: expected a non-negative decimal integer, got {args.seed!r}")

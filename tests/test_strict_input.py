@@ -41,6 +41,9 @@ def _refused(capsys, args, *fragments):
     (["--set", "plant.x0=1"], ["plant.x0: the start pose is set once, as robot.x0"]),
     (["--set", "plant.phi0=0.5"], ["plant.phi0", "robot.phi0"]),
     (["--set", "plant.mu={c1=0.5}"], ["--set plant.mu: expected one value"]),
+    (["--set", "planner.a_max=1", "--set", "planner.a_max=2"], ["--set planner.a_max: given twice ('1', then '2')"]),
+    (["--set", "seed=3", "--seed", "4"], ["--seed: seed is also given by --set seed=...; give it once"]),
+    (["--set", "duration=1"], ["--duration: duration is also given by --set duration="]),
 ])
 def test_bad_numbers_and_second_sources_are_refused(capsys, fmus, tmp_path, args, fragments):
     out = tmp_path / "never.mcap"
