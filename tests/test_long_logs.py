@@ -54,18 +54,21 @@ def test_columns_equal_the_general_reader(small_chunk_log):
             np.testing.assert_array_equal(a, b)
 
 
-def test_columns_without_message_indexes_and_with_nulls(tmp_path):
-    """A file by the official mcap writer with chunk indexes only (no message index): the chunks are
-    scanned; JSON nulls become NaN; a wanted field a message lacks is a one-line error."""
+@pytest.mark.parametrize("index, compression", [("CHUNK", "ZSTD"), ("ALL", "NONE"), ("ALL", "LZ4")])
+def test_columns_of_other_writers_and_nulls(tmp_path, index, compression):
+    """Files by the official mcap writer: with chunk indexes only (no message index: the chunks are
+    scanned), uncompressed or lz4 chunks; JSON nulls become NaN; a wanted field a message lacks is a
+    one-line error."""
     import orjson
-    from mcap.writer import IndexType, Writer
+    from mcap.writer import CompressionType, IndexType, Writer
 
     from cosim.logging.columns import read_columns
     from cosim.logging.writer import EPOCH_NS
 
-    path = tmp_path / "noindex.mcap"
+    path = tmp_path / "other.mcap"
     with open(path, "wb") as f:
-        w = Writer(f, chunk_size=2048, index_types=IndexType.CHUNK)
+        w = Writer(f, chunk_size=2048, index_types=getattr(IndexType, index),
+                   compression=getattr(CompressionType, compression))
         w.start()
         sid = w.register_schema("turtle.PlantTruth", "jsonschema", b"{}")
         truth = w.register_channel("/plant/truth", "json", sid)
