@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.output import default_log_path
+
+
+_DECIMAL_INT = re.compile(r"[0-9]+", re.ASCII)
+_DECIMAL = re.compile(r"([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?", re.ASCII)
 
 
 def _progress(stream):
@@ -38,13 +44,32 @@ def cmd_run(args) -> int:
     overrides = list(args.set or [])
     # --seed and --duration go through the scenario's validation, as --set seed=... would: one
     # message naming the field ("seed: expected a non-negative integer, got 'x'") for any bad value.
+    # Both must be plain decimal numbers (not TOML: `--duration 0x10` or `1_0` are refused); given
+    # beside `--set seed=...` they would set the same value twice (refused by apply_overrides).
+    # One value per field on the command line: a key given twice is a mistake, not "the last wins"
+    # (a script composing override lists for `apply_overrides` keeps last-wins).
+    set_keys: dict[str, str] = {}
+    for item in overrides:
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if key in set_keys:
+            raise CosimError(f"--set {key}: given twice ({set_keys[key]!r}, then {text.strip()!r}); give it once")
+        set_keys[key] = text.strip()
+    for option, key in (("--seed", "seed"), ("--duration", "duration")):
+        if getattr(args, key) is not None and key in set_keys:
+            raise CosimError(f"{option}: {key} is also given by --set {key}=...; give it once")
     if args.seed is not None:
+        if not _DECIMAL_INT.fullmatch(args.seed):
+            raise CosimError(f"--seed: expected a non-negative decimal integer, got {args.seed!r}")
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:
-        overrides.append(f"duration={args.duration}")
+        if not _DECIMAL.fullmatch(args.duration):
+            raise CosimError(f"--duration: expected a decimal number of seconds (e.g. 2.5), got {args.duration!r}")
+        overrides.append(f"duration={float(args.duration)!r}")
     if overrides:
         sc = scn.apply_overrides(sc, overrides)
-    out = Path(args.out) if args.out else Path("logs") / f"{sc.name}.mcap"
+    # The default name comes from the scenario's name, sanitized so that it stays in logs/.
+    out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
         sim = Simulation(sc, out)
     except (ValueError, TypeError, ArithmeticError) as exc:

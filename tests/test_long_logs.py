@@ -1,0 +1,143 @@
+"""Long logs (issue 13): the column reader behind `cosim plot` / `cosim compare` gives exactly what
+the general reader gives, also for files without message indexes; the min/max decimation keeps every
+extreme; `cosim info`, `plot` and `compare` refuse a FIFO or a pipe at once. (Extracted-FMU folders:
+tests/test_log_integrity.py, with the killed runs.)"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.errors import CosimError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def small_chunk_log(tmp_path_factory, fmus):
+    """A real 0.6 s wet-patch run whose 16 KB chunks give ~100 chunks."""
+    from cosim.master import Simulation
+    from cosim.scenario import apply_overrides, load
+
+    out = tmp_path_factory.mktemp("long") / "wp.mcap"
+    os.environ["COSIM_MCAP_CHUNK_SIZE"] = "16384"
+    try:
+        s = Simulation(apply_overrides(load("wet-patch"), ["duration=0.6"]), out).run()
+    finally:
+        del os.environ["COSIM_MCAP_CHUNK_SIZE"]
+    assert s.completed
+    return out
+
+
+WANTED = {"/plant/truth": ["x", "ax_local", "vy"], "/plant/wheels": ["slip", "N"],
+          "/traction": ["safety_factor", "slip_x"], "/sensors/encoders": ["counts"],
+          "/sensors/vision": ["x", "t_taken"], "/observer": ["a_local", "slip_y"]}
+
+
+def test_columns_equal_the_general_reader(small_chunk_log):
+    from cosim.logging.columns import read_columns
+    from cosim.logging.reader import log_summary, read_topics_arrays
+
+    assert log_summary(small_chunk_log).chunk_count > 50
+    fast = read_columns(small_chunk_log, WANTED)
+    ref = read_topics_arrays(small_chunk_log, list(WANTED))
+    for topic, fields in WANTED.items():
+        assert len(fast[topic]["t_ns"]) > 10
+        np.testing.assert_array_equal(fast[topic]["t_ns"], ref[topic]["t_ns"])
+        for name in fields:
+            a, b = fast[topic][name], ref[topic][name]
+            assert a.shape == b.shape and a.dtype == b.dtype, (topic, name, a.dtype, b.dtype)
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("index, compression", [("CHUNK", "ZSTD"), ("ALL", "NONE"), ("ALL", "LZ4")])
+def test_columns_of_other_writers_and_nulls(tmp_path, index, compression):
+    """Files by the official mcap writer: with chunk indexes only (no message index: the chunks are
+    scanned), uncompressed or lz4 chunks; JSON nulls become NaN; a wanted field a message lacks is a
+    one-line error."""
+    import orjson
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    from cosim.logging.columns import read_columns
+    from cosim.logging.writer import EPOCH_NS
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=2048, index_types=getattr(IndexType, index),
+                   compression=getattr(CompressionType, compression))
+        w.start()
+        sid = w.register_schema("turtle.PlantTruth", "jsonschema", b"{}")
+        truth = w.register_channel("/plant/truth", "json", sid)
+        other = w.register_channel("/other", "json", sid)
+        for k in range(500):
+            t = EPOCH_NS + k * 1_000_000
+            x = None if k % 7 == 0 else k * 0.5
+            w.add_message(truth, t, orjson.dumps({"x": x, "w": [k, None, 2 * k]}), t)
+            w.add_message(other, t, orjson.dumps({"y": 1}), t)
+        w.finish()
+    d = read_columns(path, {"/plant/truth": ["x", "w"]})["/plant/truth"]
+    assert len(d["t"]) == 500 and d["t_ns"][-1] == 499_000_000
+    assert np.isnan(d["x"][::7]).all() and d["x"][1] == 0.5
+    assert d["w"].shape == (500, 3) and np.isnan(d["w"][:, 1]).all() and d["w"][10, 2] == 20
+    with pytest.raises(CosimError, match="has no field 'nope'"):
+        read_columns(path, {"/plant/truth": ["nope"]})
+    with pytest.raises(CosimError, match="not in .* nor in the topic catalogue"):
+        read_columns(path, {"/nowhere": ["x"]})
+
+
+def test_envelope_keeps_every_extreme():
+    from cosim.logging.columns import envelope
+
+    rng = np.random.default_rng(3)
+    n = 600_001
+    t = np.arange(n) * 1e-3
+    y = rng.normal(size=n)
+    y[123_457] = 50.0      # a one-tick spike
+    y[400_000] = -40.0
+    y[5] = np.nan
+    tt, yy = envelope(t, y, bins=2000)
+    assert len(tt) <= 4400 and np.all(np.diff(tt) >= 0)
+    assert np.nanmax(yy) == 50.0 and np.nanmin(yy) == -40.0
+    assert tt[np.nanargmax(yy)] == t[123_457]
+    # per bin, the envelope holds the bin's true min and max
+    per = -(-n // 2000)
+    for b in (0, 17, n // per - 1):
+        seg = y[b * per:(b + 1) * per]
+        assert np.nanmax(seg) in yy and np.nanmin(seg) in yy
+    y2 = np.column_stack([y, -y])
+    tt2, yy2 = envelope(t, y2, bins=2000)
+    assert yy2.shape[1] == 2 and np.nanmax(yy2[:, 1]) == 40.0 and np.nanmin(yy2[:, 1]) == -50.0
+    short_t, short_y = envelope(t[:100], y[:100])
+    assert len(short_t) == 100
+
+
+def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log, capsys):
+    from cosim.cli import main
+
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)          # nobody writes it: opening it would block forever
+    t0 = time.monotonic()
+    assert main(["info", str(fifo)]) == 2
+    assert time.monotonic() - t0 < 5
+    assert capsys.readouterr().err.strip() == (
+        f"cosim: error: log: {fifo} is a pipe (FIFO); logs are read by seeking to their summary, so a "
+        f"regular file is needed (save the stream to a file first)")
+    # A log given through a pipe (`cat LOG | cosim info /dev/stdin`): the same plain message.
+    r, w = os.pipe()
+    try:
+        os.write(w, small_chunk_log.read_bytes()[:4096])
+        assert main(["info", f"/dev/fd/{r}"]) == 2
+        assert "is a pipe (FIFO)" in capsys.readouterr().err
+    finally:
+        os.close(r)
+        os.close(w)
+    for cmd in (["plot", str(fifo), "--out", str(tmp_path / "p.png")], ["compare", str(fifo)]):
+        assert main(cmd) == 2 and "is a pipe (FIFO)" in capsys.readouterr().err
+    # A regular file behind /dev/stdin-like paths works.
+    with open(small_chunk_log, "rb") as f:
+        assert main(["info", f"/dev/fd/{f.fileno()}"]) == 0
+    assert "/plant/truth" in capsys.readouterr().out
