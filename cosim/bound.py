@@ -134,7 +134,15 @@ def min_time(rb: Robot, distance: float, u_local, v_max: float, events=(), t0: f
     """Minimum time (s) to move `distance` (m) along local unit direction u from rest to rest."""
     if not distance > 0:
         return 0.0
+    if not rb.mu_peak > 0.0:
+        raise CosimError(f"plant.mu.c1..c3: the friction curve has no positive peak "
+                         f"(c1 {rb.c1}, c2 {rb.c2}, c3 {rb.c3}): no bound")
+    for name in ("m", "J_z", "r_wheel", "J_wheel", "g", "R_motor", "k_t", "gear_ratio", "U_max", "I_max"):
+        if not getattr(rb, name) > 0.0:
+            raise CosimError(f"bound: {name} must be > 0, got {getattr(rb, name)!r}")
     lim = _Limits(rb, u_local)
+    if not lim.max_accel(0.0, (1.0, 1.0, 1.0), -1.0) > 0.0:
+        raise CosimError("bound: the robot can neither drive nor brake along the way to the target")
     # braking curve: v_brake(s_to_go), built backward from the target on the nominal surface
     nominal = (1.0, 1.0, 1.0)
     n = int(distance / DS) + 2

@@ -174,3 +174,14 @@ def test_sigterm_ends_a_run_with_a_finalized_log(tmp_path, fmus):
     s = log_summary(out)
     assert 0 < s.duration_s < 60
     assert any(t.topic == "/plant/truth" and t.count > 100 for t in s.topics)
+
+
+def test_bound_prints_the_physical_minimum_and_refuses_bad_input():
+    r = cosim("bound", "x-move", "--no-oracle")
+    assert r.returncode == 0, r.stderr
+    line = next(l for l in r.stdout.splitlines() if "time-optimal" in l)
+    assert 2.0 < float(line.split()[-2]) < 2.5          # x-move: 3 m, v_max 1.0: 2.25 s
+    for args, text in ((("bound", "nosuch"), "no such built-in scenario"),
+                       (("bound", "x-move", "--no-oracle", "--set", "plant.mu.c1=-1"), "mu.c1")):
+        r = cosim(*args)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and text in r.stderr, r.stderr
