@@ -59,7 +59,7 @@ class WheelTractionParams:
                                   # wheel pushes hard below the slip target)
     plan_release: float = 0.5     # 1/s: the planner's friction follows a fall at once, a rise at this
                                   # rate (braking is planned on grip the floor has shown lately)
-    plan_margin: float = 0.85     # planner a_max = margin x the transmissible acceleration (the
+    plan_margin: float = 0.90     # planner a_max = margin x the transmissible acceleration (the
                                   # reference stays reachable, so the feedback does not pile up)
     h_cog: float = 0.20           # m, the software's centre of mass height for the load transfer: the
                                   # top of the robot's range, as under-estimating it unloads a wheel
