@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "cosim.report_figures",
     "cosim.compare",
     "cosim.bound_cli",
+    "cosim.sweep_cli",
 ]
 
 

@@ -1,0 +1,114 @@
+"""Where a sweep's runs execute: a local process pool (default, one worker per core) or a Dask
+distributed cluster (`--scheduler ADDRESS`). Both take the same task dicts and the same
+`worker.run_task`, and yield the result rows as they complete.
+
+Local pool: processes forked from a forkserver that imported the master once (so a worker starts
+in milliseconds, not the ~2 s of importing numpy/scipy/python-control), SIGINT ignored in the
+workers (Ctrl-C is the parent's to handle); the FMUs are the ones in fmus/build/.
+
+Dask: the client reads its built .fmu files (~110 kB) and scatters them once to every worker
+(broadcast); each task carries a reference to that data, and the worker unpacks it into a cache
+folder named by its hash (worker.materialize_fmus). So the binaries travel with the tasks: workers
+need this package installed (same Python environment, as Dask requires anyway) but no C
+compiler, and every worker runs the same bytes as the client, on the same OS/architecture.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import uuid
+from typing import Any, Callable, Iterable, Iterator
+
+from cosim.errors import CosimError
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class LocalPool:
+    """A process pool on this machine; `workers` defaults to the number of cores."""
+
+    def __init__(self, workers: int | None = None):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from cosim.build_fmus import ensure_fmus
+
+        self.workers = workers or os.cpu_count() or 1
+        self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["cosim.sweep.worker", "cosim.master"])
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_ignore_sigint)
+        self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
+
+    def map(self, fn: Callable, tasks: Iterable[dict]) -> Iterator[tuple[dict, Any, BaseException | None]]:
+        """(task, result, None) or (task, None, exception) per task, as they complete."""
+        from concurrent.futures import as_completed
+
+        futures = {self._pool.submit(fn, t, self._fmus): t for t in tasks}
+        try:
+            for fut in as_completed(futures):
+                exc = fut.exception()
+                yield futures[fut], (None if exc else fut.result()), exc
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Runs tasks on a Dask distributed cluster reached at `address` (tcp://host:8786, ...)."""
+
+    def __init__(self, address: str, timeout_s: float = 10.0):
+        from cosim.build_fmus import ensure_fmus
+
+        try:
+            from distributed import Client
+        except ImportError:  # pragma: no cover - a dependency of the package
+            raise CosimError("--scheduler: needs dask[distributed] (pip install 'dask[distributed]')") from None
+        try:
+            self.client = Client(address, timeout=timeout_s)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise CosimError(f"--scheduler {address}: cannot reach the Dask scheduler: {exc}") from None
+        self.workers = len(self.client.scheduler_info().get("workers", {}))
+        blobs = {k: p.read_bytes() for k, p in ensure_fmus().items()}
+        # One object scattered to every worker; tasks carry the future, resolved worker-side.
+        self._fmus = self.client.scatter([blobs], broadcast=True)[0] if self.workers else None
+        if not self.workers:
+            self.client.close()
+            raise CosimError(f"--scheduler {address}: the cluster has no workers")
+        self.description = f"Dask cluster {address}, {self.workers} worker{'s' * (self.workers != 1)}"
+
+    def map(self, fn: Callable, tasks: Iterable[dict]) -> Iterator[tuple[dict, Any, BaseException | None]]:
+        from distributed import as_completed
+
+        tag = uuid.uuid4().hex[:8]
+        futures = {}
+        for t in tasks:
+            f = self.client.submit(fn, t, self._fmus, key=f"cosim-run-{t['key']}-{tag}", pure=False)
+            futures[f] = t
+        try:
+            for fut in as_completed(list(futures)):
+                try:
+                    yield futures[fut], fut.result(), None
+                except Exception as exc:  # noqa: BLE001 - a lost worker: the row records it
+                    yield futures[fut], None, exc
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def make_executor(scheduler: str | None, workers: int | None):
+    if scheduler:
+        if workers:
+            raise CosimError("--workers: not with --scheduler (the cluster has its own workers)")
+        return DaskExecutor(scheduler)
+    if workers is not None and workers < 1:
+        raise CosimError(f"--workers: expected an integer >= 1, got {workers}")
+    return LocalPool(workers)

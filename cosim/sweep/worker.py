@@ -1,0 +1,118 @@
+"""One sweep run, as a worker process (local pool or Dask worker) executes it.
+
+A task is plain data (picklable, small): the resolved scenario dict, its key, an optional log path.
+The FMUs come as `fmus`: either {model: path} of FMUs on this machine (the local pool) or
+{model: bytes} of the client's built .fmu files (Dask: scattered once to every worker, so workers
+need no compiler and run byte-identical binaries). Bytes are written once per worker into a cache
+folder named by their sha256 (tempdir/turtle-cosim-fmus/HASH/), atomically.
+
+Every failure of the run itself (bad value caught late, FMU error, exception) comes back as a row
+with `error` set: a failed run never loses the sweep.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+METRICS = ("time_to_target_s", "bound_s", "ratio_to_bound", "final_error_m", "peak_wheel_slip",
+           "overshoot_m", "max_lateral_m", "heading_excursion_rad", "lowest_safety_factor")
+#: Columns that depend on the machine's load, not on the run: left out when comparing tables.
+WALL_COLUMNS = ("wall_time_s", "rtf")
+
+_fmu_cache: dict[str, dict[str, str]] = {}
+
+
+def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
+    """{model: path}; bytes are written into a content-addressed cache folder first."""
+    if all(isinstance(v, (str, Path)) for v in fmus.values()):
+        return {k: Path(v) for k, v in fmus.items()}
+    digest = hashlib.sha256()
+    for name in sorted(fmus):
+        digest.update(name.encode() + b"\0" + hashlib.sha256(fmus[name]).digest())
+    h = digest.hexdigest()[:16]
+    if h not in _fmu_cache:
+        folder = Path(tempfile.gettempdir()) / "turtle-cosim-fmus" / h
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name, blob in fmus.items():
+            p = folder / f"{name}.fmu"
+            if not p.exists() or p.read_bytes() != blob:
+                tmp = folder / f".{name}.{os.getpid()}.tmp"
+                tmp.write_bytes(blob)
+                os.replace(tmp, p)
+            paths[name] = str(p)
+        _fmu_cache[h] = paths
+    return {k: Path(v) for k, v in _fmu_cache[h].items()}
+
+
+def physical_bound(scenario) -> float:
+    """The physical lower bound on the time to target (cosim.bound, where it exists), else nan."""
+    try:
+        from cosim.bound import physical_bound as bound
+    except ImportError:
+        return math.nan
+    try:
+        v = float(bound(scenario))
+    except Exception:  # noqa: BLE001 - "where known": a scenario the bound cannot judge
+        return math.nan
+    return v if math.isfinite(v) and v > 0 else math.nan
+
+
+def bound_available() -> bool:
+    try:
+        import cosim.bound  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _empty(error: str, wall: float) -> dict[str, Any]:
+    row = {m: math.nan for m in METRICS}
+    row.update(completed=False, sim_time_s=0.0, wall_time_s=wall, rtf=math.nan, error=error, log_path=None)
+    return row
+
+
+def run_task(task: dict[str, Any], fmus: dict[str, Any]) -> dict[str, Any]:
+    """Run one task; returns {"key": ..., metrics..., "error": str | None}. Never raises for a
+    failure of the run (only KeyboardInterrupt passes)."""
+    t0 = time.perf_counter()
+    try:
+        from cosim.errors import CosimError
+        from cosim.master import Simulation
+        from cosim.scenario import from_dict
+
+        sc = from_dict(task["scenario"], task.get("source", "<sweep>"))
+        log = task.get("log")
+        if log:
+            Path(log).parent.mkdir(parents=True, exist_ok=True)
+        try:
+            sim = Simulation(sc, log, fmu_paths=materialize_fmus(fmus))
+            s = sim.run()
+        except CosimError as exc:
+            row = _empty(str(exc), time.perf_counter() - t0)
+        else:
+            ttt = math.nan if s.time_to_target_s is None else float(s.time_to_target_s)
+            bound = physical_bound(sc)
+            row = {
+                "time_to_target_s": ttt, "bound_s": bound,
+                "ratio_to_bound": ttt / bound if math.isfinite(bound) else math.nan,
+                "final_error_m": float(s.final_error_m), "peak_wheel_slip": float(s.peak_wheel_slip),
+                "overshoot_m": float(s.overshoot_m), "max_lateral_m": float(s.max_lateral_m),
+                "heading_excursion_rad": float(s.heading_excursion_rad),
+                "lowest_safety_factor": float(s.lowest_safety_factor),
+                "completed": bool(s.completed), "sim_time_s": float(s.sim_time_s),
+                "wall_time_s": float(s.wall_time_s), "rtf": float(s.real_time_factor),
+                "error": s.error, "log_path": s.log_path,
+            }
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - a failed run is a row, not a lost sweep
+        row = _empty(f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+    row["key"] = task["key"]
+    return row
