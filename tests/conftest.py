@@ -9,3 +9,13 @@ def fmus():
     from cosim.build_fmus import ensure_fmus
 
     return ensure_fmus()
+
+
+@pytest.fixture(scope="session")
+def local_pool(fmus):
+    """A 2-worker local process pool (cosim.sweep), shared by the sweep and tune tests."""
+    from cosim.sweep import LocalPool
+
+    pool = LocalPool(2)
+    yield pool
+    pool.close()

@@ -2,9 +2,10 @@
 distributed cluster (`--scheduler ADDRESS`). Both take the same task dicts and the same
 `worker.run_task`, and yield the result rows as they complete.
 
-Local pool: processes forked from a forkserver that imported the master once (so a worker starts
-in milliseconds, not the ~2 s of importing numpy/scipy/python-control), SIGINT ignored in the
-workers (Ctrl-C is the parent's to handle); the FMUs are the ones in fmus/build/.
+Local pool: on Linux the workers are forked from this process once it has imported the master
+(so a worker starts in milliseconds, not the 2-4 s of importing numpy/scipy/python-control), all
+of them when the pool is made, before any other thread exists; elsewhere they are spawned. SIGINT
+is ignored in the workers (Ctrl-C is the parent's to handle); the FMUs are those in fmus/build/.
 
 Dask: the client reads its built .fmu files (~110 kB) and scatters them once to every worker
 (broadcast); each task carries a reference to that data, and the worker unpacks it into a cache
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import uuid
 from typing import Any, Callable, Iterable, Iterator
 
@@ -36,11 +38,19 @@ class LocalPool:
 
         from cosim.build_fmus import ensure_fmus
 
+        import cosim.master  # noqa: F401 - imported once here, inherited by the forked workers
+        import cosim.sweep.worker  # noqa: F401
+
         self.workers = workers or os.cpu_count() or 1
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["cosim.sweep.worker", "cosim.master"])
+        if sys.platform.startswith("linux"):
+            ctx = mp.get_context("fork")
+        else:  # pragma: no cover - macOS / Windows: fork is unsafe or missing
+            ctx = mp.get_context("spawn")
         self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_ignore_sigint)
+        # With fork, every worker starts at the first submit: do it now, while this process has
+        # only its main thread (no progress-bar or client threads copied into the children).
+        self._pool.submit(int).result()
         self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
 
     def map(self, fn: Callable, tasks: Iterable[dict]) -> Iterator[tuple[dict, Any, BaseException | None]]:

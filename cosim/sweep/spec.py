@@ -200,7 +200,9 @@ def _param_tables(d: Any, prefix: str = "") -> list[tuple[str, Any]]:
         raise CosimError(f"params: expected a table, got {d!r}")
     for k, v in d.items():
         path = f"{prefix}{k}"
-        if isinstance(v, dict) and not (set(v) & (set(KINDS) | {"range"})) and v:
+        # A table of tables nests the path ([params.plant.mu] c1 = {...}); a table with values
+        # is one parameter (and parse_param names what is wrong with it).
+        if isinstance(v, dict) and v and all(isinstance(x, dict) for x in v.values()):
             out.extend(_param_tables(v, f"{path}."))
         else:
             out.append((path, v))
