@@ -143,8 +143,10 @@ def plot_heatmap(table, x: str, y: str, metric: str, out: Path) -> Path:
     if grid.size <= 150:
         for j in range(grid.shape[0]):
             for i in range(grid.shape[1]):
-                if math.isfinite(grid[j, i]):
-                    ax.text(i, j, f"{grid[j, i]:.3g}", ha="center", va="center", fontsize=7, color="w")
+                if math.isfinite(grid[j, i]):   # dark text on the bright end of viridis
+                    dark = im.norm(grid[j, i]) > 0.6
+                    ax.text(i, j, f"{grid[j, i]:.3g}", ha="center", va="center", fontsize=8,
+                            color="k" if dark else "w")
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     fig.colorbar(im, ax=ax, label=LABELS.get(metric, metric) + " (mean)")
