@@ -8,15 +8,15 @@ from pathlib import Path
 from cosim.errors import CosimError
 
 
-def _workers(text: str | None) -> int | None:
+def _workers(text: str | None, option: str = "--workers") -> int | None:
     if text is None:
         return None
     try:
         n = int(text)
     except ValueError:
-        raise CosimError(f"--workers: expected an integer >= 1, got {text!r}") from None
+        raise CosimError(f"{option}: expected an integer >= 1, got {text!r}") from None
     if n < 1:
-        raise CosimError(f"--workers: expected an integer >= 1, got {n}")
+        raise CosimError(f"{option}: expected an integer >= 1, got {n}")
     return n
 
 
@@ -37,11 +37,13 @@ def cmd_sweep(args) -> int:
     from cosim.sweep import expand, load_spec, make_executor, run_sweep
 
     workers = _workers(args.workers)
+    if args.out and not args.out.endswith(".parquet"):
+        raise CosimError(f"--out {args.out!r}: expected a .parquet file (the CSV is written beside it)")
+    if args.scheduler and workers:
+        raise CosimError("--workers: not with --scheduler (the cluster has its own workers)")
     spec = load_spec(args.spec)
     runs = expand(spec)                     # validated: nothing has run yet
     out = Path(args.out) if args.out else Path("sweeps") / f"{spec.name}.parquet"
-    if out.suffix != ".parquet":
-        raise CosimError(f"--out {str(out)!r}: expected a .parquet file (the CSV is written beside it)")
     executor = make_executor(args.scheduler, workers)
     try:
         print(f"cosim sweep: {spec.name}: {len(runs)} runs on {executor.description}", flush=True)
@@ -87,13 +89,14 @@ def cmd_tune(args) -> int:
     from cosim.sweep.tune import load_tune_spec, run_study
 
     workers = _workers(args.workers)
+    if args.out and not args.out.endswith(".parquet"):
+        raise CosimError(f"--out {args.out!r}: expected a .parquet file (the CSV is written beside it)")
+    trials = _workers(args.trials, "--trials")
     spec = load_tune_spec(args.spec)        # validated: nothing has run yet
     out = Path(args.out) if args.out else Path("sweeps") / f"{spec.name}-study.parquet"
-    if out.suffix != ".parquet":
-        raise CosimError(f"--out {str(out)!r}: expected a .parquet file (the CSV is written beside it)")
     storage = Path(args.storage) if args.storage else out.with_name(out.name.removesuffix(".parquet") + ".optuna.log")
-    if args.trials is not None:
-        spec.trials = _workers(args.trials)
+    if trials is not None:
+        spec.trials = trials
     executor = make_executor(args.scheduler, workers)
     try:
         print(f"cosim tune: {spec.name}: {spec.trials} trials x {spec.runs_per_trial} runs on "

@@ -23,8 +23,8 @@ from test_cli import assert_user_error, cosim
 
 HOP = textwrap.dedent("""\
     name = "short-hop"
-    description = "0.2 m along x in 1 s (sweep tests)"
-    duration = 1.0
+    description = "0.2 m along x in 0.8 s (sweep tests)"
+    duration = 0.8
     seed = 1
 
     [planner]
@@ -104,12 +104,12 @@ def test_local_sweep_writes_one_row_per_run(local_sweep, fmus):
         assert r["completed"] is False and "n_substeps" in r["error"]
         assert math.isnan(r["time_to_target_s"])
     for r in good:
-        assert r["error"] is None and r["completed"] is True and r["sim_time_s"] == pytest.approx(1.0)
+        assert r["error"] is None and r["completed"] is True and r["sim_time_s"] == pytest.approx(0.8)
         assert Path(r["log_path"]).is_file()    # --logs
     # The physics shows through: a_max 1.5 and 3 arrive (3 sooner); 6 m/s^2 exceeds the grip, the
     # wheels spin (peak slip ~2) and the robot overshoots instead of arriving.
     by_a = {a: [r for r in good if r["planner.a_max"] == a] for a in (1.5, 3.0, 6.0)}
-    assert all(0.5 < r["time_to_target_s"] < 0.9 for r in by_a[1.5])
+    assert all(0.5 < r["time_to_target_s"] < 0.8 for r in by_a[1.5])
     assert all(r["time_to_target_s"] < min(x["time_to_target_s"] for x in by_a[1.5]) for r in by_a[3.0])
     assert all(math.isnan(r["time_to_target_s"]) and r["peak_wheel_slip"] > 1.5 and r["overshoot_m"] > 0.01
                for r in by_a[6.0])
@@ -287,6 +287,13 @@ def test_unreachable_scheduler_is_a_user_error(fmus):
         DaskExecutor("tcp://127.0.0.1:9", timeout_s=1.0)
 
 
+def test_controller_design_is_cached_per_process():
+    from cosim.control.design import design
+
+    assert design(5.0, 0.8) is design(5.0, 0.8)           # a sweep's runs share it
+    assert design(5.0, 0.5) is not design(5.0, 0.8) and design(5.0, 0.5).zeta == 0.5
+
+
 def test_pareto_front():
     a = np.array([1.0, 2.0, 3.0, 1.5, np.nan, 2.5])
     b = np.array([5.0, 1.0, 0.5, 6.0, 0.1, 1.5])
@@ -328,6 +335,7 @@ def test_cli_sweep_resume_plot_and_errors(local_sweep, tmp_path):
     (["--plot", "{out}", "--x", "planner.v_max"], ["'planner.v_max': no such column"]),
     (["--plot", "{out}", "--y", "seed"], ["--y: needs --x"]),
     (["{spec}", "--workers", "0"], ["--workers: expected an integer >= 1"]),
+    (["{spec}", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], ["--workers: not with --scheduler"]),
     (["{spec}", "--out", "{tmp}/t.csv"], ["expected a .parquet file"]),
     (["{spec}", "--plot", "{out}"], ["not both"]),
     ([], ["missing SPEC.toml"]),

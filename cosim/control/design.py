@@ -15,6 +15,7 @@ Kd = 2 zeta wn), and an integral term Ki = ki_ratio * wn * Kp for steady forces 
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -66,6 +67,9 @@ def loop_transfer(gains: ControllerGains, tau_e: float):
     return ctrl, plant
 
 
+# Cached per process: a pure function of numbers returning a frozen dataclass, and its margins cost
+# ~0.15 s, as much as a 1 s run without log, for every Simulation of a sweep with the same gains.
+@functools.lru_cache(maxsize=64)
 def design(natural_frequency_hz: float = 5.0, zeta: float = 0.8, ki_ratio: float = 0.2,
            velocity_window: int = 4, tau_e: float = 0.082e-3 / 0.299, ts: float = 1e-3) -> ControllerDesign:
     """Gains for the given natural frequency and damping, with the discrete loop's margins."""

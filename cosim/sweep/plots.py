@@ -25,6 +25,7 @@ LABELS = {
     "peak_wheel_slip": "peak wheel slip", "overshoot_m": "overshoot (m)",
     "max_lateral_m": "max |y| from the line (m)", "heading_excursion_rad": "heading excursion (rad)",
     "lowest_safety_factor": "lowest safety factor", "rtf": "real-time factor",
+    "peak_slip_after_50ms": "peak wheel slip after 50 ms", "given_back_m": "ground given back (m)",
 }
 MAX_CATEGORIES = 12
 BINS = 8

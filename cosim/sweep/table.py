@@ -2,9 +2,10 @@
 
 Columns, in order: key, scenario, seed, the parameters (named by their dotted path), then
 time_to_target_s (nan: not reached), bound_s and ratio_to_bound (nan where the physical bound is
-unknown), final_error_m, peak_wheel_slip, overshoot_m, max_lateral_m ("max |y|": distance from the
-start->target line), heading_excursion_rad, lowest_safety_factor, completed, sim_time_s,
-wall_time_s, rtf, error (null: none), log_path.
+unknown), final_error_m, peak_wheel_slip, peak_slip_after_50ms, overshoot_m, max_lateral_m
+("max |y|": distance from the start->target line), heading_excursion_rad (from the reference
+heading), given_back_m, lowest_safety_factor (the Summary's fields, cosim/quality.py), completed,
+sim_time_s, wall_time_s, rtf, error (null: none), log_path.
 
 While a sweep runs, every finished row is appended (and flushed) to a journal beside the table,
 TABLE.rows.jsonl; a re-run reads it (and the table) and skips the keys already there, so an

@@ -21,7 +21,11 @@ from pathlib import Path
 from typing import Any
 
 METRICS = ("time_to_target_s", "bound_s", "ratio_to_bound", "final_error_m", "peak_wheel_slip",
-           "overshoot_m", "max_lateral_m", "heading_excursion_rad", "lowest_safety_factor")
+           "peak_slip_after_50ms", "overshoot_m", "max_lateral_m", "heading_excursion_rad", "given_back_m",
+           "lowest_safety_factor")
+#: Summary attributes copied as they are (nan where this version's Summary lacks one).
+_SUMMARY = ("final_error_m", "peak_wheel_slip", "peak_slip_after_50ms", "overshoot_m", "max_lateral_m",
+            "heading_excursion_rad", "given_back_m", "lowest_safety_factor")
 #: Columns that depend on the machine's load, not on the run: left out when comparing tables.
 WALL_COLUMNS = ("wall_time_s", "rtf")
 
@@ -99,17 +103,14 @@ def run_task(task: dict[str, Any], fmus: dict[str, Any]) -> dict[str, Any]:
         else:
             ttt = math.nan if s.time_to_target_s is None else float(s.time_to_target_s)
             bound = physical_bound(sc)
-            row = {
-                "time_to_target_s": ttt, "bound_s": bound,
-                "ratio_to_bound": ttt / bound if math.isfinite(bound) else math.nan,
-                "final_error_m": float(s.final_error_m), "peak_wheel_slip": float(s.peak_wheel_slip),
-                "overshoot_m": float(s.overshoot_m), "max_lateral_m": float(s.max_lateral_m),
-                "heading_excursion_rad": float(s.heading_excursion_rad),
-                "lowest_safety_factor": float(s.lowest_safety_factor),
+            row = {"time_to_target_s": ttt, "bound_s": bound,
+                   "ratio_to_bound": ttt / bound if math.isfinite(bound) else math.nan}
+            row.update({k: float(getattr(s, k, math.nan)) for k in _SUMMARY})
+            row.update({
                 "completed": bool(s.completed), "sim_time_s": float(s.sim_time_s),
                 "wall_time_s": float(s.wall_time_s), "rtf": float(s.real_time_factor),
                 "error": s.error, "log_path": s.log_path,
-            }
+            })
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # noqa: BLE001 - a failed run is a row, not a lost sweep
