@@ -358,3 +358,15 @@ def test_table_metadata(local_sweep):
     _, _, out, _ = local_sweep
     meta = read_table(out).schema.metadata
     assert json.loads(meta[b"cosim.sweep.params"]) == ["planner.a_max"]
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parent.parent / "examples" / "sweeps").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_example_specs_validate(path, fmus):
+    """The shipped example specs stay valid as the options they name evolve."""
+    from cosim.sweep.tune import load_tune_spec
+
+    if "[tune]" in path.read_text():
+        assert load_tune_spec(path).runs_per_trial >= 1
+    else:
+        assert len(expand(load_spec(path))) >= 1
