@@ -65,6 +65,14 @@ def test_study_runs_resumes_and_prints_the_best_set_line(tmp_path, local_pool):
                     + 0.5 * (t["mean_peak_wheel_slip"] >= 0.95))
         assert t["objective"] == pytest.approx(expected, rel=1e-12)
         assert t["locked"] == int(t["mean_peak_wheel_slip"] >= 0.95)
+    # The study's table plots like a sweep's (metric means per trial).
+    from cosim.sweep.plots import plot_table
+
+    pngs = plot_table(read_table(out), tmp_path, "study", metric="objective")
+    assert [p.name for p in pngs] == ["study-pareto.png", "study-planner.a_max-objective.png",
+                                      "study-traction.enabled-objective.png",
+                                      "study-planner.a_max-traction.enabled-objective.png"]
+    assert all(p.stat().st_size > 10_000 for p in pngs)
 
 
 def test_objective_counts_missed_targets_locks_and_errors():

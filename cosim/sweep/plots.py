@@ -196,6 +196,7 @@ def plot_table(table, out_dir: Path, stem: str, x: str | None = None, y: str | N
                metric: str = "time_to_target_s") -> list[Path]:
     """With x and y: the heat map; with x: the parameter plot; with neither: the Pareto front, a
     plot per parameter and, for two or more parameters, the heat map of the first two."""
+    table = _study_as_sweep(table)
     _col(table, metric)
     if y and not x:
         raise CosimError("--y: needs --x (two parameters make the heat map)")
@@ -210,6 +211,20 @@ def plot_table(table, out_dir: Path, stem: str, x: str | None = None, y: str | N
         out.append(plot_heatmap(table, params[0], params[1], metric,
                                 out_dir / f"{stem}-{_safe(params[0])}-{_safe(params[1])}-{metric}.png"))
     return out
+
+
+def _study_as_sweep(table):
+    """A `cosim tune` study table plots like a sweep: its metric means under the metrics' names
+    (one row per trial, "scenario" = the study), failed trials left out by their nan objective."""
+    if "trial" not in table.column_names or "objective" not in table.column_names:
+        return table
+    import pyarrow as pa
+
+    t = table.rename_columns([c.removeprefix("mean_") for c in table.column_names])
+    meta = t.schema.metadata or {}
+    name = meta.get(b"cosim.tune.name", b"study").decode()
+    t = t.append_column("scenario", pa.array([name] * t.num_rows, pa.string()))
+    return t.replace_schema_metadata({**meta, b"cosim.sweep.name": name.encode()})
 
 
 def _safe(name: str) -> str:

@@ -447,10 +447,12 @@ def expand(spec: SweepSpec, validate: bool = True, fmu_paths=None) -> list[Run]:
     base_scenarios = bases(spec.scenarios, spec.overrides, spec.base_dir, "sweep")
     if validate:
         dry_run(base_scenarios, spec.overrides, spec.params, "params", fmu_paths)
-    points = _points(spec)
-    n = len(points) * len(spec.seeds) * len(spec.scenarios)
+    n = math.prod(len(p.values) for p in spec.params if p.kind in ("grid", "list"))
+    n *= (spec.samples if any(p.kind in ("random", "lhs") for p in spec.params) else 1)
+    n *= len(spec.seeds) * len(spec.scenarios)
     if n > MAX_RUNS:
         raise CosimError(f"sweep: {n} runs is more than {MAX_RUNS}; reduce the grid, samples or seeds")
+    points = _points(spec)
     runs, seen = [], set()
     for label, base in base_scenarios.items():
         for point in points:

@@ -55,17 +55,30 @@ def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
     return {k: Path(v) for k, v in _fmu_cache[h].items()}
 
 
+_bound_cache: dict[str, float] = {}
+
+
 def physical_bound(scenario) -> float:
-    """The physical lower bound on the time to target (cosim.bound, where it exists), else nan."""
+    """The physical lower bound on the time to target (cosim.bound, where it exists), else nan.
+    Cached per worker by the scenario without its seed (the bound does not depend on noise)."""
     try:
         from cosim.bound import physical_bound as bound
     except ImportError:
         return math.nan
-    try:
-        v = float(bound(scenario))
-    except Exception:  # noqa: BLE001 - "where known": a scenario the bound cannot judge
-        return math.nan
-    return v if math.isfinite(v) and v > 0 else math.nan
+    import json
+
+    d = scenario.to_dict()
+    d.pop("seed", None)
+    key = json.dumps(d, sort_keys=True)
+    if key not in _bound_cache:
+        try:
+            v = float(bound(scenario))
+        except Exception:  # noqa: BLE001 - "where known": a scenario the bound cannot judge
+            v = math.nan
+        if len(_bound_cache) > 4096:
+            _bound_cache.clear()
+        _bound_cache[key] = v if math.isfinite(v) and v > 0 else math.nan
+    return _bound_cache[key]
 
 
 def bound_available() -> bool:
