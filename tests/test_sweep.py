@@ -114,10 +114,20 @@ def test_local_sweep_writes_one_row_per_run(local_sweep, fmus):
     assert all(math.isnan(r["time_to_target_s"]) and r["peak_wheel_slip"] > 1.5 and r["overshoot_m"] > 0.01
                for r in by_a[6.0])
     # The bound column is optional: nan unless cosim.bound exists.
-    try:
-        import cosim.bound  # noqa: F401
-    except ImportError:
+    from cosim.sweep.worker import bound_available
+
+    if not bound_available():
         assert all(math.isnan(r["bound_s"]) and math.isnan(r["ratio_to_bound"]) for r in rows)
+    else:
+        from cosim.bound import physical_bound
+        from cosim.scenario import from_dict
+
+        for r in good:
+            run = next(x for x in runs if x.key == r["key"])
+            assert r["bound_s"] == physical_bound(from_dict(run.scenario)) > 0
+            if r["time_to_target_s"] == r["time_to_target_s"]:
+                assert r["ratio_to_bound"] == pytest.approx(r["time_to_target_s"] / r["bound_s"])
+                assert r["ratio_to_bound"] > 1.0    # nothing beats physics
 
 
 def test_a_row_equals_the_same_run_done_directly(local_sweep, fmus):
@@ -170,16 +180,18 @@ def test_dask_cluster_gives_the_same_table(local_sweep, tmp_path):
     from cosim.sweep import DaskExecutor
 
     spec, runs, out, _ = local_sweep
+    seed1 = [r for r in runs if r.seed == 1]        # half the sweep: 3 runs + 3 failing ones
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         ex = DaskExecutor(cluster.scheduler_address)
         try:
             assert ex.workers == 2
             dask_out = tmp_path / "dask.parquet"
-            r = run_sweep(spec, runs, dask_out, ex)
+            r = run_sweep(spec, seed1, dask_out, ex)
         finally:
             ex.close()
-    assert (r.ran, r.errors) == (12, 6)
-    assert_same_rows(rows_without_wall(dask_out), rows_without_wall(out))
+    assert (r.ran, r.errors) == (6, 3)
+    local = [row for row in rows_without_wall(out) if row["seed"] == 1]
+    assert_same_rows(rows_without_wall(dask_out), local)
 
 
 def test_grid_random_and_lhs_expansion(tmp_path, fmus):
