@@ -12,7 +12,7 @@ from cosim.errors import CosimError
 from cosim.sweep import read_table
 from cosim.sweep.tune import load_tune_spec, objective, run_study, set_line
 
-from test_cli import assert_user_error, cosim
+from test_cli import cosim
 from test_sweep import HOP
 
 TUNE = textwrap.dedent("""\
@@ -112,10 +112,13 @@ def test_bad_tune_specs_are_named(tmp_path, fmus, change, fragment):
     assert fragment in str(e.value)
 
 
-def test_ratio_metric_needs_the_bound(tmp_path, fmus):
+def test_ratio_metric_needs_the_bound(tmp_path, fmus, monkeypatch):
+    p = write(tmp_path, TUNE.replace('metric = "time_to_target_s"', 'metric = "ratio_to_bound"'))
+    monkeypatch.setattr("cosim.sweep.tune.bound_available", lambda: False)   # an install without it
+    with pytest.raises(CosimError, match="tune.objective.metric: ratio_to_bound needs the physical bound"):
+        load_tune_spec(p, validate=False)
+    monkeypatch.undo()
     from cosim.sweep.worker import bound_available
 
     if bound_available():
-        pytest.skip("cosim.bound exists here")
-    p = write(tmp_path, TUNE.replace('metric = "time_to_target_s"', 'metric = "ratio_to_bound"'))
-    assert_user_error(cosim("tune", p, "--out", tmp_path / "t.parquet"), "tune.objective.metric: ratio_to_bound")
+        assert load_tune_spec(p, validate=False).metric == "ratio_to_bound"

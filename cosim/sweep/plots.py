@@ -36,7 +36,9 @@ def param_columns(table) -> list[str]:
     raw = meta.get(b"cosim.sweep.params")
     if raw:
         return json.loads(raw)
-    return [c for c in table.column_names if c not in HEAD and c not in TAIL and c != "trial"]
+    study = {"trial", "state", "objective", "runs", "errors", "not_reached", "locked", "first_error"}
+    return [c for c in table.column_names if c not in HEAD and c not in TAIL and c not in study
+            and not c.startswith("mean_")]
 
 
 def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -169,10 +171,10 @@ def plot_pareto(table, out: Path, a: str = "time_to_target_s", b: str = "peak_wh
     ax.plot(av[ok], bv[ok], "o", color="0.6", ms=4, alpha=0.6, label="runs")
     if len(front):
         ax.plot(av[front], bv[front], "o-", color="C3", ms=6, label="Pareto front")
-        for i in front[:12]:
+        for n, i in enumerate(front[:12]):   # staggered, so that neighbours' labels do not overlap
             text = ", ".join(f"{k.split('.')[-1]}={v:.3g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
                              for k, v in rows[i].items() if k in params)
-            ax.annotate(text or rows[i]["scenario"], (av[i], bv[i]), fontsize=7, xytext=(4, 4),
+            ax.annotate(text or rows[i]["scenario"], (av[i], bv[i]), fontsize=7, xytext=(4, 4 + 10 * (n % 3)),
                         textcoords="offset points")
     missing = int(np.sum(~ok))
     ax.set_xlabel(LABELS.get(a, a))
@@ -220,8 +222,8 @@ def _study_as_sweep(table):
         return table
     import pyarrow as pa
 
+    meta = table.schema.metadata or {}
     t = table.rename_columns([c.removeprefix("mean_") for c in table.column_names])
-    meta = t.schema.metadata or {}
     name = meta.get(b"cosim.tune.name", b"study").decode()
     t = t.append_column("scenario", pa.array([name] * t.num_rows, pa.string()))
     return t.replace_schema_metadata({**meta, b"cosim.sweep.name": name.encode()})

@@ -217,7 +217,13 @@ def _open_study(spec: TuneSpec, storage: Path):
             if t.state == optuna.trial.TrialState.RUNNING:   # left by a killed process
                 probe.tell(t.number, state=optuna.trial.TrialState.FAIL)
         finished = sum(t.state.is_finished() for t in probe.get_trials(deepcopy=False))
-    sampler = optuna.samplers.TPESampler(seed=spec.sampler_seed + finished)
+    # constant_liar: trials asked together (a batch that fills the workers) are told apart while
+    # they run, instead of all landing on the same point.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # ExperimentalWarning for constant_liar in some versions
+        sampler = optuna.samplers.TPESampler(seed=spec.sampler_seed + finished, constant_liar=True)
     study = optuna.create_study(study_name=spec.name, storage=store, sampler=sampler, direction="minimize",
                                 load_if_exists=True)
     return study
