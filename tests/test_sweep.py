@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
+import os
 import sys
 import textwrap
 from pathlib import Path
@@ -172,6 +172,33 @@ def test_rerun_skips_done_rows_and_resumes_an_interrupted_sweep(local_sweep, loc
     resumed = run_sweep(spec, runs, cut, local_pool)
     assert (resumed.skipped, resumed.ran) == (5, 7)
     assert_same_rows(rows_without_wall(cut), before)
+
+
+def test_retry_errors_reruns_failed_rows(local_sweep, local_pool):
+    spec, runs, out, _ = local_sweep
+    r = run_sweep(spec, runs, out, local_pool, retry_errors=True)
+    assert (r.skipped, r.ran, r.errors) == (6, 6, 6)    # the 6 failing runs again, failing again
+
+
+def _worker_dies(task, fmus):
+    os._exit(3)   # a worker process killed mid-run (segfault, OOM killer)
+
+
+def test_runs_lost_with_a_worker_are_rows_but_run_again(local_sweep, tmp_path, monkeypatch):
+    from cosim.sweep import LocalPool
+    from cosim.sweep import runner
+
+    spec, runs, _, _ = local_sweep
+    monkeypatch.setattr(runner, "run_task", _worker_dies)
+    pool = LocalPool(1)     # forked after the patch: its worker runs _worker_dies
+    try:
+        out = tmp_path / "lost.parquet"
+        r = run_sweep(spec, runs[:3], out, pool)
+    finally:
+        pool.close()
+    rows = read_table(out).to_pylist()
+    assert r.errors == 3 and all(row["error"].startswith("executor: BrokenProcessPool") for row in rows)
+    assert tbl.done_rows(out) == {}          # not journaled: the next invocation runs them
 
 
 def test_dask_cluster_gives_the_same_table(local_sweep, tmp_path):
