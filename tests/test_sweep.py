@@ -19,7 +19,7 @@ from cosim.sweep import table as tbl
 from cosim.sweep.plots import pareto_front
 from cosim.sweep.worker import WALL_COLUMNS
 
-from test_cli import assert_user_error, cosim
+from test_cli import cosim
 
 HOP = textwrap.dedent("""\
     name = "short-hop"
@@ -339,7 +339,7 @@ def test_pareto_front():
     assert list(pareto_front(a, b)) == [0, 1, 2]
 
 
-def test_cli_sweep_resume_plot_and_errors(local_sweep, tmp_path):
+def test_cli_sweep_resume_plot_and_errors(local_sweep, tmp_path, capsys):
     spec, runs, out, _ = local_sweep
     spec_path = spec.base_dir / "spec.toml"
     # The CLI on a finished table: validates, starts its pool, runs nothing.
@@ -347,10 +347,13 @@ def test_cli_sweep_resume_plot_and_errors(local_sweep, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "12 runs (12 already done, 0 run now, 6 with an error)" in r.stdout
     assert "n_substeps" in r.stdout and "Traceback" not in r.stderr
-    # Plots: the Pareto front, a parameter against a metric, a heat map.
-    r = cosim("sweep", "--plot", out, "--out", tmp_path)
-    assert r.returncode == 0, r.stderr
-    pngs = [Path(line) for line in r.stdout.split()]
+    capsys.readouterr()
+    # Plots (in-process, the same entry point): the Pareto front, a parameter against a metric,
+    # a heat map.
+    from cosim.cli import main
+
+    assert main(["sweep", "--plot", str(out), "--out", str(tmp_path)]) == 0
+    pngs = [Path(line) for line in capsys.readouterr().out.split()]
     assert [p.name for p in pngs] == ["hop-pareto.png", "hop-planner.a_max-time_to_target_s.png"]
     from cosim.sweep.plots import plot_table
 
@@ -363,8 +366,8 @@ def test_cli_sweep_resume_plot_and_errors(local_sweep, tmp_path):
         assert img.shape[0] > 300 and img.shape[1] > 500 and img.std() > 0.01
     # Bad input: one line naming the field, exit 2, nothing written.
     bad = write_spec(tmp_path, '[sweep]\nscenarios = ["hop.toml"]\nseeds = 0\n', "bad.toml")
-    r = cosim("sweep", bad, "--out", tmp_path / "bad.parquet")
-    assert_user_error(r, "sweep.seeds: zero seeds")
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "bad.parquet")]) == 2
+    assert capsys.readouterr().err == "cosim: error: sweep.seeds: zero seeds (a count >= 1 or a non-empty list), got 0\n"
     assert not (tmp_path / "bad.parquet").exists() and not tbl.journal_path(tmp_path / "bad.parquet").exists()
 
 

@@ -25,8 +25,11 @@ from typing import Any, Callable, Iterable, Iterator
 from cosim.errors import CosimError
 
 
-def _ignore_sigint() -> None:
+def _worker_init() -> None:
+    from cosim.sweep.worker import limit_blas_threads
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    limit_blas_threads()
 
 
 class LocalPool:
@@ -47,7 +50,7 @@ class LocalPool:
             ctx = mp.get_context("fork")
         else:  # pragma: no cover - macOS / Windows: fork is unsafe or missing
             ctx = mp.get_context("spawn")
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_ignore_sigint)
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_init)
         # With fork, every worker starts at the first submit: do it now, while this process has
         # only its main thread (no progress-bar or client threads copied into the children).
         self._pool.submit(int).result()

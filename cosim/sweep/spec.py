@@ -431,6 +431,20 @@ def dry_run(base_scenarios: dict, overrides: list[str], params: list[Param], whe
     if len(params) > 1:
         trials.append((f"{where} (every parameter at its first value)",
                        {p.path: p.extremes()[0] for p in params}))
+    try:   # one BLAS thread while building them (as the workers do): 4x quicker set-up
+        from threadpoolctl import threadpool_limits
+
+        limits = threadpool_limits(1)
+    except Exception:  # noqa: BLE001
+        limits = None
+    try:
+        _dry_run(base_scenarios, overrides, trials, Simulation, fmu_paths)
+    finally:
+        if limits is not None:
+            limits.restore_original_limits()
+
+
+def _dry_run(base_scenarios, overrides, trials, Simulation, fmu_paths) -> None:
     for label, base in base_scenarios.items():
         for head, point in trials:
             try:

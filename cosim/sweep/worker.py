@@ -30,6 +30,23 @@ _SUMMARY = ("final_error_m", "peak_wheel_slip", "peak_slip_after_50ms", "oversho
 WALL_COLUMNS = ("wall_time_s", "rtf")
 
 _fmu_cache: dict[str, dict[str, str]] = {}
+_threads_limited = False
+
+
+def limit_blas_threads() -> None:
+    """One BLAS thread in this (worker) process, once. numpy/scipy's OpenBLAS otherwise starts a
+    thread per core for the set-up's small matrix solves (the observer's Riccati equations) and
+    spins them against the other workers: measured on 2 busy cores, a Simulation's set-up took
+    0.17 s instead of 0.04 s and a 0.8 s run 0.50 s instead of 0.35 s."""
+    global _threads_limited
+    if not _threads_limited:
+        _threads_limited = True
+        try:
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(1)
+        except Exception:  # noqa: BLE001 - only a speed-up
+            pass
 
 
 def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
@@ -98,6 +115,7 @@ def _empty(error: str, wall: float) -> dict[str, Any]:
 def run_task(task: dict[str, Any], fmus: dict[str, Any]) -> dict[str, Any]:
     """Run one task; returns {"key": ..., metrics..., "error": str | None}. Never raises for a
     failure of the run (only KeyboardInterrupt passes)."""
+    limit_blas_threads()
     t0 = time.perf_counter()
     try:
         from cosim.errors import CosimError
