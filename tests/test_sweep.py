@@ -194,11 +194,14 @@ def test_runs_lost_with_a_worker_are_rows_but_run_again(local_sweep, tmp_path, m
     try:
         out = tmp_path / "lost.parquet"
         r = run_sweep(spec, runs[:3], out, pool)
+        rows = read_table(out).to_pylist()
+        assert r.errors == 3 and all(row["error"].startswith("executor: BrokenProcessPool") for row in rows)
+        assert tbl.done_rows(out) == {}      # not journaled: the next invocation runs them
+        monkeypatch.undo()
+        again = run_sweep(spec, runs[:3], out, pool)   # the broken pool is made anew
     finally:
         pool.close()
-    rows = read_table(out).to_pylist()
-    assert r.errors == 3 and all(row["error"].startswith("executor: BrokenProcessPool") for row in rows)
-    assert tbl.done_rows(out) == {}          # not journaled: the next invocation runs them
+    assert (again.ran, again.errors) == (3, 0)
 
 
 def test_dask_cluster_gives_the_same_table(local_sweep, tmp_path):

@@ -36,9 +36,6 @@ class LocalPool:
     """A process pool on this machine; `workers` defaults to the number of cores."""
 
     def __init__(self, workers: int | None = None):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
         from cosim.build_fmus import ensure_fmus
 
         import cosim.master  # noqa: F401 - imported once here, inherited by the forked workers
@@ -46,20 +43,30 @@ class LocalPool:
 
         self.workers = workers or os.cpu_count() or 1
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
+        self._pool = self._make()
+        self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
+
+    def _make(self):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
         if sys.platform.startswith("linux"):
             ctx = mp.get_context("fork")
         else:  # pragma: no cover - macOS / Windows: fork is unsafe or missing
             ctx = mp.get_context("spawn")
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_init)
+        pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_init)
         # With fork, every worker starts at the first submit: do it now, while this process has
         # only its main thread (no progress-bar or client threads copied into the children).
-        self._pool.submit(int).result()
-        self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
+        pool.submit(int).result()
+        return pool
 
     def map(self, fn: Callable, tasks: Iterable[dict]) -> Iterator[tuple[dict, Any, BaseException | None]]:
         """(task, result, None) or (task, None, exception) per task, as they complete."""
         from concurrent.futures import as_completed
 
+        if getattr(self._pool, "_broken", False):   # a worker died in an earlier map: start afresh
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._make()
         futures = {self._pool.submit(fn, t, self._fmus): t for t in tasks}
         try:
             for fut in as_completed(futures):
