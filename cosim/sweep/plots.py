@@ -138,8 +138,7 @@ def plot_heatmap(table, x: str, y: str, metric: str, out: Path) -> Path:
             if m.any():
                 grid[j, i] = float(np.mean(mv[m]))
     fig, ax = plt.subplots(figsize=(7, 5.5))
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.85")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
     im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap)
     ax.set_xticks(range(len(xt)), xt, rotation=45 if len(xt) > 6 else 0)
     ax.set_yticks(range(len(yt)), yt)
