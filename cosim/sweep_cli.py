@@ -116,7 +116,7 @@ def cmd_tune(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep", help="run a parameter sweep (table of summaries as Parquet + CSV), or plot one",
-        description="Run every combination of a sweep spec (README, 'Sweeps') on a local process pool or a "
+        description="Run every combination of a sweep spec (README, 'Sweeps and tuning') on a local process pool or a "
                     "Dask cluster; one summary row per run, resumable. With --plot TABLE: PNG figures.")
     p.add_argument("spec", nargs="?", help="sweep spec (.toml)")
     p.add_argument("--out", help="table to write (.parquet; CSV beside it; default sweeps/NAME.parquet); "
@@ -134,7 +134,7 @@ def register(sub) -> None:
 
     q = sub.add_parser(
         "tune", help="search parameters with Optuna to minimise an objective over scenarios and seeds",
-        description="Optuna study over the parameters of a tune spec (README, 'Tuning'); resumes from its "
+        description="Optuna study over the parameters of a tune spec (README, 'Sweeps and tuning'); resumes from its "
                     "storage file; prints the best parameters as a --set line and writes the study's table.")
     q.add_argument("spec", help="tune spec (.toml)")
     q.add_argument("--out", help="study table (.parquet; CSV beside it; default sweeps/NAME-study.parquet)")
