@@ -5,7 +5,8 @@ ratio. The pools are made (workers forked) before the clock starts; the spec is 
     .venv/bin/python benchmarks/bench_sweep.py [--runs 40] [--duration 1.0] [--workers 1,2]
 
 On a shared machine the ratio says as much about the other load as about the sweep: the script
-prints the load average before and after.
+prints the load average, the workers' CPU time per run (the same for 1 and 2 workers if running in
+parallel costs nothing extra) and how many cores the workers actually obtained (CPU / wall).
 """
 
 from __future__ import annotations
@@ -18,6 +19,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def _children_cpu() -> float:
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def main(argv: list[str]) -> int:
@@ -41,16 +49,18 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for w in [int(x) for x in a.workers.split(",")]:
             pool = LocalPool(w)
+            c0 = _children_cpu()
             try:
                 t0 = time.perf_counter()
                 r = run_sweep(spec, runs, Path(tmp) / f"w{w}.parquet", pool)
                 wall = time.perf_counter() - t0
             finally:
-                pool.close()
+                pool.close()          # the workers exit: their CPU time is counted from here
+            cpu = _children_cpu() - c0
             assert r.ran == len(runs) and r.errors == 0, r
             results[w] = len(runs) / wall
-            print(f"  {w} worker{'s' * (w != 1)}: {wall:6.2f} s wall, {results[w]:5.2f} runs/s, "
-                  f"{wall / len(runs) * w:5.3f} s per run per worker")
+            print(f"  {w} worker{'s' * (w != 1)}: {wall:6.2f} s wall, {results[w]:5.2f} runs/s; workers' CPU "
+                  f"{cpu / len(runs):5.3f} s per run, {cpu / wall:4.2f} cores obtained")
     base = min(results)
     for w, thr in results.items():
         if w != base:
