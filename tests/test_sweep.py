@@ -336,6 +336,19 @@ def test_controller_design_is_cached_per_process():
     assert design(5.0, 0.5) is not design(5.0, 0.8) and design(5.0, 0.5).zeta == 0.5
 
 
+def test_dask_worker_with_other_code_is_refused(fmus, monkeypatch):
+    from distributed import LocalCluster
+
+    from cosim.sweep import DaskExecutor
+    from cosim.sweep import worker
+
+    calls = iter(["here", "there"])
+    monkeypatch.setattr(worker, "code_hash", lambda: next(calls, "there"))   # the client, then the worker
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(CosimError, match=r"runs other turtle-cosim code \(sources there, here here\)"):
+            DaskExecutor(cluster.scheduler_address)
+
+
 def test_pareto_front():
     a = np.array([1.0, 2.0, 3.0, 1.5, np.nan, 2.5])
     b = np.array([5.0, 1.0, 0.5, 6.0, 0.1, 1.5])

@@ -10,8 +10,9 @@ is ignored in the workers (Ctrl-C is the parent's to handle); the FMUs are those
 Dask: the client reads its built .fmu files (~110 kB) and scatters them once to every worker
 (broadcast); each task carries a reference to that data, and the worker unpacks it into a cache
 folder named by its hash (worker.materialize_fmus). So the binaries travel with the tasks: workers
-need this package installed (same Python environment, as Dask requires anyway) but no C
-compiler, and every worker runs the same bytes as the client, on the same OS/architecture.
+need this package installed (same Python environment, as Dask requires anyway; the executor checks
+that every worker's sources hash like the client's) but no C compiler, and every worker runs the
+same bytes as the client, on the same OS/architecture.
 """
 
 from __future__ import annotations
@@ -95,6 +96,16 @@ class DaskExecutor:
         except (OSError, TimeoutError, ValueError) as exc:
             raise CosimError(f"--scheduler {address}: cannot reach the Dask scheduler: {exc}") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
+        from cosim.sweep.worker import code_hash
+
+        mine = code_hash()
+        theirs = self.client.run(code_hash)   # {worker address: hash}
+        other = {w: h for w, h in theirs.items() if h != mine}
+        if other:
+            self.client.close()
+            w, h = next(iter(other.items()))
+            raise CosimError(f"--scheduler {address}: worker {w} runs other turtle-cosim code (sources "
+                             f"{h}, here {mine}); install the same version on every worker")
         blobs = {k: p.read_bytes() for k, p in ensure_fmus().items()}
         # One object scattered to every worker; tasks carry the future, resolved worker-side.
         self._fmus = self.client.scatter([blobs], broadcast=True)[0] if self.workers else None

@@ -75,6 +75,19 @@ def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
 _bound_cache: dict[str, float] = {}
 
 
+def code_hash() -> str:
+    """sha256 (16 hex) of this installation's Python sources (cosim/, observers/): a Dask worker
+    running other code than the client would give another table, so the executor compares them."""
+    import cosim
+
+    root = Path(cosim.__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for pkg in ("cosim", "observers"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def physical_bound(scenario) -> float:
     """The physical lower bound on the time to target (cosim.bound, where it exists), else nan.
     Cached per worker by the scenario without its seed (the bound does not depend on noise)."""
