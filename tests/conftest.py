@@ -9,3 +9,20 @@ def fmus():
     from cosim.build_fmus import ensure_fmus
 
     return ensure_fmus()
+
+
+@pytest.fixture(scope="session")
+def builtin_logs(tmp_path_factory, fmus):
+    """{name: path} of a short real log (0.3 s) of every built-in scenario, for the schema and
+    layout tests (what Foxglove gets to open)."""
+    from cosim.api import Simulation, load_scenario, override
+    from cosim.scenario import builtin_names
+
+    folder = tmp_path_factory.mktemp("builtin-logs")
+    logs = {}
+    for name in builtin_names():
+        path = folder / f"{name}.mcap"
+        summary = Simulation(override(load_scenario(name), ["duration=0.3"]), path, fmu_paths=fmus).run()
+        assert summary.completed, (name, summary.error)
+        logs[name] = path
+    return logs

@@ -6,11 +6,14 @@ import json
 import re
 from pathlib import Path
 
+import jsonschema
 import pytest
+from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema
+from mcap.reader import make_reader
 
-from cosim.logging import TOPICS, foxglove, read_messages
+from cosim.logging import TOPICS, read_messages
+from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
-from cosim.logging.writer import EPOCH_NS, McapLog
 
 LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "turtle-layout.json"
 
@@ -41,66 +44,90 @@ def test_generated_schema_matches_fields():
             prop = schema["properties"][f.name]
             if f.size is not None:
                 assert prop["type"] == "array" and prop["minItems"] == prop["maxItems"] == f.size
+                assert prop["items"]["type"] == f.type
+            else:
+                assert prop["type"] == f.type  # one JSON type, never a list
             if f.unit:
                 assert f"[{f.unit}]" in prop["description"]
         # every example payload is valid against its own schema
-        conforms(example_payload(name, 1.0), schema, name)
+        jsonschema.validate(example_payload(name, 1.0), schema)
 
 
-def conforms(value, schema: dict, where: str) -> None:
-    """A small JSON Schema check (type, properties, items, oneOf consts): enough to prove that our
-    messages only use what Foxglove's schemas declare."""
-    if "oneOf" in schema:
-        assert value in [c["const"] for c in schema["oneOf"]], where
-        return
-    kind = schema.get("type")
-    kinds = kind if isinstance(kind, list) else [kind]
-    checks = {"object": lambda v: isinstance(v, dict), "array": lambda v: isinstance(v, list),
-              "string": lambda v: isinstance(v, str), "boolean": lambda v: isinstance(v, bool),
-              "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-              "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
-              "null": lambda v: v is None}
-    assert any(checks[k](value) for k in kinds), f"{where}: {value!r} is not {kinds}"
-    if isinstance(value, dict):
-        props = schema["properties"]
-        for key, sub in value.items():
-            assert key in props, f"{where}.{key} is not in the schema"
-            conforms(sub, props[key], f"{where}.{key}")
-    elif isinstance(value, list):
-        for i, item in enumerate(value):
-            conforms(item, schema["items"], f"{where}[{i}]")
-    if isinstance(value, int) and "minimum" in schema:
-        assert schema["minimum"] <= value <= schema.get("maximum", value), where
+def _channels(path):
+    """{topic: (channel, schema)} of a log, from its summary."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    return {ch.topic: (ch, summary.schemas[ch.schema_id]) for ch in summary.channels.values()}
 
 
-def test_foxglove_messages_fit_foxglove_schemas(tmp_path):
-    time = EPOCH_NS + 1_234_567_890
-    conforms(foxglove.frame_transform(time, "world", "robot", 1.0, 2.0, 0.3),
-             foxglove.FRAME_TRANSFORM_SCHEMA, "tf")
-    conforms(foxglove.log_message(time, 3, "hello"), foxglove.LOG_SCHEMA, "log")
-    scene = {"deletions": [{"timestamp": foxglove.stamp(time), "type": 1, "id": ""}],
-             "entities": [foxglove.field_entity(time), foxglove.robot_entity(time),
-                          foxglove.robot_entity(time, "robot_estimate", estimate=True),
-                          foxglove.target_entity(time, 1.0, 2.0, 0.5)]}
-    conforms(scene, foxglove.SCENE_UPDATE_SCHEMA, "scene")
-    # and what McapLog.write_scene actually writes
-    with McapLog(tmp_path / "s.mcap") as log:
-        log.write_scene(0, (1.0, 2.0, 0.5))
-    (_, _, written), = read_messages(tmp_path / "s.mcap")
-    conforms(written, foxglove.SCENE_UPDATE_SCHEMA, "written scene")
+def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_message_fits(builtin_logs):
+    """What Foxglove does with a log: parse each channel's schema with its own rules (Studio's
+    JSON Schema parser: object root, one type per field, items for arrays; Protobuf descriptors for
+    the SDK's topics), then decode the messages. Every JSON message must validate against its
+    schema (jsonschema, Draft 2020-12): all fields present, right types, no null, no extra field;
+    every Protobuf message must decode with its schema's descriptors."""
+    for scenario, path in builtin_logs.items():
+        channels = _channels(path)
+        assert set(channels) == set(TOPICS), scenario
+        validators, decoders = {}, {}
+        for topic, (channel, schema) in channels.items():
+            entry = TOPICS[topic]
+            assert schema.name == entry.schema_name
+            if entry.is_custom:
+                assert (channel.message_encoding, schema.encoding) == ("json", "jsonschema"), topic
+                js = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(js)
+                types = parse_json_schema(js, schema.name)[schema.name]
+                assert set(types) == set(entry.field_names()) == set(js["required"]), topic
+                assert js["additionalProperties"] is False
+                validators[topic] = jsonschema.Draft202012Validator(js)
+            else:  # the SDK's typed schemas, byte for byte
+                assert (channel.message_encoding, schema.encoding) == ("protobuf", "protobuf"), topic
+                sdk = entry.foxglove_type.get_schema()
+                assert (schema.name, schema.data) == (sdk.name, sdk.data), topic
+                parse_protobuf_schema(schema.data, schema.name)
+                decoders[topic] = message_decoder(schema, channel.message_encoding)
+        seen = set()
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages():
+                if channel.topic in validators:
+                    payload = json.loads(message.data)
+                    errors = list(validators[channel.topic].iter_errors(payload))
+                    assert not errors, (scenario, channel.topic, errors[0].message)
+                else:
+                    assert decoders[channel.topic](message.data), channel.topic  # decodes, not empty
+                seen.add(channel.topic)
+        assert seen == set(TOPICS), scenario
 
 
-def test_foxglove_schema_shapes():
-    assert foxglove.FRAME_TRANSFORM_SCHEMA["title"] == "foxglove.FrameTransform"
-    assert set(foxglove.FRAME_TRANSFORM_SCHEMA["properties"]) == {
-        "timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
-    levels = foxglove.LOG_SCHEMA["properties"]["level"]["oneOf"]
-    assert [(c["title"], c["const"]) for c in levels] == [
-        ("UNKNOWN", 0), ("DEBUG", 1), ("INFO", 2), ("WARNING", 3), ("ERROR", 4), ("FATAL", 5)]
-    entity = foxglove.SCENE_UPDATE_SCHEMA["properties"]["entities"]["items"]["properties"]
-    assert {"arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"} <= set(entity)
-    stamp = foxglove.stamp(EPOCH_NS + 2_000_000_001)
-    assert stamp == {"sec": EPOCH_NS // 10**9 + 2, "nsec": 1}
+def test_studio_rules_reject_what_foxglove_drops():
+    # The old nullable numbers, an array without items, a non-object root: each is dropped by the app.
+    with pytest.raises(Unsupported, match="Unsupported type"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": ["number", "null"]}}}, "t")
+    with pytest.raises(Unsupported, match="array without items"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": "array"}}}, "t")
+    with pytest.raises(Unsupported, match="object"):
+        parse_json_schema({"type": "array", "items": {"type": "number"}}, "t")
+    with pytest.raises(Unsupported, match="Unsupported type"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": "array", "items": {
+            "type": "array", "items": {"type": "number"}}}}}, "t")
+    # and every catalogue schema passes them
+    for topic in TOPICS.values():
+        if topic.is_custom:
+            parse_json_schema(topic.json_schema(), topic.schema_name)
+
+
+def test_scene_lines_carry_colors_and_indices(builtin_logs):
+    """foxglove.SceneUpdate's LinePrimitive: points, a color, and colors / indices (empty: solid
+    color, no indexing), in every /scene message."""
+    scenes = [p for _, _, p in read_messages(builtin_logs["wet-patch"], ["/scene"])]
+    assert scenes
+    for scene in scenes:
+        lines = [line for e in scene["entities"] for line in e["lines"]]
+        assert len(lines) >= 8
+        for line in lines:
+            assert line["points"] and line["color"]["a"] > 0
+            assert line["colors"] == [] and line["indices"] == []
 
 
 # ---------------------------------------------------------------- the shipped layout

@@ -93,7 +93,7 @@ def test_log_summary(run_log):
     assert rates["/plant/truth"] == pytest.approx(1000, rel=0.01)
     assert rates["/sensors/vision"] == pytest.approx(1000 / 33, rel=0.1)
     assert s.metadata == {"scenario": {"name": "sprint", "seed": "42"}, "fmus": {"TurtlePlant": "ab" * 32}}
-    assert s.chunk_count > 1 and s.library.startswith("turtle-cosim")
+    assert s.chunk_count > 1 and s.library.startswith("foxglove-sdk")
 
 
 def test_format_summary_lists_every_topic(run_log):

@@ -1,4 +1,4 @@
-"""McapLog writes real MCAP files that the official mcap reader reads back exactly."""
+"""McapLog (foxglove-sdk writer) writes real MCAP files that the official mcap reader reads back exactly."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from mcap.reader import NonSeekingReader, make_reader
 
 from cosim.errors import CosimError
 from cosim.logging import EPOCH_NS, TOPICS, McapLog, get_topic
+from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
 from cosim.logging.writer import SCENE_PERIOD_NS, validate_payload
 
@@ -26,6 +27,12 @@ def official_messages(path):
     with open(path, "rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True)
         return [(c.topic, s, c, m) for s, c, m in reader.iter_messages()]
+
+
+def decoded(item) -> dict:
+    """A message of official_messages decoded by its own schema (JSON or the SDK's Protobuf)."""
+    _, schema, channel, msg = item
+    return message_decoder(schema, channel.message_encoding)(msg.data)
 
 
 def write_all_topics(path, ticks, **kwargs):
@@ -94,12 +101,25 @@ def test_one_topic_read_by_index_matches(tmp_path):
     assert got == [example_payload("/planner", float(k)) for k in range(300)]
 
 
-def test_non_finite_numbers_are_null_and_numpy_is_accepted(tmp_path):
+def test_non_finite_numbers_are_rejected_when_validated_and_numpy_is_accepted(tmp_path):
+    # The schemas have one type per field and no null (Foxglove's parser): a validated log rejects
+    # NaN and None, naming the field; the unvalidated fast path writes them as null (valid JSON).
+    with McapLog(tmp_path / "v.mcap", validate=True) as log:
+        for bad in (math.nan, math.inf, None):
+            with pytest.raises(CosimError, match="/observer.x: expected a number"):
+                log.write("/observer", 0, {**example_payload("/observer"), "x": bad})
+        with pytest.raises(CosimError, match="/observer.var\\[8\\]: expected a number, got inf"):
+            log.write("/observer", 0, {**example_payload("/observer"), "var": [1.0] * 8 + [math.inf]})
+        log.write("/observer", 0, {**example_payload("/observer"), "vx": np.float64(1.5),
+                                   "var": np.arange(9.0), "slip_x": np.bool_(True)})
+    (_, _, _, msg), = official_messages(tmp_path / "v.mcap")
+    back = json.loads(msg.data)
+    assert back["vx"] == 1.5 and back["slip_x"] is True and back["var"] == list(range(9))
     path = tmp_path / "run.mcap"
     payload = example_payload("/observer")
     payload.update(x=math.nan, y=math.inf, phi=-math.inf, vx=np.float64(1.5),
                    var=np.array([1.0, np.nan, 3.0, 4, 5, 6, 7, 8, np.inf]), slip_x=np.bool_(True))
-    with McapLog(path, validate=True) as log:
+    with McapLog(path) as log:
         log.write("/observer", 0, payload)
     (_, _, _, msg), = official_messages(path)
     text = msg.data.decode()
@@ -134,7 +154,7 @@ def test_finalized_after_exception_inside_with(tmp_path, exc_type):
     got = official_messages(path)
     brake = [json.loads(m.data)["ax"] for t, *_, m in got if t == "/parking_brake"]
     assert brake == [float(k) for k in range(701)]
-    events = [json.loads(m.data) for t, *_, m in got if t == "/events"]
+    events = [decoded(g) for g in got if g[0] == "/events"]
     assert len(events) == 1 and events[0]["level"] == 4
     assert events[0]["message"] == f"run aborted: {exc_type.__name__}: stop here"
     with open(path, "rb") as f:
@@ -200,8 +220,9 @@ def test_validation_against_catalogue():
         validate_payload("/traction", {**example_payload("/traction"), "slip_x": 1.0})
     with pytest.raises(CosimError, match="/sensors/encoders.counts\\[1\\]: expected a integer"):
         validate_payload("/sensors/encoders", {"counts": [1, 2.5, 3]})
-    validate_payload("/sensors/accelerometer", {**example_payload("/sensors/accelerometer"),
-                                                "a_body_x": None, "a_body_y": None})
+    with pytest.raises(CosimError, match="/sensors/accelerometer.a_body_x: expected a number, got None"):
+        validate_payload("/sensors/accelerometer", {**example_payload("/sensors/accelerometer"),
+                                                    "a_body_x": None})
 
 
 def test_validate_flag_checks_payloads_in_write(tmp_path):
@@ -226,12 +247,13 @@ def test_tf_and_events(tmp_path):
     got = official_messages(path)
     assert [t for t, *_ in got] == ["/tf", "/tf", "/events", "/events"]
     assert got[0][1].name == "foxglove.FrameTransform" and got[2][1].name == "foxglove.Log"
-    tf0, tf1 = (json.loads(m.data) for *_, m in got[:2])
+    assert all(g[2].message_encoding == "protobuf" for g in got)
+    tf0, tf1 = (decoded(g) for g in got[:2])
     assert tf0["timestamp"] == {"sec": (EPOCH_NS + 1_500_000_123) // 10**9, "nsec": 500_000_123}
     assert (tf0["parent_frame_id"], tf0["child_frame_id"]) == ("world", "robot")
     assert (tf0["translation"]["x"], tf0["translation"]["y"]) == (1.0, -2.0)
     assert yaw(tf0["rotation"]) == pytest.approx(2.5) and yaw(tf1["rotation"]) == pytest.approx(-3.0)
-    ev = [json.loads(m.data) for *_, m in got[2:]]
+    ev = [decoded(g) for g in got[2:]]
     assert [(e["level"], e["message"]) for e in ev] == [(3, "wheel 2 slipping"), (2, "run end")]
 
 
@@ -248,7 +270,7 @@ def test_scene_rate_change_and_content(tmp_path):
     expected = sorted(set(range(0, 2000 * MS, SCENE_PERIOD_NS)) | {500 * MS} | set(
         range(500 * MS, 2000 * MS, SCENE_PERIOD_NS)))
     assert times == expected
-    scene = json.loads(official_messages(path)[-1][3].data)
+    scene = decoded(official_messages(path)[-1])
     entities = {e["id"]: e for e in scene["entities"]}
     assert set(entities) == {"field", "robot", "robot_estimate", "target"}
     assert entities["robot"]["frame_id"] == "robot" and entities["robot"]["frame_locked"] is True
@@ -257,26 +279,23 @@ def test_scene_rate_change_and_content(tmp_path):
     outline = entities["field"]["lines"][0]["points"]
     assert max(p["x"] for p in outline) - min(p["x"] for p in outline) == 18.0
     assert max(p["y"] for p in outline) - min(p["y"] for p in outline) == 12.0
+    for line in entities["field"]["lines"] + entities["robot_estimate"]["lines"]:
+        # foxglove.SceneUpdate's LinePrimitive: one color, and colors / indices present (empty)
+        assert line["colors"] == [] and line["indices"] == [] and line["color"]["a"] == 1.0
     disc = entities["target"]["cylinders"][0]["pose"]["position"]
     assert (disc["x"], disc["y"]) == (-2.0, 4.0)
     assert yaw(entities["target"]["arrows"][0]["pose"]["orientation"]) == pytest.approx(0.5)
 
 
-def test_streams_to_disk_while_running_and_stops_its_thread(tmp_path):
-    import threading
-
+def test_streams_to_disk_while_running(tmp_path):
     path = tmp_path / "stream.mcap"
-    before = set(threading.enumerate())
     with McapLog(path, chunk_size=8 * 1024) as log:
         for k in range(2000):
             log.write("/plant/truth", k * MS, example_payload("/plant/truth", float(k)))
         # chunks are compressed and written as they fill, not held until close
         on_disk = path.stat().st_size
         assert on_disk > 50 * 1024
-        ours = [t for t in set(threading.enumerate()) - before if t.name.startswith("mcap-zstd")]
-        assert ours
     assert path.stat().st_size > on_disk
-    assert not any(t.is_alive() for t in ours)
 
 
 def test_scene_target_is_checked(tmp_path):

@@ -148,11 +148,12 @@ def test_schema_names_and_encodings(recorded):
     assert set(by_topic) == set(TOPICS)
     foxglove = {"/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate", "/events": "foxglove.Log"}
     for topic, (channel, schema) in by_topic.items():
-        assert channel.message_encoding == "json", topic
-        assert schema.encoding == "jsonschema", topic
-        if topic in foxglove:
+        if topic in foxglove:  # the SDK's typed (Protobuf) schemas
+            assert (channel.message_encoding, schema.encoding) == ("protobuf", "protobuf"), topic
             assert schema.name == foxglove[topic]
+            assert schema.data == TOPICS[topic].foxglove_type.get_schema().data
         else:
+            assert (channel.message_encoding, schema.encoding) == ("json", "jsonschema"), topic
             assert schema.name.startswith("turtle.") and schema.name == TOPICS[topic].schema_name
             js = json.loads(schema.data)
             assert js["type"] == "object"

@@ -1,15 +1,18 @@
 """Reading run logs back: decoded messages, per-topic numpy arrays, and the log summary.
 
 Uses the official `mcap` reader (with chunk CRC validation). Times are returned as simulated time
-in ns (log_time minus the writer's fixed epoch). A missing, malformed or truncated file raises
-CosimError with a one-line message.
+in ns (log_time minus the writer's fixed epoch). JSON messages decode with orjson; the Protobuf ones
+of the SDK's typed channels (/tf, /scene, /events) decode through the schema's own descriptors into
+the same plain shape (fields by their names, all present, timestamps {"sec", "nsec"}, enums as
+integers). A missing, malformed or truncated file raises CosimError with a one-line message (a
+file without a footer points to `cosim recover`).
 """
 
 from __future__ import annotations
 
 import os
 import stat
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,9 +24,62 @@ from mcap.reader import SeekingReader
 
 from cosim.dotted import flatten as _flatten  # nested objects (/tf translation) -> "translation.x"
 from cosim.errors import CosimError
-from cosim.logging._mcap import MAGIC
 from cosim.logging.topics import TOPICS
 from cosim.logging.writer import EPOCH_NS
+
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def _protobuf_decoder(schema) -> Callable[[bytes], dict]:
+    """A decoder of one Protobuf schema (a FileDescriptorSet, as MCAP stores it) into plain dicts."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    files = list(descriptor_pb2.FileDescriptorSet.FromString(schema.data).file)
+    while files:  # dependencies first, in whatever order the set lists them
+        left = []
+        for f in files:
+            try:
+                pool.Add(f)
+            except (TypeError, KeyError):
+                left.append(f)
+        if len(left) == len(files):
+            raise CosimError(f"log: schema {schema.name}: unresolvable Protobuf descriptors")
+        files = left
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return lambda data: _proto_dict(cls.FromString(data))
+
+
+_TIME_TYPES = ("google.protobuf.Timestamp", "google.protobuf.Duration")
+
+
+def _proto_value(field, value):
+    if field.message_type is not None:
+        if field.message_type.full_name in _TIME_TYPES:
+            return {"sec": value.seconds, "nsec": value.nanos}
+        return _proto_dict(value)
+    return value
+
+
+def _proto_dict(message) -> dict:
+    out = {}
+    for field in message.DESCRIPTOR.fields:  # every field, defaults included, like our JSON
+        value = getattr(message, field.name)
+        if field.is_repeated:
+            out[field.name] = [_proto_value(field, v) for v in value]
+        else:
+            out[field.name] = _proto_value(field, value)
+    return out
+
+
+def message_decoder(schema, message_encoding: str) -> Callable[[bytes], dict]:
+    """The decoder of a channel's messages: orjson for JSON, the schema's descriptors for Protobuf."""
+    if message_encoding == "json":
+        return orjson.loads
+    if message_encoding == "protobuf" and schema is not None:
+        return _protobuf_decoder(schema)
+    raise CosimError(f"log: cannot decode message encoding {message_encoding!r}")
 
 
 @contextmanager
@@ -52,7 +108,8 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
             raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
         f.seek(max(size - len(MAGIC), 0))
         if size < 2 * len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
-            raise CosimError(f"log: {path} is truncated or was not finalized (no MCAP footer)")
+            raise CosimError(f"log: {path} is truncated or was not finalized (no MCAP footer); "
+                             f"`cosim recover {path}` rebuilds a log from its complete chunks")
         f.seek(0)
         try:
             yield f, SeekingReader(f, validate_crcs=True)
@@ -66,15 +123,18 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None
                   ) -> Iterator[tuple[str, int, dict]]:
     """Yield (topic, t_ns, payload) for every message (or those of `topics`), in time order.
 
-    t_ns is the simulated time in ns; payload is the decoded JSON (null -> None).
+    t_ns is the simulated time in ns; payload is the decoded message as a dict.
     """
     wanted = None if topics is None else list(topics)
     with _open_log(path) as (_, reader):
         if reader.get_summary() is None:
             raise CosimError(f"log: {path} has no summary section")
-        loads = orjson.loads
-        for _, channel, message in reader.iter_messages(topics=wanted):
-            yield channel.topic, message.log_time - EPOCH_NS, loads(message.data)
+        decoders: dict[int, Callable[[bytes], dict]] = {}
+        for schema, channel, message in reader.iter_messages(topics=wanted):
+            decode = decoders.get(channel.id)
+            if decode is None:
+                decode = decoders[channel.id] = message_decoder(schema, channel.message_encoding)
+            yield channel.topic, message.log_time - EPOCH_NS, decode(message.data)
 
 
 def _column(values: list) -> np.ndarray:

@@ -9,14 +9,19 @@ needs to change. Conventions:
 
 - Custom topics are flat JSON objects; array fields are JSON arrays of 3 indexed by wheel 1..3
   (element 0 is wheel 1), except where `size` says otherwise.
-- Numbers may be `null`: the writer encodes NaN and +/-inf as null because JSON has no such values,
-  and a signal that is not available yet (e.g. the compensated accelerometer) is logged as null.
+- Every field has exactly one JSON type and is present in every message; arrays declare their item
+  type and size. That is what Foxglove's JSON Schema parser accepts (an object root, one type per
+  field, `items` for arrays): a type array such as ["number", "null"] makes it drop the whole topic.
+  So no field is ever null: a signal must have a number at every tick (the master's FMU outputs are
+  checked finite; `validate=True` logs reject None and non-finite numbers).
 - Frames: "global" is the field frame (X, Y, phi); "local" is the robot frame rotated by phi.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+from foxglove import messages as fm
 
 from cosim.logging import foxglove
 
@@ -35,8 +40,8 @@ class Field:
     size: int | None = None  # None: a scalar; n: a JSON array of n elements
 
     def json_schema(self) -> dict:
-        """The JSON Schema of this field (numbers are nullable, see the module docstring)."""
-        item: dict = {"type": [self.type, "null"] if self.type in ("number", "integer") else self.type}
+        """The JSON Schema of this field: one JSON type, arrays with their item type and size."""
+        item: dict = {"type": self.type}
         text = self.description + (f" [{self.unit}]" if self.unit else "")
         if self.size is None:
             return {**item, "description": text}
@@ -46,26 +51,28 @@ class Field:
 
 @dataclass(frozen=True)
 class Topic:
-    """A topic: its schema name, a description and either flat `fields` or a fixed JSON Schema."""
+    """A topic: its schema name, a description and either flat `fields` (our JSON topics) or
+    `foxglove_type`, the foxglove-sdk message class of a well-known topic (Protobuf, via the SDK's
+    typed channel)."""
 
     name: str
     schema_name: str
     description: str
     fields: tuple[Field, ...] = ()
-    fixed_schema: dict | None = field(default=None, repr=False)  # Foxglove well-known schemas
+    foxglove_type: type | None = field(default=None, repr=False)
 
     @property
     def is_custom(self) -> bool:
         """True for our own flat topics, False for Foxglove's well-known schemas."""
-        return self.fixed_schema is None
+        return self.foxglove_type is None
 
     def field_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.fields)
 
     def json_schema(self) -> dict:
-        """The JSON Schema stored in the MCAP Schema record of this topic."""
-        if self.fixed_schema is not None:
-            return self.fixed_schema
+        """The JSON Schema stored in the MCAP Schema record of a custom topic."""
+        if not self.is_custom:
+            raise ValueError(f"{self.name} uses Foxglove's own {self.schema_name} (Protobuf, from the SDK)")
         return {
             "title": self.schema_name,
             "description": self.description,
@@ -133,8 +140,8 @@ _CATALOGUE: tuple[Topic, ...] = (
     )),
     Topic("/sensors/accelerometer", "turtle.Accelerometer", "Accelerometer, 1 kHz, off-centre and rotated", (
         Field("f", "number", "m/s^2", "raw specific force in the sensor frame, axes 1..3", size=3),
-        _n("a_body_x", "m/s^2", "compensated body acceleration x, local frame (null until available)"),
-        _n("a_body_y", "m/s^2", "compensated body acceleration y, local frame (null until available)"),
+        _n("a_body_x", "m/s^2", "compensated body acceleration x, local frame"),
+        _n("a_body_y", "m/s^2", "compensated body acceleration y, local frame"),
     )),
     Topic("/planner", "turtle.Planner", "Trajectory planner (report ch. 4)", (
         _n("target_x", "m", "target position X, global"),
@@ -233,11 +240,11 @@ _CATALOGUE: tuple[Topic, ...] = (
         _n("a_max", "m/s^2", "friction-aware acceleration limit handed to the planner"),
     )),
     Topic("/tf", foxglove.FRAME_TRANSFORM, "world->robot (truth) and world->robot_estimate",
-          fixed_schema=foxglove.FRAME_TRANSFORM_SCHEMA),
+          foxglove_type=fm.FrameTransform),
     Topic("/scene", foxglove.SCENE_UPDATE, "MSL field, robot footprint, target marker (~10 Hz)",
-          fixed_schema=foxglove.SCENE_UPDATE_SCHEMA),
+          foxglove_type=fm.SceneUpdate),
     Topic("/events", foxglove.LOG, "Scenario events, warnings, errors, run end",
-          fixed_schema=foxglove.LOG_SCHEMA),
+          foxglove_type=fm.Log),
 )
 
 TOPICS: dict[str, Topic] = {t.name: t for t in _CATALOGUE}
@@ -251,7 +258,8 @@ def _check_catalogue() -> None:
         for f in t.fields:
             assert f.type in FIELD_TYPES, f"{t.name}.{f.name}: type {f.type!r}"
             assert f.name not in RESERVED_FIELD_NAMES, f"{t.name}.{f.name}: reserved name"
-        assert t.is_custom == bool(t.fields), f"{t.name}: fields xor fixed_schema"
+        assert t.is_custom == bool(t.fields), f"{t.name}: fields xor foxglove_type"
+        assert t.is_custom or t.foxglove_type.get_schema().name == t.schema_name, t.name
     assert len(TOPICS) == len(_CATALOGUE), "duplicate topic"
 
 

@@ -1,34 +1,39 @@
-"""`McapLog`: the run's MCAP log (design.md section 6).
+"""`McapLog`: the run's MCAP log (design.md section 6), written with Foxglove's SDK (foxglove-sdk).
 
 Time: `t_ns` is the integer simulated time in ns. Each message gets
 log_time = publish_time = EPOCH_NS + t_ns, with the fixed epoch 2026-01-01T00:00:00Z, so Foxglove
 shows a run starting at that date and every run of a scenario has identical timestamps. Messages
 must come in non-decreasing time; going backwards is an error.
 
-Encoding: JSON (orjson) with the catalogue's JSON Schemas (cosim.logging.topics). NaN and +/-inf
-are not valid JSON and are written as null. numpy arrays and scalars are accepted.
+Encoding: custom topics are JSON encoded by orjson (numpy arrays and scalars accepted) with the
+catalogue's JSON Schemas (cosim.logging.topics), logged as raw bytes into the SDK's channels (the
+SDK's own dict path goes through the standard library's json, ~9 us a message). /tf, /scene and
+/events go through the SDK's typed channels: Foxglove's own Protobuf schemas.
 
-Robustness: the file is finalized (last chunk, summary, footer) by `close()`, which is idempotent and
-runs when the `with` block ends for any reason, an exception or Ctrl-C included; an /events error
-message records why a run ended early. Memory stays bounded: chunks of `chunk_size` bytes are
-compressed (in a background thread: zstd releases the GIL) and written as they fill.
+Writer: the SDK's Rust MCAP writer (zstd chunks, message indexes, summary, CRCs), one
+`foxglove.Context` per log so that several logs (and a live WebSocket view, `serve()`) coexist in a
+process. The file is finalized by `close()`, which is idempotent and runs when the `with` block ends
+for any reason, an exception or Ctrl-C included; an /events error message records why a run ended
+early. Memory stays bounded: chunks of `chunk_size` bytes are written as they fill. A process killed
+hard leaves the complete chunks on disk: `cosim recover` rebuilds a finalized log from them.
 
-Cost: about 2 us per message, 26 us per 1 kHz tick of all topics (benchmarks/bench_logging.py).
+Cost: about 2 us per message (benchmarks/bench_logging.py).
 """
 
 from __future__ import annotations
 
+import math
 import numbers
 from pathlib import Path
 from typing import Any
 
+import foxglove as fg
 import numpy as np
 import orjson
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-from cosim import __version__
 from cosim.errors import CosimError, require_finite
 from cosim.logging import foxglove
-from cosim.logging._mcap import McapStreamWriter
 from cosim.logging.topics import TOPICS, Topic, get_topic
 
 EPOCH_NS = 1_767_225_600 * 1_000_000_000  # 2026-01-01T00:00:00Z in ns since the Unix epoch
@@ -66,31 +71,37 @@ def _check_metadata(metadata: dict) -> dict[str, dict[str, str]]:
 class McapLog:
     """A run's MCAP log file; use as a context manager.
 
-    path: the .mcap file to create (parent folders are created). metadata: MCAP metadata records,
-    name -> {key: value} with string values (scenario, parameters, seed, FMU hashes, version...).
-    validate: check every custom payload against the catalogue (for tests; costs time).
+    path: the .mcap file to create (parent folders are created; an existing file is replaced).
+    metadata: MCAP metadata records, name -> {key: value} with string values (scenario, parameters,
+    seed, FMU hashes, version...). validate: check every custom payload against the catalogue (for
+    tests; costs time). chunk_size: uncompressed bytes per chunk.
     """
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None, *,
                  validate: bool = False, chunk_size: int = 1 << 20):
         self.path = Path(path)
         metadata = _check_metadata(metadata or {})
+        self.context = fg.Context()
+        # zstd in the calling thread: measured faster a message than the SDK's default thread pool on
+        # a 2-core machine that also runs the simulation.
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size, profile="",
+                                   compression_threads=0)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "wb")
-        except OSError as exc:
-            raise CosimError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
-        self._writer: McapStreamWriter | None = McapStreamWriter(
-            self._file, profile="", library=f"turtle-cosim {__version__}", chunk_size=chunk_size)
-        self._add = self._writer.add_message
-        self._channels: dict[str, int] = {}
+            self._writer = fg.open_mcap(self.path, allow_overwrite=True, context=self.context,
+                                        writer_options=options)
+        except (OSError, RuntimeError, ValueError) as exc:
+            text = getattr(exc, "strerror", None) or exc
+            raise CosimError(f"log: cannot create {self.path}: {text}") from None
+        self._channels: dict[str, Any] = {}
         self._validate = validate
         self._last_ns = 0
         self._last_scene_ns: int | None = None
         self._last_target: tuple | None = None
-        self._field = foxglove.field_entity(0)
+        self._servers: list = []
         for name, record in metadata.items():
-            self._writer.add_metadata(name, record)
+            if record:
+                self._writer.write_metadata(name, record)
 
     # ------------------------------------------------------------------ core
     def write(self, topic: str, t_ns: int, payload: dict) -> None:
@@ -98,9 +109,7 @@ class McapLog:
         if type(t_ns) is not int:
             t_ns = _as_time_ns(t_ns)
         if t_ns < self._last_ns:
-            _as_time_ns(t_ns)  # a negative time gets its own message
-            raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
-                             f"({self._last_ns} ns); messages must be written in time order")
+            self._backwards(topic, t_ns)
         channel = self._channels.get(topic)
         if channel is None:
             channel = self._register(topic)
@@ -110,17 +119,38 @@ class McapLog:
             data = orjson.dumps(payload, option=_DUMPS_OPTIONS)
         except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
             raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
-        log_time = EPOCH_NS + t_ns
-        self._add(channel, log_time, data, log_time)
+        channel.log(data, EPOCH_NS + t_ns)
         self._last_ns = t_ns
 
-    def _register(self, topic: str) -> int:
+    def _log_typed(self, topic: str, t_ns: int, message) -> None:
+        """Log an SDK message object on a well-known topic (its typed channel encodes it)."""
+        if t_ns < self._last_ns:
+            self._backwards(topic, t_ns)
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._register(topic)
+        channel.log(message.encode(), EPOCH_NS + t_ns)
+        self._last_ns = t_ns
+
+    def _backwards(self, topic: str, t_ns: int) -> None:
+        _as_time_ns(t_ns)  # a negative time gets its own message
+        raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
+                         f"({self._last_ns} ns); messages must be written in time order")
+
+    def _register(self, topic: str):
         if self._writer is None:
             raise CosimError(f"log: {self.path} is closed; cannot write {topic}")
         entry = get_topic(topic)
-        schema_id = self._writer.register_schema(
-            entry.schema_name, "jsonschema", orjson.dumps(entry.json_schema()))
-        channel = self._writer.register_channel(topic, "json", schema_id)
+        if entry.is_custom:
+            schema = fg.Schema(name=entry.schema_name, encoding="jsonschema",
+                               data=orjson.dumps(entry.json_schema()))
+            # The raw channel: bytes in, as they are (BaseChannel.log(data, log_time)).
+            channel = fg.Channel(topic, schema=schema, message_encoding="json", context=self.context).base
+        else:
+            # The SDK's own schema and encoder for the message type; logged through the raw channel
+            # as the typed channel would (measured: 0.8 instead of 1.4 us a message).
+            channel = fg.Channel(topic, schema=entry.foxglove_type.get_schema(), message_encoding="protobuf",
+                                 context=self.context).base
         self._channels[topic] = channel
         return channel
 
@@ -129,7 +159,7 @@ class McapLog:
         """Log a planar transform on /tf (e.g. "world" -> "robot" or -> "robot_estimate")."""
         if type(t_ns) is not int:
             t_ns = _as_time_ns(t_ns)
-        self.write("/tf", t_ns, foxglove.frame_transform(EPOCH_NS + t_ns, parent, child, x, y, phi))
+        self._log_typed("/tf", t_ns, foxglove.frame_transform(EPOCH_NS + t_ns, parent, child, x, y, phi))
 
     def write_scene(self, t_ns: int, target: tuple[float, ...] | None = None, *,
                     with_estimate: bool = True, force: bool = False) -> bool:
@@ -151,13 +181,13 @@ class McapLog:
                 raise CosimError(f"target: expected (x, y) or (x, y, phi), got {target!r}")
             target = tuple(require_finite(f"target[{i}]", v) for i, v in enumerate(target))
         time = EPOCH_NS + t_ns
-        entities = [{**self._field, "timestamp": foxglove.stamp(time)}, foxglove.robot_entity(time)]
+        entities = [foxglove.field_entity(time), foxglove.robot_entity(time)]
         if with_estimate:
             entities.append(foxglove.robot_entity(time, "robot_estimate", estimate=True))
         if target is not None:
             phi = target[2] if len(target) == 3 else None
             entities.append(foxglove.target_entity(time, target[0], target[1], phi))
-        self.write("/scene", t_ns, {"deletions": [], "entities": entities})
+        self._log_typed("/scene", t_ns, foxglove.scene_update(entities))
         self._last_scene_ns, self._last_target = t_ns, target
         return True
 
@@ -169,7 +199,7 @@ class McapLog:
             raise CosimError(f"level: expected one of {', '.join(foxglove.LOG_LEVELS)} or 0..5, "
                              f"got {level!r}")
         t_ns = _as_time_ns(t_ns)
-        self.write("/events", t_ns, foxglove.log_message(EPOCH_NS + t_ns, level, str(message), name))
+        self._log_typed("/events", t_ns, foxglove.log_message(EPOCH_NS + t_ns, level, str(message), name))
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -181,18 +211,32 @@ class McapLog:
         """Simulated time of the latest message written (0 before any)."""
         return self._last_ns
 
+    def serve(self, host: str = "127.0.0.1", port: int = 8765, name: str = "turtle-cosim"):
+        """Also stream every message of this log live over the Foxglove WebSocket protocol (the SDK's
+        server, on this log's context); returns the server (its `port` is the one bound, useful with
+        port=0). Stopped by `close()`."""
+        try:
+            server = fg.start_server(name=name, host=host, port=port, context=self.context)
+        except (OSError, RuntimeError) as exc:
+            raise CosimError(f"live: cannot serve on {host}:{port}: {exc}") from None
+        self._servers.append(server)
+        return server
+
     def close(self) -> None:
         """Finalize the file (last chunk, summary, footer) and close it. Safe to call twice."""
         writer, self._writer = self._writer, None
         if writer is None:
             return
-        self._add = _closed_add
+        for server in self._servers:
+            server.stop()
+        self._servers = []
         try:
-            writer.finish()
-        except OSError as exc:
-            raise CosimError(f"log: cannot finalize {self.path}: {exc.strerror or exc}") from None
-        finally:
-            self._file.close()
+            writer.close()
+        except (OSError, RuntimeError) as exc:
+            raise CosimError(f"log: cannot finalize {self.path}: {exc}") from None
+        for channel in self._channels.values():
+            channel.close()
+        self._channels = {}
 
     def __enter__(self) -> McapLog:
         return self
@@ -206,10 +250,6 @@ class McapLog:
                 pass
         self.close()
         return False
-
-
-def _closed_add(*_args) -> None:
-    raise CosimError("log: the log is closed; no more messages can be written")
 
 
 # ---------------------------------------------------------------------- validation (tests)
@@ -246,15 +286,17 @@ def validate_payload(topic: str, payload: dict) -> None:
 
 
 def _check_value(where: str, kind: str, value: Any) -> None:
-    # numbers and integers may be None or non-finite (both are written as null)
+    # One JSON type per field and no null (Foxglove's parser): None and non-finite numbers (which
+    # JSON can only write as null) are errors.
     if kind == "boolean":
         ok = isinstance(value, (bool, np.bool_))
     elif kind == "string":
         ok = isinstance(value, str)
     elif kind == "integer":
-        ok = value is None or (isinstance(value, numbers.Integral) and not isinstance(value, bool))
+        ok = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
     else:
-        ok = value is None or (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)))
+        ok = (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+              and math.isfinite(value))
     if not ok:
         raise CosimError(f"{where}: expected a {kind}, got {value!r}")
 

@@ -1,4 +1,7 @@
-"""A small streaming MCAP writer (spec: mcap.dev/spec), tuned for many small messages.
+"""The project's former hand-written MCAP writer, kept only so that benchmarks/bench_logging.py can
+measure the foxglove-sdk writer that replaced it side by side. Not used by cosim.
+
+A small streaming MCAP writer (spec: mcap.dev/spec), tuned for many small messages.
 
 Why not `mcap.writer.Writer`: it costs about 5 us per message (a dataclass and several struct calls
 per record); at ~14 messages per 1 ms tick that alone would eat a third of the real-time budget of
