@@ -1,16 +1,16 @@
-"""The topic catalogue, the Foxglove schemas our messages must fit, and the shipped Foxglove layout."""
+"""The topic catalogue, what Foxglove makes of real logs' schemas, and the shipped Foxglove layout."""
 
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import jsonschema
 import pytest
-from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema
+from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema, resolve_path
 from mcap.reader import make_reader
 
+from cosim.layout import layout_text, sdk_layout
 from cosim.logging import TOPICS, read_messages
 from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
@@ -131,9 +131,6 @@ def test_scene_lines_carry_colors_and_indices(builtin_logs):
 
 
 # ---------------------------------------------------------------- the shipped layout
-_PATH = re.compile(r"^(?P<topic>/[\w/]+)\.(?P<field>\w+)(?:\[(?P<index>\d+)\])?$")
-
-
 def layout_paths(layout: dict) -> list[str]:
     return [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
 
@@ -144,33 +141,59 @@ def panel_ids(tree) -> list[str]:
     return panel_ids(tree["first"]) + panel_ids(tree["second"])
 
 
-def check_path(path: str) -> None:
-    """Assert that a Foxglove message path names a catalogue field (with a valid index for arrays)."""
-    m = _PATH.match(path)
-    assert m, f"unsupported message path {path!r}"
-    topic = TOPICS.get(m["topic"])
-    assert topic is not None and topic.is_custom, f"{path}: unknown topic"
-    fields = {f.name: f for f in topic.fields}
-    assert m["field"] in fields, f"{path}: no field {m['field']} in {topic.name}"
-    size = fields[m["field"]].size
-    if m["index"] is None:
-        assert size is None, f"{path}: array field plotted without an index"
-    else:
-        assert size is not None and int(m["index"]) < size, f"{path}: bad index"
+def log_types(path) -> dict[str, tuple[str, dict]]:
+    """{topic: (root type, message definitions)} as Foxglove builds them from a log's schemas."""
+    out = {}
+    for topic, (channel, schema) in _channels(path).items():
+        if schema.encoding == "jsonschema":
+            out[topic] = (schema.name, parse_json_schema(json.loads(schema.data), schema.name))
+        else:
+            out[topic] = (schema.name, parse_protobuf_schema(schema.data, schema.name))
+    return out
 
 
-def test_layout_paths_exist_in_catalogue():
-    paths = layout_paths(json.loads(LAYOUT.read_text()))
-    assert len(paths) >= 20
-    for path in paths:
-        check_path(path)
+def test_layout_file_is_the_one_built_from_code():
+    assert LAYOUT.read_text() == layout_text(), "run: .venv/bin/python -m cosim.layout"
+    # and the SDK's own Layout of the same panels serializes
+    sdk = json.loads(sdk_layout().to_json())
+    assert sdk["version"] == 1 and sdk["content"]["type"] == "split"
 
 
-@pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation",
-                                 "/plant/wheels.slip", "/plant/wheels.slip[3]", "/planner.ax[0]"])
-def test_path_check_catches_bad_paths(bad):
+def test_plot_panels_are_titled_with_foxglove_panel_title():
+    layout = json.loads(LAYOUT.read_text())
+    plots = {k: c for k, c in layout["configById"].items() if k.startswith("Plot!")}
+    assert len(plots) == 6
+    for key, config in plots.items():
+        assert "title" not in config, key  # not a Plot key: the app drops it
+        assert config["foxglovePanelTitle"], key
+    assert sum(len(c["paths"]) for c in plots.values()) >= 30
+
+
+def test_every_topic_and_path_of_the_layout_exists_in_every_builtin_log(builtin_logs):
+    layout = json.loads(LAYOUT.read_text())
+    configs = layout["configById"]
+    paths = layout_paths(layout)
+    for scenario, path in builtin_logs.items():
+        types = log_types(path)
+        for p in paths:  # every plot line resolves to a number (or a boolean) Foxglove can plot
+            assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
+        frames = {m["child_frame_id"] for _, _, m in read_messages(path, ["/tf"])}
+        for key, config in configs.items():
+            if key.startswith("3D!"):
+                assert config["followTf"] in frames
+                assert {k.removeprefix("frame:") for k in config["transforms"]} <= frames
+                for topic in config["topics"]:
+                    assert types[topic][0] == "foxglove.SceneUpdate", topic
+            if key.startswith("RosOut!"):
+                assert types[config["topicToRender"]][0] == "foxglove.Log"
+
+
+@pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation.w",
+                                 "/plant/wheels.slip", "/planner.ax[0]", "/tf.translation[0]"])
+def test_path_check_catches_bad_paths(builtin_logs, bad):
     with pytest.raises(AssertionError):
-        check_path(bad)
+        resolve_path(bad, log_types(builtin_logs["x-move"]))
+    assert resolve_path("/tf.translation.x", log_types(builtin_logs["x-move"])) == "float64"
 
 
 def test_layout_panels_cover_the_report_figures():
