@@ -1,8 +1,9 @@
 """The `cosim` command. Each subcommand lives in its own module, which provides
 `register(subparsers)` adding a parser whose `func(args) -> int` does the work.
 
-Errors: a CosimError (bad input, failed run) prints one line `cosim: error: ...` and exits 2;
-Ctrl-C exits 130. No traceback reaches the user.
+Exit codes: 0 done; 2 bad input (a CosimError: one line `cosim: error: ...`, no traceback; argparse's
+usage errors too); 1 a run that started and failed (an FMU error); 130 Ctrl-C; 143 SIGTERM (both
+leave a finalized log and print the run's summary so far).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from cosim.errors import CosimError
 COMMAND_MODULES = [
     "cosim.build_fmus",
     "cosim.info",
+    "cosim.recover_cli",
     "cosim.run_cli",
     "cosim.plot",
     "cosim.report_figures",
@@ -33,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="Co-simulation of the Turtle omniwheel robot (FMI plant + report's motion software).",
     )
-    parser.add_argument("--version", action="version", version=f"turtle-cosim {__version__}")
+    parser.add_argument("-V", "--version", action="version", version=f"turtle-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
@@ -41,23 +43,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+
 _interrupted = False
 
 
 def _terminate(signum, frame):
     # SIGTERM (a CI timeout, `kill`) ends a run like Ctrl-C: the log is finalized on the way out.
-    raise KeyboardInterrupt
+    raise KeyboardInterrupt("SIGTERM")
 
 
 def _interrupt_once(signum, frame):
     # The program's handler for SIGINT and SIGTERM: the first one ends the command (the run's log is
     # finalized on the way out); later ones are ignored, so that pressing Ctrl-C twice cannot cut the
-    # finalization or the interpreter's exit short (SIGKILL still ends the process).
+    # finalization or the interpreter's exit short (SIGKILL still ends the process). The
+    # KeyboardInterrupt carries the signal's name: SIGTERM exits 143, SIGINT 130.
     global _interrupted
     if _interrupted:
         return
     _interrupted = True
-    raise KeyboardInterrupt
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,10 +81,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except CosimError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt as exc:  # named by the handlers (and cosim.interrupts): SIGINT or SIGTERM
+        if str(exc) == "SIGTERM":
+            print("cosim: terminated (SIGTERM)", file=sys.stderr)
+            return EXIT_TERMINATED
         print("cosim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # `cosim info LOG | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

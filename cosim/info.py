@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 
-from cosim.logging.reader import LogSummary, log_summary
+from cosim.errors import CosimError
+from cosim.logging.reader import LogSummary, UnfinalizedLog, log_summary
 from cosim.logging.writer import EPOCH_ISO
 
 _MAX_VALUE = 100  # characters of a metadata value shown; parameter dumps can be long
@@ -37,8 +39,29 @@ def format_summary(s: LogSummary) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    print(format_summary(log_summary(args.log)))
+    try:
+        summary = log_summary(args.log)
+    except UnfinalizedLog:
+        from cosim.logging.recover import scan_log
+
+        scan = scan_log(args.log)
+        raise CosimError(f"log: {args.log} was not finalized (the run was killed?): {scan.describe()}; "
+                         f"`cosim recover {args.log}` writes them to a finalized log") from None
+    if getattr(args, "json", False):
+        print(json.dumps(summary_dict(summary), indent=2))
+    else:
+        print(format_summary(summary))
     return 0
+
+
+def summary_dict(s: LogSummary) -> dict:
+    """The summary as plain data (`cosim info --json`)."""
+    return {"path": s.path, "file_size": s.file_size, "library": s.library, "chunks": s.chunk_count,
+            "start_s": s.start_ns * 1e-9, "end_s": s.end_ns * 1e-9, "duration_s": s.duration_s,
+            "messages": s.message_count,
+            "topics": [{"topic": t.topic, "schema": t.schema_name, "encoding": t.message_encoding,
+                        "count": t.count, "rate_hz": t.rate_hz} for t in s.topics],
+            "metadata": s.metadata}
 
 
 def register(subparsers) -> None:
@@ -47,4 +70,5 @@ def register(subparsers) -> None:
                                    description="Print a run log's duration, topics (schema, message "
                                                "count, rate) and metadata.")
     parser.add_argument("log", help="path of the .mcap file")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(func=_run)

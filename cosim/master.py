@@ -873,7 +873,8 @@ class Simulation:
         except CosimError as exc:
             error = str(exc)
         except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
-            self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
+            # kept for the caller (the CLI prints it)
+            self.summary = self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
             raise
         except BaseException as exc:
             self.finish(f"{type(exc).__name__}: {exc}")

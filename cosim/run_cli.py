@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import re
 import sys
+import time
 from pathlib import Path
 
 from cosim.errors import CosimError
@@ -13,16 +15,28 @@ from cosim.output import default_log_path
 _DECIMAL_INT = re.compile(r"[0-9]+", re.ASCII)
 _DECIMAL = re.compile(r"([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?", re.ASCII)
 
+PROGRESS_MIN_S = 2.0  # runs at least this long (simulated) show a progress line on a terminal
+
+
+def _clock(seconds: float) -> str:
+    seconds = max(0, int(round(seconds)))
+    return f"{seconds // 60}:{seconds % 60:02d}"
+
 
 def _progress(stream):
-    """A one-line progress bar; `show.done()` ends the line (the master reports at most every 1 %,
-    so the last report may come before the end, or never, if the run stops early)."""
-    state = {"open": False}
+    """A one-line progress bar with elapsed time, ETA and speed (x real time); `show.done()` ends the
+    line (the master reports at most every 1 %, so the last report may come before the end, or never,
+    if the run stops early)."""
+    state = {"open": False, "t0": time.perf_counter()}
 
     def show(k: int, n: int) -> None:
         frac = k / n
+        elapsed = time.perf_counter() - state["t0"]
+        speed = (k / 1000) / elapsed if elapsed > 0 else 0.0
+        eta = (n - k) / 1000 / speed if speed > 0 else 0.0
         bar = "#" * int(30 * frac)
-        stream.write(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {k / 1000:.2f} / {n / 1000:.2f} s")
+        stream.write(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {k / 1000:.2f} / {n / 1000:.2f} s  "
+                     f"elapsed {_clock(elapsed)}  ETA {_clock(eta)}  {speed:.1f}x ")
         state["open"] = True
         stream.flush()
 
@@ -34,6 +48,55 @@ def _progress(stream):
 
     show.done = done
     return show
+
+
+class _Live:
+    """--live: serve the run's log over the Foxglove WebSocket protocol from the first tick on, and
+    pace the loop to wall-clock time times `speed`."""
+
+    def __init__(self, sim, port: int, speed: float):
+        self.sim, self.port, self.speed = sim, port, speed
+        self.t0 = None
+
+    def __call__(self, state) -> None:
+        if self.t0 is None:
+            server = self.sim.log.serve(port=self.port)
+            print(f"cosim run: live on ws://127.0.0.1:{server.port} (Foxglove: Open connection > "
+                  f"Foxglove WebSocket), {self.speed:g}x real time", file=sys.stderr, flush=True)
+            self.t0 = time.perf_counter()
+        if state.k % 10 == 0:  # pace every 10 ms of simulated time
+            ahead = self.t0 + state.t_ns * 1e-9 / self.speed - time.perf_counter()
+            if ahead > 0:
+                time.sleep(ahead)
+
+
+def _positive_number(name: str, text: str, low: float, high: float) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise CosimError(f"{name}: expected a number, got {text!r}") from None
+    if not low < value <= high:
+        raise CosimError(f"{name}: must be in ({low:g}, {high:g}], got {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise CosimError(f"--port: expected an integer 0..65535, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise CosimError(f"--port: expected an integer 0..65535, got {text!r}")
+    return port
+
+
+def _summary_dict(summary, sc) -> dict:
+    return {"scenario": summary.scenario, "description": sc.description, "seed": summary.seed,
+            "simulated_s": summary.sim_time_s, "wall_s": summary.wall_time_s,
+            "real_time_factor": summary.real_time_factor, "completed": summary.completed,
+            "time_to_target_s": summary.time_to_target_s, "final_error_m": summary.final_error_m,
+            "peak_wheel_slip": summary.peak_wheel_slip, "lowest_safety_factor": summary.lowest_safety_factor,
+            "log": summary.log_path, "error": summary.error}
 
 
 def cmd_run(args) -> int:
@@ -68,6 +131,10 @@ def cmd_run(args) -> int:
         overrides.append(f"duration={float(args.duration)!r}")
     if overrides:
         sc = scn.apply_overrides(sc, overrides)
+    speed = _positive_number("--speed", args.speed, 0.0, 1000.0) if args.speed is not None else 1.0
+    port = _port(args.port) if args.port is not None else 8765
+    if (args.speed is not None or args.port is not None) and not args.live:
+        raise CosimError("--speed and --port go with --live")
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
@@ -76,20 +143,31 @@ def cmd_run(args) -> int:
         # Safety net: a scenario value that the master's own validation let through (it should
         # raise CosimError naming the field). Bad input must not end in a traceback.
         raise CosimError(f"scenario {sc.name}: invalid value: {exc}") from None
-    long_run = sc.duration_s >= 2.0 and sys.stderr.isatty() and not args.quiet
-    progress = _progress(sys.stderr) if long_run else None
+    show = args.progress or (sc.duration_s >= PROGRESS_MIN_S and sys.stderr.isatty())
+    progress = _progress(sys.stderr) if show and not args.quiet else None
+    on_tick = _Live(sim, port, speed) if args.live else None
+    interrupted = None
     try:
-        summary = sim.run(progress=progress)
+        summary = sim.run(on_tick=on_tick, progress=progress)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the log is finalized; print what ran
+        interrupted = exc
+        summary = getattr(sim, "summary", None)
     finally:
         if progress:
             progress.done()
-    print(f"cosim run: {sc.name} - {sc.description}")
-    print(summary.table())
+    if summary is not None:
+        if args.json:
+            print(json.dumps(_summary_dict(summary, sc), indent=2))
+        else:
+            print(f"cosim run: {sc.name} - {sc.description}")
+            print(summary.table())
+    if interrupted is not None:
+        raise interrupted
     if summary.error:
-        # A failed run is a CosimError like any other (cosim.cli: one line, exit 2); the summary of
-        # what ran and the finalized log are there.
+        # The run started and failed (e.g. an FMU error): exit 1; the summary of what ran and the
+        # finalized log are there.
         print(f"cosim: error: run stopped at {summary.sim_time_s:.3f} s: {summary.error}", file=sys.stderr)
-        return 2
+        return 1
     return 0
 
 
@@ -107,7 +185,8 @@ def cmd_scenarios(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("run", help="run a scenario and write its MCAP log",
                        description="Run a built-in scenario (by name) or a TOML file, write the MCAP log, "
-                                   "print a summary table.")
+                                   "print a summary table. Exit 0 done, 1 run failed (FMU error), 2 bad "
+                                   "input, 130 Ctrl-C, 143 SIGTERM (the log is finalized in every case).")
     p.add_argument("scenario", help="built-in name (see `cosim scenarios`) or path to a .toml file")
     p.add_argument("--out", help="MCAP log to write (default logs/NAME.mcap)")
     p.add_argument("--seed", help="override the scenario's seed (a non-negative integer)")
@@ -115,7 +194,14 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario value, e.g. planner.a_max=6, traction.enabled=false, "
                         "plant.mu.c1=0.5 (repeatable)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--live", action="store_true",
+                   help="also serve the run live over the Foxglove WebSocket protocol, paced to wall-clock "
+                        "time (Foxglove: Open connection > Foxglove WebSocket > ws://127.0.0.1:PORT)")
+    p.add_argument("--port", help="with --live: the port on 127.0.0.1 (default 8765; 0 picks a free one)")
+    p.add_argument("--speed", help="with --live: simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--progress", action="store_true", help="show the progress line even without a terminal")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=cmd_run)
     q = sub.add_parser("scenarios", help="list the built-in scenarios")
     q.set_defaults(func=cmd_scenarios)

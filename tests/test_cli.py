@@ -169,8 +169,9 @@ def test_sigterm_ends_a_run_with_a_finalized_log(tmp_path, fmus):
     while (not partial.exists() or partial.stat().st_size < 200_000) and time.monotonic() < deadline:
         time.sleep(0.1)   # wait until it has logged something
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
+    stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "Traceback" not in err
+    assert "terminated (SIGTERM)" in err and "(stopped early)" in stdout  # the summary so far
     s = log_summary(out)
     assert 0 < s.duration_s < 60
     assert any(t.topic == "/plant/truth" and t.count > 100 for t in s.topics)

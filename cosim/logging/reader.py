@@ -31,6 +31,10 @@ from cosim.logging.writer import EPOCH_NS
 MAGIC = b"\x89MCAP0\r\n"
 
 
+class UnfinalizedLog(CosimError):
+    """A log without its footer: the run was killed before the writer closed (`cosim recover`)."""
+
+
 def _protobuf_decoder(schema) -> Callable[[bytes], dict]:
     """A decoder of one Protobuf schema (a FileDescriptorSet, as MCAP stores it) into plain dicts."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -108,7 +112,7 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
             raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
         f.seek(max(size - len(MAGIC), 0))
         if size < 2 * len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
-            raise CosimError(f"log: {path} is truncated or was not finalized (no MCAP footer); "
+            raise UnfinalizedLog(f"log: {path} is truncated or was not finalized (no MCAP footer); "
                              f"`cosim recover {path}` rebuilds a log from its complete chunks")
         f.seek(0)
         try:

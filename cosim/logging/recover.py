@@ -1,0 +1,177 @@
+"""Recovering the log of a run that was killed hard (kill -9, power loss, out of memory).
+
+A log is finalized (last chunk, summary, footer) only when its writer closes; a process killed hard
+leaves the header, the metadata and every chunk written so far, then at most a partial record. Each
+chunk is self-contained (schemas and channels are repeated in it, its CRC covers its content), so the
+complete chunks can be read back in order and written again to a finalized, indexed log.
+
+    scan = scan_log("logs/run.mcap")          # what a broken file holds, without writing
+    result = recover("logs/run.mcap", "logs/run.fixed.mcap")
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.errors import CosimError
+
+_EPOCH_NS = 1_767_225_600 * 1_000_000_000
+
+
+@dataclass
+class Recovery:
+    """What the complete part of a log holds (times are simulated, s)."""
+
+    path: str
+    file_size: int
+    chunks: int = 0
+    messages: int = 0
+    start_ns: int | None = None
+    end_ns: int | None = None
+    used_bytes: int = 0           # bytes up to the end of the last complete record
+    finalized: bool = False       # the file had its footer (nothing to recover)
+    stop_reason: str = ""
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def lost_bytes(self) -> int:
+        return self.file_size - self.used_bytes
+
+    def describe(self) -> str:
+        span = (f"{self.start_ns * 1e-9:.3f} .. {self.end_ns * 1e-9:.3f} s simulated"
+                if self.messages else "no messages")
+        return (f"{self.chunks} complete chunks hold {self.messages} messages ({span}); "
+                f"{self.lost_bytes} bytes after them are incomplete")
+
+
+def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_message=None,
+             on_metadata=None) -> None:
+    """Walk the records of a possibly truncated file, chunk by chunk, calling the handlers for the
+    content of every complete, CRC-valid chunk; stops at the first incomplete or bad record."""
+    from mcap import records as r
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    with open(path, "rb") as f:
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
+        it = reader.records
+        while True:
+            try:
+                record = next(it)
+            except StopIteration:
+                rec.stop_reason = "end of file"
+                break
+            except Exception as exc:  # noqa: BLE001 - truncated or corrupt: this is where we stop
+                rec.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                break
+            if isinstance(record, r.Chunk):
+                try:
+                    content = breakup_chunk(record, validate_crc=True)
+                except Exception as exc:  # noqa: BLE001
+                    rec.stop_reason = f"bad chunk: {type(exc).__name__}: {exc}"
+                    break
+                rec.chunks += 1
+                for item in content:
+                    _dispatch(item, rec, on_schema, on_channel, on_message)
+            elif isinstance(record, r.Metadata):
+                if on_metadata:
+                    on_metadata(record)
+            elif isinstance(record, (r.Schema, r.Channel, r.Message)):
+                _dispatch(record, rec, on_schema, on_channel, on_message)
+            elif isinstance(record, r.Footer):
+                rec.finalized = True
+            rec.used_bytes = f.tell()
+            if isinstance(record, r.DataEnd):
+                rec.used_bytes = rec.file_size  # the summary follows: the data section is complete
+        if rec.finalized:
+            rec.used_bytes = rec.file_size
+
+
+def _dispatch(item, rec: Recovery, on_schema, on_channel, on_message) -> None:
+    from mcap import records as r
+
+    if isinstance(item, r.Schema):
+        if on_schema:
+            on_schema(item)
+    elif isinstance(item, r.Channel):
+        rec.counts.setdefault(item.topic, 0)
+        rec._topics[item.id] = item.topic  # type: ignore[attr-defined]
+        if on_channel:
+            on_channel(item)
+    elif isinstance(item, r.Message):
+        rec.messages += 1
+        t = item.log_time - _EPOCH_NS
+        if rec.start_ns is None:
+            rec.start_ns = t
+        rec.end_ns = t if rec.end_ns is None else max(rec.end_ns, t)
+        topic = rec._topics.get(item.channel_id)  # type: ignore[attr-defined]
+        if topic is not None:
+            rec.counts[topic] += 1
+        if on_message:
+            on_message(item)
+
+
+def _new(path: Path) -> Recovery:
+    try:
+        size = os.path.getsize(path)
+    except FileNotFoundError:
+        raise CosimError(f"log: no such file: {path}") from None
+    except OSError as exc:
+        raise CosimError(f"log: cannot open {path}: {exc.strerror or exc}") from None
+    with open(path, "rb") as f:
+        if f.read(8) != b"\x89MCAP0\r\n":
+            raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
+    rec = Recovery(str(path), size)
+    rec._topics = {}  # type: ignore[attr-defined]
+    return rec
+
+
+def scan_log(path: str | Path) -> Recovery:
+    """What the complete chunks of a (possibly broken) log hold, without writing anything."""
+    path = Path(path)
+    rec = _new(path)
+    _records(path, rec)
+    return rec
+
+
+def recover(path: str | Path, out: str | Path) -> Recovery:
+    """Rewrite every complete chunk of `path` (messages, schemas, channels, metadata, byte for byte)
+    into a finalized, indexed log at `out` (with the foxglove-sdk writer McapLog uses)."""
+    import foxglove as fg
+    from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+    path, out = Path(path), Path(out)
+    if out.resolve() == path.resolve():
+        raise CosimError(f"recover: --out must differ from the broken file {path}")
+    rec = _new(path)
+    context = fg.Context()
+    schemas: dict[int, object] = {}
+    channels: dict[int, object] = {}
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer = fg.open_mcap(out, allow_overwrite=True, context=context, writer_options=MCAPWriteOptions(
+            compression=MCAPCompression.Zstd, profile="", compression_threads=0))
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise CosimError(f"recover: cannot create {out}: {exc}") from None
+
+    def on_schema(s):
+        schemas.setdefault(s.id, fg.Schema(name=s.name, encoding=s.encoding, data=bytes(s.data)))
+
+    def on_channel(c):
+        if c.id not in channels:
+            channels[c.id] = fg.Channel(c.topic, schema=schemas.get(c.schema_id), message_encoding=c.message_encoding,
+                                        context=context, metadata=dict(c.metadata)).base
+
+    def on_message(m):
+        channels[m.channel_id].log(bytes(m.data), m.log_time)
+
+    def on_metadata(md):
+        if md.metadata:
+            writer.write_metadata(md.name, dict(md.metadata))
+
+    try:
+        _records(path, rec, on_schema, on_channel, on_message, on_metadata)
+    finally:
+        writer.close()
+    return rec

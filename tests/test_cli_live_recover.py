@@ -1,0 +1,195 @@
+"""`cosim run --live` with a real WebSocket client, `cosim recover` after a real kill -9 of a running
+`cosim run`, and the CLI's exit codes, --json and -V (real processes, real FMUs, real logs)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from cosim.api import Simulation, load_scenario, override
+from cosim.logging import TOPICS, log_summary, read_messages
+from cosim.logging.writer import EPOCH_NS
+
+ROOT = Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+
+
+def cosim(*args, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env=ENV, timeout=timeout)
+
+
+def start(*args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cosim", *map(str, args)], cwd=ROOT, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def raw(path) -> list[tuple[str, int, bytes]]:
+    with open(path, "rb") as f:
+        return [(c.topic, m.log_time, bytes(m.data))
+                for _, c, m in make_reader(f, validate_crcs=True).iter_messages(log_time_order=False)]
+
+
+def read_progress_until(proc, seconds: float, timeout: float = 90) -> float:
+    """Read the --progress line from the child's stderr until it reports `seconds` simulated."""
+    deadline, buf = time.monotonic() + timeout, b""
+    while time.monotonic() < deadline:
+        c = proc.stderr.read(1)
+        if not c:
+            break
+        buf += c
+        m = re.findall(rb"\] +[\d.]+ %  ([\d.]+) / ", buf[-200:])
+        if m and float(m[-1]) >= seconds and c == b"x":
+            return float(m[-1])
+    raise AssertionError(f"no progress past {seconds} s: {buf[-300:]!r}")
+
+
+def test_kill_9_then_recover_gives_the_same_messages_as_a_clean_run(tmp_path, fmus):
+    broken, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
+    proc = start("run", "x-move", "--duration", "6", "--out", broken, "--progress")
+    reached = read_progress_until(proc, 2.5)
+    proc.send_signal(signal.SIGKILL)          # no handler runs: the log is never finalized
+    proc.communicate(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+
+    info = cosim("info", broken)
+    assert info.returncode == 2 and "Traceback" not in info.stderr
+    line, = info.stderr.strip().splitlines()
+    assert "not finalized" in line and "complete chunks hold" in line and f"cosim recover {broken}" in line
+
+    r = cosim("recover", broken, "--out", fixed)
+    assert r.returncode == 0, r.stderr
+    got = raw(fixed)
+    s = log_summary(fixed)
+    assert s.message_count == len(got) > 10_000
+    assert s.metadata["scenario"]["name"] == "x-move" and s.metadata["run"]["seed"] == "1"
+    t_rec = (got[-1][1] - EPOCH_NS) * 1e-9
+    # the same seed run to the same time: the recovered messages are its first ones, byte for byte
+    ref = tmp_path / "ref.mcap"
+    Simulation(override(load_scenario("x-move"), [f"duration={t_rec + 0.002:.3f}"]), ref, fmu_paths=fmus).run()
+    assert got == raw(ref)[:len(got)]
+    # the loss is at most the one chunk that was filling: compare with the chunks' time span
+    with open(broken, "rb") as f:
+        assert f.read(8) == b"\x89MCAP0\r\n"
+    chunks = int(re.search(r"(\d+) complete chunks", line)[1])
+    per_chunk = t_rec / chunks
+    assert chunks >= 3 and reached - t_rec <= 1.2 * per_chunk + 0.02, (reached, t_rec, per_chunk)
+    # the recovered log has every topic and reads like any other
+    assert {t.topic for t in s.topics} == set(TOPICS)
+    assert any(p["message"].startswith("run start") for _, _, p in read_messages(fixed, ["/events"]))
+
+
+def test_recover_bad_input(tmp_path):
+    r = cosim("recover", tmp_path / "missing.mcap")
+    assert r.returncode == 2 and r.stderr.startswith("cosim: error: log: no such file")
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a log\n")
+    r = cosim("recover", text)
+    assert r.returncode == 2 and "not an MCAP file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_live_view_serves_the_run_to_a_websocket_client(tmp_path, fmus):
+    from websockets.sync.client import connect
+
+    out = tmp_path / "live.mcap"
+    proc = start("run", "x-move", "--duration", "2.5", "--live", "--port", "0", "--speed", "1",
+                 "--out", out, "--quiet", "--json")
+    try:
+        line = proc.stderr.readline().decode()
+        m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
+        assert m, line
+        received: dict[str, list] = {}
+        # The SDK's server speaks the Foxglove protocol as "foxglove.sdk.v1" (the Foxglove app's); it
+        # refuses a client that offers only the older "foxglove.websocket.v1".
+        with connect(f"ws://127.0.0.1:{m[1]}", subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"],
+                     open_timeout=10) as ws:
+            assert ws.subprotocol == "foxglove.sdk.v1"
+            channels = {}
+            t_end = time.monotonic() + 20
+            while len(channels) < len(TOPICS) and time.monotonic() < t_end:
+                msg = ws.recv(timeout=10)
+                if isinstance(msg, str):
+                    data = json.loads(msg)
+                    if data["op"] == "advertise":
+                        channels.update({c["topic"]: c for c in data["channels"]})
+            assert set(channels) == set(TOPICS)
+            assert channels["/plant/truth"]["encoding"] == "json"
+            assert channels["/plant/truth"]["schemaName"] == "turtle.PlantTruth"
+            assert channels["/tf"]["encoding"] == "protobuf"
+            wanted = {1: "/plant/truth", 2: "/traction"}
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": sid, "channelId": channels[topic]["id"]} for sid, topic in wanted.items()]}))
+            t_end = time.monotonic() + 20
+            while sum(map(len, received.values())) < 400 and time.monotonic() < t_end:
+                msg = ws.recv(timeout=10)
+                if isinstance(msg, bytes) and msg[0] == 1:  # MESSAGE_DATA: sub id, log time, payload
+                    sid, log_time = struct.unpack_from("<IQ", msg, 1)
+                    received.setdefault(wanted[sid], []).append((log_time, json.loads(msg[13:])))
+        for topic, msgs in received.items():
+            assert set(msgs[0][1]) == set(TOPICS[topic].field_names())
+            times = [t for t, _ in msgs]
+            assert times == sorted(times) and times[0] >= EPOCH_NS
+        assert len(received["/plant/truth"]) >= 150
+        stdout, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+    summary = json.loads(stdout)
+    assert summary["completed"] and summary["simulated_s"] == pytest.approx(2.5)
+    # paced to wall-clock time: 2.5 s simulated took at least ~2.5 s
+    assert summary["wall_s"] >= 2.3
+    assert log_summary(out).duration_s == pytest.approx(2.499, abs=0.002)
+
+
+def test_exit_codes_version_and_json(tmp_path, fmus, monkeypatch, capsys):
+    from cosim import cli
+    from cosim.errors import CosimError
+    from cosim.master import Simulation as Sim
+
+    assert cosim("-V").stdout.strip().startswith("turtle-cosim ")
+    assert cosim("run").returncode == 2              # argparse: missing SCENARIO
+    assert cosim("run", "x-move", "--speed", "2").returncode == 2  # --speed without --live
+    # a run that starts and then fails (an FMU error mid-run): exit 1, summary and finalized log
+    real = Sim._step_fmus
+
+    def failing(self, t_ns, U):
+        if self.k == 100:
+            raise CosimError("plant (TurtlePlant): fmi2DoStep returned fmi2Error: simulated failure")
+        return real(self, t_ns, U)
+
+    monkeypatch.setattr(Sim, "_step_fmus", failing)
+    out = tmp_path / "failed.mcap"
+    assert cli.main(["run", "x-move", "--duration", "0.5", "--out", str(out), "--json"]) == 1
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert not summary["completed"] and "simulated failure" in summary["error"]
+    assert summary["simulated_s"] == pytest.approx(0.1)
+    assert "cosim: error: run stopped at 0.100 s" in captured.err
+    assert log_summary(out).end_ns == 100 * 1_000_000
+    # info --json
+    assert cli.main(["info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["messages"] == log_summary(out).message_count and info["topics"]
+
+
+def test_ctrl_c_exits_130_with_the_summary(tmp_path, fmus):
+    out = tmp_path / "int.mcap"
+    proc = start("run", "x-move", "--duration", "30", "--out", out, "--progress")
+    read_progress_until(proc, 0.5)
+    proc.send_signal(signal.SIGINT)
+    stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and b"Traceback" not in err
+    assert b"(stopped early)" in stdout and b"cosim: interrupted" in err
+    assert 0.5 <= log_summary(out).duration_s < 30
