@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "cosim.report_figures",
     "cosim.compare",
     "cosim.bound_cli",
+    "cosim.ssp",
 ]
 
 
