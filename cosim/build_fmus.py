@@ -5,6 +5,11 @@ framework folder, with all C sources in the archive's sources/ folder (listed in
 <SourceFiles>, which fmpy's FMI 2 build reads, and in sources/buildDescription.xml for FMI 3 tools), then
 compiled by fmpy.build (CMake + the system C compiler) into binaries/linux64.
 
+As in the Modelica Association's Reference FMUs, sources/ carries no FMI headers (fmi2Functions.h and
+friends): the importer that compiles an FMU supplies its own (fmpy's build puts its copies, the
+standard's 2.0 headers, on the include path). buildDescription.xml declares the C math library
+(<Library name="m" external="true"/>), which the models need (exp, sqrt, sin/cos, tanh).
+
 A content hash of the sources (and of this packaging scheme) is written next to each .fmu; a model is
 rebuilt only when its hash changes. `fmu_hashes()` gives the hashes for log metadata. Concurrent callers
 (parallel test sessions) are serialised by a lock file in fmus/build/.
@@ -33,7 +38,7 @@ BUILD_DIR = FMUS_DIR / "build"
 MODELS = ("DCMotor", "TurtlePlant", "Floor")
 
 # Bump when the way an FMU is packaged here changes, so that existing builds are redone.
-PACKAGING_VERSION = "2"
+PACKAGING_VERSION = "3"  # 3: no FMI headers in sources/, libm declared
 _SOURCE_SUFFIXES = (".c", ".h")
 
 
@@ -127,6 +132,8 @@ def _build_description(model: str, source_files: list[str]) -> str:
         '    <SourceFileSet language="C99">\n'
         f"{files}\n"
         "    </SourceFileSet>\n"
+        '    <Library name="m" external="true" description="the C math library (exp, sqrt, sin, cos, tanh): '
+        'link with -lm"/>\n'
         "  </BuildConfiguration>\n"
         "</fmiBuildDescription>\n"
     )

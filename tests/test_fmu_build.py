@@ -21,8 +21,49 @@ def test_archive_holds_sources_build_description_and_linux64_binary(fmus, model)
         names = set(zf.namelist())
     assert f"binaries/linux64/{model}.so" in names
     for src in ("sources/model.c", "sources/config.h", "sources/fmu_framework.c", "sources/fmu_framework.h",
-                "sources/fmi2Functions.h", "sources/buildDescription.xml"):
+                "sources/buildDescription.xml"):
         assert src in names
+    # no FMI headers: the importer supplies them (as in the Reference FMUs)
+    assert not [n for n in names if n.startswith("sources/fmi")]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_build_description_is_valid_and_declares_the_math_library(fmus, model):
+    from fmpy.model_description import read_build_description
+
+    (config,) = read_build_description(str(fmus[model]), validate=True)  # against the FMI 3 schema
+    assert config.modelIdentifier == model
+    with zipfile.ZipFile(fmus[model]) as zf:
+        xml = zf.read("sources/buildDescription.xml").decode()
+    assert '<Library name="m" external="true"' in xml
+
+
+def test_fmu_rebuilds_from_its_own_sources_with_fmpy(fmus, tmp_path, monkeypatch):
+    """`fmpy compile`: the sources/ alone (with the importer's FMI headers) build a working binary."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    fmu = tmp_path / "DCMotor.fmu"
+    fmu.write_bytes(fmus["DCMotor"].read_bytes())
+    with zipfile.ZipFile(fmu) as zf:
+        before = zf.read("binaries/linux64/DCMotor.so")
+    r = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; sys.argv = "
+                        f"['fmpy', 'compile', {str(fmu)!r}]; main()"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    with zipfile.ZipFile(fmu) as zf:
+        assert zf.read("binaries/linux64/DCMotor.so") != before  # really rebuilt
+    assert validate_fmu(str(fmu)) == []
+    inst = FmuInstance(fmu, "rebuilt")
+    try:
+        inst.initialize({"U_cmd": 24.0})
+        for k in range(100):
+            inst.do_step(k * 1e-3, 1e-3)
+        assert inst.read(["i"])["i"] > 1.0  # a real motor: current flows with 24 V applied
+    finally:
+        inst.free()
 
 
 @pytest.mark.parametrize("model", MODELS)
