@@ -115,3 +115,26 @@ def test_the_environments_own_cmake_is_used_when_path_has_none(tmp_path, monkeyp
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     monkeypatch.setattr(sys, "executable", str(venv_bin / "python"))
     assert _cmake() == str(venv_bin / "cmake")
+
+
+@pytest.mark.parametrize("model", ["TurtlePlant", "DCMotor"])
+def test_binary_loads_outside_python(fmus, model, tmp_path):
+    """A C program (no Python, so no libm already in the process) can dlopen the FMU's binary: it
+    links the math library its buildDescription declares (an FMU that does not fails with
+    `undefined symbol: sincos`)."""
+    import shutil
+    import subprocess
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    loader = tmp_path / "load.c"
+    loader.write_text('#include <dlfcn.h>\n#include <stdio.h>\nint main(int argc, char **argv) {\n'
+                      '  void *h = dlopen(argv[1], RTLD_NOW);\n  if (!h) { puts(dlerror()); return 1; }\n'
+                      '  return dlsym(h, "fmi2DoStep") ? 0 : 2;\n}\n')
+    subprocess.run([cc, str(loader), "-o", str(tmp_path / "load"), "-ldl"], check=True)
+    with zipfile.ZipFile(fmus[model]) as zf:
+        so = tmp_path / f"{model}.so"
+        so.write_bytes(zf.read(f"binaries/linux64/{model}.so"))
+    r = subprocess.run([str(tmp_path / "load"), str(so)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout
