@@ -152,19 +152,22 @@ def main() -> None:
     pool = payload_pool()
     n_msgs = len(PER_TICK) + 2
     with tempfile.TemporaryDirectory() as tmp:
-        ours = Path(tmp) / "ours.mcap"
-        t_ours = min(bench_mcaplog(ours, ticks, pool) for _ in range(3))
-        size = ours.stat().st_size
+        ours, legacy = Path(tmp) / "ours.mcap", Path(tmp) / "legacy.mcap"
+        bench_mcaplog(ours, 100, pool)
+        scene = next(p for _, _, p in read_messages(ours, ["/scene"]))
+        # interleaved, best of 3 each: load from other users of the machine hits them alike
+        times = {"ours": [], "legacy": [], "dict": [], "ref": []}
+        for _ in range(3):
+            times["ours"].append(bench_mcaplog(ours, ticks, pool))
+            times["legacy"].append(bench_legacy(legacy, ticks, pool, scene))
+            times["dict"].append(bench_sdk_dict(Path(tmp) / "dict.mcap", ticks, pool))
+            times["ref"].append(bench_reference(Path(tmp) / "ref.mcap", ticks, pool))
+        t_ours, t_legacy, t_dict, t_ref = (min(times[k]) for k in ("ours", "legacy", "dict", "ref"))
+        size, size_legacy = ours.stat().st_size, legacy.stat().st_size
         start = time.perf_counter()
         columns = read_topic_arrays(ours, "/plant/truth")
         t_read = time.perf_counter() - start
         assert len(columns["t"]) == ticks
-        scene = next(p for _, _, p in read_messages(ours, ["/scene"]))
-        legacy = Path(tmp) / "legacy.mcap"
-        t_legacy = min(bench_legacy(legacy, ticks, pool, scene) for _ in range(3))
-        size_legacy = legacy.stat().st_size
-        t_dict = min(bench_sdk_dict(Path(tmp) / "dict.mcap", ticks, pool) for _ in range(3))
-        t_ref = min(bench_reference(Path(tmp) / "ref.mcap", ticks, pool) for _ in range(3))
     per = lambda t, n: f"{t / ticks * 1e6:6.1f} us per tick ({t / ticks / n * 1e6:.2f} us per message)"  # noqa: E731
     print(f"simulated {seconds:g} s = {ticks} ticks, {n_msgs} messages per tick + vision 30 Hz + scene 10 Hz; "
           "best of 3")
