@@ -84,6 +84,7 @@ def test_kill_9_then_recover_gives_the_same_messages_as_a_clean_run(tmp_path, fm
     chunks = int(re.search(r"(\d+) complete chunks", line)[1])
     per_chunk = t_rec / chunks
     assert chunks >= 3 and reached - t_rec <= 1.2 * per_chunk + 0.02, (reached, t_rec, per_chunk)
+    print(f"kill -9 at {reached:.3f} s simulated: recovered up to {t_rec:.3f} s; a chunk spans {per_chunk:.3f} s")
     # the recovered log has every topic and reads like any other
     assert {t.topic for t in s.topics} == set(TOPICS)
     assert any(p["message"].startswith("run start") for _, _, p in read_messages(fixed, ["/events"]))

@@ -1,9 +1,14 @@
 """Recovering the log of a run that was killed hard (kill -9, power loss, out of memory).
 
 A log is finalized (last chunk, summary, footer) only when its writer closes; a process killed hard
-leaves the header, the metadata and every chunk written so far, then at most a partial record. Each
-chunk is self-contained (schemas and channels are repeated in it, its CRC covers its content), so the
-complete chunks can be read back in order and written again to a finalized, indexed log.
+leaves the header, the metadata and every chunk written so far, then the chunk it was writing. Each
+complete chunk is self-contained (schemas and channels are repeated in it, its CRC covers its
+content), so the complete chunks can be read back in order and written again to a finalized,
+indexed log. The foxglove-sdk writer streams the chunk it is filling to the file as zstd blocks,
+behind a placeholder header (length and CRC all 0xff, filled in when the chunk closes): the blocks
+that reached the disk decompress, and every whole record in them is recovered too (with no CRC to
+check them against; zstd decodes only complete blocks). What is lost is what was still in the
+compressor's and the file's buffers.
 
     scan = scan_log("logs/run.mcap")          # what a broken file holds, without writing
     result = recover("logs/run.mcap", "logs/run.fixed.mcap")
@@ -18,6 +23,7 @@ from pathlib import Path
 from cosim.errors import CosimError
 
 _EPOCH_NS = 1_767_225_600 * 1_000_000_000
+_UNSET8 = 0xFFFF_FFFF_FFFF_FFFF
 
 
 @dataclass
@@ -31,6 +37,7 @@ class Recovery:
     start_ns: int | None = None
     end_ns: int | None = None
     used_bytes: int = 0           # bytes up to the end of the last complete record
+    partial_messages: int = 0     # of `messages`, those from the chunk that was being written
     finalized: bool = False       # the file had its footer (nothing to recover)
     stop_reason: str = ""
     counts: dict[str, int] = field(default_factory=dict)
@@ -42,8 +49,11 @@ class Recovery:
     def describe(self) -> str:
         span = (f"{self.start_ns * 1e-9:.3f} .. {self.end_ns * 1e-9:.3f} s simulated"
                 if self.messages else "no messages")
-        return (f"{self.chunks} complete chunks hold {self.messages} messages ({span}); "
-                f"{self.lost_bytes} bytes after them are incomplete")
+        partial = (f", {self.partial_messages} of them from the chunk being written"
+                   if self.partial_messages else "")
+        return (f"{self.chunks} complete chunks and the chunk being written hold {self.messages} messages "
+                f"({span}{partial})" if self.partial_messages else
+                f"{self.chunks} complete chunks hold {self.messages} messages ({span})")
 
 
 def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_message=None,
@@ -64,6 +74,7 @@ def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_mess
                 break
             except Exception as exc:  # noqa: BLE001 - truncated or corrupt: this is where we stop
                 rec.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                _partial_chunk(path, rec, on_schema, on_channel, on_message)
                 break
             if isinstance(record, r.Chunk):
                 try:
@@ -86,6 +97,53 @@ def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_mess
                 rec.used_bytes = rec.file_size  # the summary follows: the data section is complete
         if rec.finalized:
             rec.used_bytes = rec.file_size
+
+
+def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message) -> None:
+    """The chunk the writer was streaming when the process died: decompress the zstd blocks on disk
+    and hand on every whole Schema, Channel and Message record in them."""
+    import struct
+
+    import zstandard
+    from mcap import records as r
+    from mcap.data_stream import ReadDataStream
+
+    with open(path, "rb") as f:
+        f.seek(rec.used_bytes)
+        data = f.read()
+    if len(data) < 9 + 28 + 4 or data[0] != 0x06 or struct.unpack_from("<Q", data, 1)[0] != _UNSET8:
+        return  # not an open chunk of a streaming writer
+    pos = 9 + 28
+    (clen,) = struct.unpack_from("<I", data, pos)
+    compression = data[pos + 4:pos + 4 + clen]
+    pos += 4 + clen + 8  # the records' length: unset too
+    if compression != b"zstd":
+        return
+    try:
+        raw = zstandard.ZstdDecompressor().decompressobj().decompress(data[pos:])
+    except zstandard.ZstdError:
+        return
+    stream, end, at = ReadDataStream(__import__("io").BytesIO(raw)), len(raw), 0
+    found = 0
+    while at + 9 <= end:
+        opcode, length = struct.unpack_from("<BQ", raw, at)
+        if at + 9 + length > end:
+            break  # the record the compressor had not yet flushed
+        stream.read(9)
+        if opcode == r.Opcode.SCHEMA:
+            item = r.Schema.read(stream)
+        elif opcode == r.Opcode.CHANNEL:
+            item = r.Channel.read(stream)
+        elif opcode == r.Opcode.MESSAGE:
+            item = r.Message.read(stream, length)
+            found += 1
+        else:
+            stream.read(length)
+            item = None
+        at += 9 + length
+        if item is not None:
+            _dispatch(item, rec, on_schema, on_channel, on_message)
+    rec.partial_messages = found
 
 
 def _dispatch(item, rec: Recovery, on_schema, on_channel, on_message) -> None:
