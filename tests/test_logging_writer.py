@@ -194,6 +194,8 @@ def test_bad_input_errors_name_the_field(tmp_path):
     with McapLog(tmp_path / "b.mcap") as log:
         with pytest.raises(CosimError, match="unknown topic '/nope'"):
             log.write("/nope", 0, {})
+        with pytest.raises(CosimError, match="/tf: a Foxglove topic.*write_tf"):
+            log.write("/tf", 0, {"parent_frame_id": "world"})
         with pytest.raises(CosimError, match="t_ns: expected an integer"):
             log.write("/parking_brake", 0.001, {"ax": 0.0, "ay": 0.0})
         with pytest.raises(CosimError, match="t_ns: expected a time >= 0"):

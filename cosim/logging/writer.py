@@ -93,7 +93,8 @@ class McapLog:
         except (OSError, RuntimeError, ValueError) as exc:
             text = getattr(exc, "strerror", None) or exc
             raise CosimError(f"log: cannot create {self.path}: {text}") from None
-        self._channels: dict[str, Any] = {}
+        self._channels: dict[str, Any] = {}  # custom JSON topics (write)
+        self._typed: dict[str, Any] = {}     # Foxglove topics (write_tf, write_scene, write_event)
         self._validate = validate
         self._last_ns = 0
         self._last_scene_ns: int | None = None
@@ -112,7 +113,7 @@ class McapLog:
             self._backwards(topic, t_ns)
         channel = self._channels.get(topic)
         if channel is None:
-            channel = self._register(topic)
+            channel = self._register(topic, typed=False)
         if self._validate:
             validate_payload(topic, payload)
         try:
@@ -126,9 +127,9 @@ class McapLog:
         """Log an SDK message object on a well-known topic (its typed channel encodes it)."""
         if t_ns < self._last_ns:
             self._backwards(topic, t_ns)
-        channel = self._channels.get(topic)
+        channel = self._typed.get(topic)
         if channel is None:
-            channel = self._register(topic)
+            channel = self._register(topic, typed=True)
         channel.log(message.encode(), EPOCH_NS + t_ns)
         self._last_ns = t_ns
 
@@ -137,10 +138,14 @@ class McapLog:
         raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
                          f"({self._last_ns} ns); messages must be written in time order")
 
-    def _register(self, topic: str):
+    def _register(self, topic: str, typed: bool):
         if self._writer is None:
             raise CosimError(f"log: {self.path} is closed; cannot write {topic}")
         entry = get_topic(topic)
+        if entry.is_custom == typed:
+            raise CosimError(f"{topic}: a Foxglove topic ({entry.schema_name}); log it with write_tf, "
+                             f"write_scene or write_event" if typed is False else
+                             f"{topic}: a custom JSON topic; log it with write()")
         if entry.is_custom:
             schema = fg.Schema(name=entry.schema_name, encoding="jsonschema",
                                data=orjson.dumps(entry.json_schema()))
@@ -151,7 +156,7 @@ class McapLog:
             # as the typed channel would (measured: 0.8 instead of 1.4 us a message).
             channel = fg.Channel(topic, schema=entry.foxglove_type.get_schema(), message_encoding="protobuf",
                                  context=self.context).base
-        self._channels[topic] = channel
+        (self._typed if typed else self._channels)[topic] = channel
         return channel
 
     # ------------------------------------------------------------------ helpers for foxglove topics
@@ -234,9 +239,9 @@ class McapLog:
             writer.close()
         except (OSError, RuntimeError) as exc:
             raise CosimError(f"log: cannot finalize {self.path}: {exc}") from None
-        for channel in self._channels.values():
+        for channel in (*self._channels.values(), *self._typed.values()):
             channel.close()
-        self._channels = {}
+        self._channels, self._typed = {}, {}
 
     def __enter__(self) -> McapLog:
         return self
