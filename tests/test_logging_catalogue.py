@@ -66,9 +66,11 @@ def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_
     the SDK's topics), then decode the messages. Every JSON message must validate against its
     schema (jsonschema, Draft 2020-12): all fields present, right types, no null, no extra field;
     every Protobuf message must decode with its schema's descriptors."""
+    every = set()
     for scenario, path in builtin_logs.items():
         channels = _channels(path)
-        assert set(channels) == set(TOPICS), scenario
+        assert set(channels) <= set(TOPICS), scenario
+        every |= set(channels)
         validators, decoders = {}, {}
         for topic, (channel, schema) in channels.items():
             entry = TOPICS[topic]
@@ -97,7 +99,8 @@ def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_
                 else:
                     assert decoders[channel.topic](message.data), channel.topic  # decodes, not empty
                 seen.add(channel.topic)
-        assert seen == set(TOPICS), scenario
+        assert seen == set(channels), scenario  # no channel without messages
+    assert every == set(TOPICS)  # together the built-in scenarios log every catalogue topic
 
 
 def test_studio_rules_reject_what_foxglove_drops():

@@ -81,7 +81,7 @@ def test_summary_statistics_indexes_and_crc(tmp_path):
         # bounded chunks: at most chunk_size plus one message and the schema + channel records that a
         # topic's first message brings along
         biggest = (max(len(orjson.dumps(p)) for *_, p in written)
-                   + max(len(orjson.dumps(t.json_schema())) for t in TOPICS.values()) + 3 * 64)
+                   + max(len(orjson.dumps(t.json_schema())) for t in TOPICS.values() if t.is_custom) + 3 * 64)
         assert max(ci.uncompressed_size for ci in summary.chunk_indexes) <= 16 * 1024 + biggest
         # indexed (seeking) read gives the same messages as the linear read
         seek = [(c.topic, m.log_time, m.data) for _, c, m in reader.iter_messages()]
