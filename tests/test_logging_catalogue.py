@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import fastjsonschema
 import jsonschema
 import pytest
 from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema, resolve_path
@@ -64,7 +65,8 @@ def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_
     """What Foxglove does with a log: parse each channel's schema with its own rules (Studio's
     JSON Schema parser: object root, one type per field, items for arrays; Protobuf descriptors for
     the SDK's topics), then decode the messages. Every JSON message must validate against its
-    schema (jsonschema, Draft 2020-12): all fields present, right types, no null, no extra field;
+    schema (checked against the Draft 2020-12 metaschema by jsonschema, messages validated by
+    fastjsonschema): all fields present, right types, no null, no extra field;
     every Protobuf message must decode with its schema's descriptors."""
     every = set()
     for scenario, path in builtin_logs.items():
@@ -82,7 +84,8 @@ def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_
                 types = parse_json_schema(js, schema.name)[schema.name]
                 assert set(types) == set(entry.field_names()) == set(js["required"]), topic
                 assert js["additionalProperties"] is False
-                validators[topic] = jsonschema.Draft202012Validator(js)
+                # compiled validator (fastjsonschema): the same rules as jsonschema, ~50x faster a message
+                validators[topic] = fastjsonschema.compile(js)
             else:  # the SDK's typed schemas, byte for byte
                 assert (channel.message_encoding, schema.encoding) == ("protobuf", "protobuf"), topic
                 sdk = entry.foxglove_type.get_schema()
@@ -94,8 +97,10 @@ def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_
             for schema, channel, message in make_reader(f).iter_messages():
                 if channel.topic in validators:
                     payload = json.loads(message.data)
-                    errors = list(validators[channel.topic].iter_errors(payload))
-                    assert not errors, (scenario, channel.topic, errors[0].message)
+                    try:
+                        validators[channel.topic](payload)
+                    except fastjsonschema.JsonSchemaValueException as exc:
+                        raise AssertionError((scenario, channel.topic, exc.message)) from None
                 else:
                     assert decoders[channel.topic](message.data), channel.topic  # decodes, not empty
                 seen.add(channel.topic)
@@ -214,3 +219,14 @@ def test_layout_panels_cover_the_report_figures():
                    "/plant/truth.vx", "/plant/truth.vy", "/plant/wheels.slip[0]",
                    "/plant/wheels.slip[1]", "/plant/wheels.slip[2]"):
         assert needed in paths
+
+
+def test_message_validation_catches_what_foxglove_would_not_show():
+    # the validator of the schema test, on messages that break the rules
+    validate = fastjsonschema.compile(TOPICS["/planner"].json_schema())
+    good = example_payload("/planner", 1.0)
+    validate(good)
+    for bad in ({**good, "ax": None}, {**good, "case_x": 1.5}, {k: v for k, v in good.items() if k != "eta"},
+                {**good, "extra": 1.0}):
+        with pytest.raises(fastjsonschema.JsonSchemaValueException):
+            validate(bad)
