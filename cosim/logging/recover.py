@@ -40,7 +40,8 @@ class Recovery:
     partial_messages: int = 0     # of `messages`, those from the chunk that was being written
     finalized: bool = False       # the file had its footer (nothing to recover)
     stop_reason: str = ""
-    counts: dict[str, int] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)   # messages per topic
+    _topics: dict[int, str] = field(default_factory=dict, repr=False)  # channel id -> topic
 
     @property
     def lost_bytes(self) -> int:
@@ -102,6 +103,7 @@ def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_mess
 def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message) -> None:
     """The chunk the writer was streaming when the process died: decompress the zstd blocks on disk
     and hand on every whole Schema, Channel and Message record in them."""
+    import io
     import struct
 
     import zstandard
@@ -123,7 +125,7 @@ def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message)
         raw = zstandard.ZstdDecompressor().decompressobj().decompress(data[pos:])
     except zstandard.ZstdError:
         return
-    stream, end, at = ReadDataStream(__import__("io").BytesIO(raw)), len(raw), 0
+    stream, end, at = ReadDataStream(io.BytesIO(raw)), len(raw), 0
     found = 0
     while at + 9 <= end:
         opcode, length = struct.unpack_from("<BQ", raw, at)
@@ -154,7 +156,7 @@ def _dispatch(item, rec: Recovery, on_schema, on_channel, on_message) -> None:
             on_schema(item)
     elif isinstance(item, r.Channel):
         rec.counts.setdefault(item.topic, 0)
-        rec._topics[item.id] = item.topic  # type: ignore[attr-defined]
+        rec._topics[item.id] = item.topic
         if on_channel:
             on_channel(item)
     elif isinstance(item, r.Message):
@@ -163,7 +165,7 @@ def _dispatch(item, rec: Recovery, on_schema, on_channel, on_message) -> None:
         if rec.start_ns is None:
             rec.start_ns = t
         rec.end_ns = t if rec.end_ns is None else max(rec.end_ns, t)
-        topic = rec._topics.get(item.channel_id)  # type: ignore[attr-defined]
+        topic = rec._topics.get(item.channel_id)
         if topic is not None:
             rec.counts[topic] += 1
         if on_message:
@@ -180,9 +182,7 @@ def _new(path: Path) -> Recovery:
     with open(path, "rb") as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
-    rec = Recovery(str(path), size)
-    rec._topics = {}  # type: ignore[attr-defined]
-    return rec
+    return Recovery(str(path), size)
 
 
 def scan_log(path: str | Path) -> Recovery:
