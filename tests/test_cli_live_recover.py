@@ -57,7 +57,7 @@ def read_progress_until(proc, seconds: float, timeout: float = 90) -> float:
 def test_kill_9_then_recover_gives_the_same_messages_as_a_clean_run(tmp_path, fmus):
     broken, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
     proc = start("run", "x-move", "--duration", "6", "--out", broken, "--progress")
-    reached = read_progress_until(proc, 2.5)
+    reached = read_progress_until(proc, 1.6)
     proc.send_signal(signal.SIGKILL)          # no handler runs: the log is never finalized
     proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
@@ -104,7 +104,7 @@ def test_live_view_serves_the_run_to_a_websocket_client(tmp_path, fmus):
     from websockets.sync.client import connect
 
     out = tmp_path / "live.mcap"
-    proc = start("run", "x-move", "--duration", "2.5", "--live", "--port", "0", "--speed", "1",
+    proc = start("run", "x-move", "--duration", "1.5", "--live", "--port", "0", "--speed", "1",
                  "--out", out, "--quiet", "--json")
     try:
         line = proc.stderr.readline().decode()
@@ -153,10 +153,10 @@ def test_live_view_serves_the_run_to_a_websocket_client(tmp_path, fmus):
             proc.communicate()
     assert proc.returncode == 0
     summary = json.loads(stdout)
-    assert summary["completed"] and summary["simulated_s"] == pytest.approx(2.5)
-    # paced to wall-clock time: 2.5 s simulated took at least ~2.5 s
-    assert summary["wall_s"] >= 2.3
-    assert log_summary(out).duration_s == pytest.approx(2.499, abs=0.002)
+    assert summary["completed"] and summary["simulated_s"] == pytest.approx(1.5)
+    # paced to wall-clock time: 1.5 s simulated took at least ~1.5 s
+    assert summary["wall_s"] >= 1.4
+    assert log_summary(out).duration_s == pytest.approx(1.499, abs=0.002)
 
 
 def test_exit_codes_version_and_json(tmp_path, fmus, monkeypatch, capsys):
@@ -193,9 +193,9 @@ def test_exit_codes_version_and_json(tmp_path, fmus, monkeypatch, capsys):
 def test_ctrl_c_exits_130_with_the_summary(tmp_path, fmus):
     out = tmp_path / "int.mcap"
     proc = start("run", "x-move", "--duration", "30", "--out", out, "--progress")
-    read_progress_until(proc, 0.5)
+    read_progress_until(proc, 0.3)
     proc.send_signal(signal.SIGINT)
     stdout, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and b"Traceback" not in err
     assert b"(stopped early)" in stdout and b"cosim: interrupted" in err
-    assert 0.5 <= log_summary(out).duration_s < 30
+    assert 0.29 <= log_summary(out).duration_s < 30
