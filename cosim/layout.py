@@ -10,8 +10,9 @@ each panel's title as `foxglovePanelTitle` (a Plot panel has no "title" key: the
     .venv/bin/python -m cosim.layout [--check]   # rewrite (or check) foxglove/turtle-layout.json
 
 The report's figures: accelerations of planner, parking brake and body (fig. 4.x), planner cases and
-overshoot flags, the traction controller's safety factor and slip flags, velocities, wheel slip; a
-3D view of the field following the robot, and the event log.
+overshoot flags, the traction controller's safety factor and slip flags, velocities, wheel slip, the
+per-wheel traction controller's slip and friction estimate (in runs with traction.method = "wheel");
+a 3D view of the field following the robot, and the event log.
 """
 
 from __future__ import annotations
@@ -63,6 +64,9 @@ def panels() -> dict[str, fl.BasePanel]:
             ("/plant/truth.vx", "truth vx"), ("/plant/truth.vy", "truth vy"), ("/control.ref_vx", "ref vx"),
             ("/control.ref_vy", "ref vy"), ("/observer.vx", "observer vx"), ("/observer.vy", "observer vy")]),
         "slip": _plot("Wheel slip", [(f"/plant/wheels.slip[{i}]", f"wheel {i + 1}") for i in range(3)]),
+        "wheels": _plot('Per-wheel traction (traction.method = "wheel"): slip and friction estimate',
+                        [(f"/traction/wheels.slip[{i}]", f"slip {i + 1}") for i in range(3)]
+                        + [(f"/traction/wheels.mu[{i}]", f"mu {i + 1}") for i in range(3)]),
         "cases": _plot("Planner cases and overshoot flags", [
             ("/planner.case_x", "case x"), ("/planner.case_y", "case y"), ("/planner.overshoot_x", "overshoot x"),
             ("/planner.overshoot_y", "overshoot y"), ("/phimaker.case", "phimaker case")]),
@@ -75,7 +79,8 @@ def panels() -> dict[str, fl.BasePanel]:
 # The arrangement: (direction, percentage of the first part, first, second); strings are panel ids.
 _TREE = ("row", 38, ("column", 72, "turtle", "events"),
          ("column", 34, ("row", 50, "acc_x", "acc_y"),
-          ("column", 50, ("row", 50, "velocities", "slip"), ("row", 50, "cases", "safety"))))
+          ("column", 50, ("row", 50, "velocities", ("column", 50, "slip", "wheels")),
+           ("row", 50, "cases", "safety"))))
 
 
 def _dict(model) -> dict:

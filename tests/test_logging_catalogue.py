@@ -170,21 +170,30 @@ def test_layout_file_is_the_one_built_from_code():
 def test_plot_panels_are_titled_with_foxglove_panel_title():
     layout = json.loads(LAYOUT.read_text())
     plots = {k: c for k, c in layout["configById"].items() if k.startswith("Plot!")}
-    assert len(plots) == 6
+    assert len(plots) == 7
     for key, config in plots.items():
         assert "title" not in config, key  # not a Plot key: the app drops it
         assert config["foxglovePanelTitle"], key
     assert sum(len(c["paths"]) for c in plots.values()) >= 30
 
 
-def test_every_topic_and_path_of_the_layout_exists_in_every_builtin_log(builtin_logs):
+def test_every_topic_and_path_of_the_layout_exists_in_the_builtin_logs(builtin_logs):
+    """Every plot line resolves, in every built-in log that has its topic, to a number (or boolean)
+    Foxglove can plot; every topic of the layout is in at least one built-in log (optional topics,
+    such as /traction/wheels, only in the scenarios that log them); the 3D and Log panels' topics
+    and frames exist with the right schemas."""
     layout = json.loads(LAYOUT.read_text())
     configs = layout["configById"]
     paths = layout_paths(layout)
+    resolved = {p: 0 for p in paths}
     for scenario, path in builtin_logs.items():
         types = log_types(path)
-        for p in paths:  # every plot line resolves to a number (or a boolean) Foxglove can plot
-            assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
+        for p in paths:
+            if any(p.startswith(topic + ".") for topic in types):
+                assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
+                resolved[p] += 1
+        for topic in ("/plant/truth", "/planner", "/traction", "/tf", "/scene", "/events"):
+            assert topic in types, (scenario, topic)
         frames = {m["child_frame_id"] for _, _, m in read_messages(path, ["/tf"])}
         for key, config in configs.items():
             if key.startswith("3D!"):
@@ -194,6 +203,8 @@ def test_every_topic_and_path_of_the_layout_exists_in_every_builtin_log(builtin_
                     assert types[topic][0] == "foxglove.SceneUpdate", topic
             if key.startswith("RosOut!"):
                 assert types[config["topicToRender"]][0] == "foxglove.Log"
+    assert all(resolved.values()), [p for p, n in resolved.items() if not n]
+    assert min(resolved[p] for p in paths if not p.startswith("/traction/wheels")) == len(builtin_logs)
 
 
 @pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation.w",
