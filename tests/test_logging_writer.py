@@ -315,3 +315,20 @@ def test_same_input_gives_byte_identical_logs(tmp_path):
     write_all_topics(tmp_path / "a.mcap", 300, chunk_size=8 * 1024)
     write_all_topics(tmp_path / "b.mcap", 300, chunk_size=8 * 1024)
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+def test_closed_logs_release_their_sdk_channels(tmp_path):
+    # Many runs in one process (benchmarks, scripts, this suite) must not pile up closed channels.
+    import foxglove.channel
+
+    def one(k):
+        with McapLog(tmp_path / f"{k}.mcap") as log:
+            log.write("/plant/truth", 0, example_payload("/plant/truth"))
+            log.write_tf(0, "world", "robot", 0.0, 0.0, 0.0)
+            log.write_event(0, "info", "x")
+
+    one(0)
+    before = len(foxglove.channel._channels_by_id)
+    for k in range(1, 6):
+        one(k)
+    assert len(foxglove.channel._channels_by_id) == before

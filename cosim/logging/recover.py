@@ -216,10 +216,14 @@ def recover(path: str | Path, out: str | Path) -> Recovery:
     def on_schema(s):
         schemas.setdefault(s.id, fg.Schema(name=s.name, encoding=s.encoding, data=bytes(s.data)))
 
+    wrappers = []
+
     def on_channel(c):
         if c.id not in channels:
-            channels[c.id] = fg.Channel(c.topic, schema=schemas.get(c.schema_id), message_encoding=c.message_encoding,
-                                        context=context, metadata=dict(c.metadata)).base
+            wrapper = fg.Channel(c.topic, schema=schemas.get(c.schema_id), message_encoding=c.message_encoding,
+                                 context=context, metadata=dict(c.metadata))
+            wrappers.append(wrapper)
+            channels[c.id] = wrapper.base
 
     def on_message(m):
         channels[m.channel_id].log(bytes(m.data), m.log_time)
@@ -232,4 +236,9 @@ def recover(path: str | Path, out: str | Path) -> Recovery:
         _records(path, rec, on_schema, on_channel, on_message, on_metadata)
     finally:
         writer.close()
+        registry = getattr(getattr(fg, "channel", None), "_channels_by_id", None)
+        for wrapper in wrappers:  # as McapLog.close: the SDK's table of channels lets them go
+            wrapper.close()
+            if isinstance(registry, dict):
+                registry.pop(wrapper.id(), None)
     return rec

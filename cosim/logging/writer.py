@@ -100,6 +100,7 @@ class McapLog:
         self._last_scene_ns: int | None = None
         self._last_target: tuple | None = None
         self._servers: list = []
+        self._wrappers: list = []  # the SDK's Channel objects, released at close
         for name, record in metadata.items():
             if record:
                 self._writer.write_metadata(name, record)
@@ -150,14 +151,18 @@ class McapLog:
             schema = fg.Schema(name=entry.schema_name, encoding="jsonschema",
                                data=orjson.dumps(entry.json_schema()))
             # The raw channel: bytes in, as they are (BaseChannel.log(data, log_time)).
-            channel = fg.Channel(topic, schema=schema, message_encoding="json", context=self.context).base
+            channel = self._channel(topic, schema, "json")
         else:
             # The SDK's own schema and encoder for the message type; logged through the raw channel
             # as the typed channel would (measured: 0.8 instead of 1.4 us a message).
-            channel = fg.Channel(topic, schema=entry.foxglove_type.get_schema(), message_encoding="protobuf",
-                                 context=self.context).base
+            channel = self._channel(topic, entry.foxglove_type.get_schema(), "protobuf")
         (self._typed if typed else self._channels)[topic] = channel
         return channel
+
+    def _channel(self, topic: str, schema, encoding: str):
+        wrapper = fg.Channel(topic, schema=schema, message_encoding=encoding, context=self.context)
+        self._wrappers.append(wrapper)
+        return wrapper.base
 
     # ------------------------------------------------------------------ helpers for foxglove topics
     def write_tf(self, t_ns: int, parent: str, child: str, x: float, y: float, phi: float) -> None:
@@ -242,6 +247,13 @@ class McapLog:
         for channel in (*self._channels.values(), *self._typed.values()):
             channel.close()
         self._channels, self._typed = {}, {}
+        # The SDK keeps every Channel it made in a module-level table by id (for foxglove.log()); a
+        # process that runs many simulations would keep all their closed channels (and schemas).
+        registry = getattr(getattr(fg, "channel", None), "_channels_by_id", None)
+        for wrapper in self._wrappers:
+            if isinstance(registry, dict):
+                registry.pop(wrapper.id(), None)
+        self._wrappers = []
 
     def __enter__(self) -> McapLog:
         return self
