@@ -16,7 +16,9 @@ def cmd_recover(args) -> int:
     if scan.finalized:
         print(f"cosim recover: {src} is finalized; nothing to recover ({scan.messages} messages)")
         return 0
-    out = Path(args.out) if args.out else src.with_name(src.stem + ".recovered.mcap")
+    # A killed run's file is TARGET.mcap.partial (cosim.output): the default is TARGET.recovered.mcap.
+    name = src.name.removesuffix(".partial")
+    out = Path(args.out) if args.out else src.with_name(Path(name).stem + ".recovered.mcap")
     if out.exists() and not args.force and out.resolve() != src.resolve():
         raise CosimError(f"recover: {out} exists (use --force to replace it)")
     result = recover(src, out)
@@ -32,6 +34,7 @@ def register(sub) -> None:
                        description="Read every complete chunk of an MCAP log that was never finalized "
                                    "(the run was killed) and write them to a finalized, indexed log.")
     p.add_argument("log", help="the broken .mcap file")
-    p.add_argument("--out", help="the log to write (default BROKEN.recovered.mcap beside it)")
+    p.add_argument("--out", help="the log to write (default beside it: NAME.recovered.mcap, for NAME.mcap "
+                                 "or NAME.mcap.partial)")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=cmd_recover)

@@ -55,20 +55,26 @@ def read_progress_until(proc, seconds: float, timeout: float = 90) -> float:
 
 
 def test_kill_9_then_recover_gives_the_same_messages_as_a_clean_run(tmp_path, fmus):
-    broken, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
+    broken = tmp_path / "killed.mcap"
     proc = start("run", "x-move", "--duration", "6", "--out", broken, "--progress")
     reached = read_progress_until(proc, 1.6)
     proc.send_signal(signal.SIGKILL)          # no handler runs: the log is never finalized
     proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
+    # the run writes TARGET.partial and renames it only once finalized (cosim.output)
+    missing = cosim("info", broken)
+    assert missing.returncode == 2 and f"cosim recover {broken}.partial" in missing.stderr
+    broken = broken.with_name(broken.name + ".partial")
 
     info = cosim("info", broken)
     assert info.returncode == 2 and "Traceback" not in info.stderr
     line, = info.stderr.strip().splitlines()
     assert "not finalized" in line and "complete chunks" in line and f"cosim recover {broken}" in line
 
-    r = cosim("recover", broken, "--out", fixed)
+    r = cosim("recover", broken)
     assert r.returncode == 0, r.stderr
+    fixed = tmp_path / "killed.recovered.mcap"  # the default beside killed.mcap.partial
+    assert fixed.is_file()
     got = raw(fixed)
     s = log_summary(fixed)
     assert s.message_count == len(got) > 10_000

@@ -102,7 +102,10 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
                              f"regular file is needed (save the stream to a file first)")
         f = open(path, "rb")
     except FileNotFoundError:
-        raise CosimError(f"log: no such file: {path}") from None
+        partial = path.with_name(path.name + ".partial")
+        hint = (f" (a run killed before it finished left {partial}: `cosim recover {partial}`)"
+                if partial.is_file() else "")
+        raise CosimError(f"log: no such file: {path}{hint}") from None
     except OSError as exc:
         raise CosimError(f"log: cannot open {path}: {exc.strerror or exc}") from None
     with f:
