@@ -22,6 +22,7 @@ import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from cosim.errors import CosimError
+from cosim.logging.reader import message_decoder
 
 ROOT = Path(__file__).resolve().parent.parent
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
@@ -70,12 +71,12 @@ def check_log_consistent(path: Path) -> int:
         topic_of = {cid: ch.topic for cid, ch in summary.channels.items()}
         indexed: Counter = Counter()
         truth_t, events = [], []
-        for _, channel, msg in reader.iter_messages():
+        for schema, channel, msg in reader.iter_messages():
             indexed[channel.topic] += 1
             if channel.topic == "/plant/truth":
                 truth_t.append(msg.log_time - EPOCH_NS)
-            elif channel.topic == "/events":
-                events.append(msg.data)
+            elif channel.topic == "/events":  # foxglove.Log (Protobuf, the SDK's schema)
+                events.append(message_decoder(schema, channel.message_encoding)(msg.data))
         f.seek(0)
         streamed: Counter = Counter()
         for _, channel, _msg in NonSeekingReader(f, validate_crcs=True).iter_messages():
@@ -86,9 +87,7 @@ def check_log_consistent(path: Path) -> int:
     assert stats.chunk_count == len(summary.chunk_indexes)
     assert stats.message_count == sum(indexed.values())
     # The ticks reached: the run's last event says where it ended.
-    import orjson
-
-    last = orjson.loads(events[-1])["message"]
+    last = events[-1]["message"]
     m = re.match(r"run end at (\d+\.\d{3}) s", last)
     assert m, last
     k = round(float(m.group(1)) * 1000)
@@ -104,11 +103,9 @@ def _fmu_dirs(tmp: Path) -> list[Path]:
 
 
 def _last_event(path: Path) -> str:
-    import orjson
-
     with open(path, "rb") as f:
-        msgs = [m for _, _, m in make_reader(f).iter_messages(topics=["/events"])]
-    return orjson.loads(msgs[-1].data)["message"]
+        schema, channel, msg = list(make_reader(f).iter_messages(topics=["/events"]))[-1]
+    return message_decoder(schema, channel.message_encoding)(msg.data)["message"]
 
 
 def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
@@ -165,14 +162,16 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
     assert _fmu_dirs(tmp) == []   # removed at exit, Ctrl-C and SIGTERM included
     for out, _, err in results:
         rc = [p for n, p in procs.items() if runs[n][0] == out][0].returncode
-        assert rc == 130 and "Traceback" not in err, (out.name, rc, err)
-        assert err.strip().splitlines()[-1] == "cosim: interrupted", err
+        sig = [runs[n][1] for n in procs if runs[n][0] == out][0]
+        # exit 130 for Ctrl-C (SIGINT), 143 for SIGTERM (cosim.cli)
+        assert rc == (143 if sig == "SIGTERM" else 130) and "Traceback" not in err, (out.name, rc, err)
+        assert err.strip().splitlines()[-1] == (
+            "cosim: terminated (SIGTERM)" if sig == "SIGTERM" else "cosim: interrupted"), err
         assert out.exists(), f"{out.name}: the finalized log was not moved onto its target"
         assert not out.with_name(out.name + ".partial").exists()
         assert not out.with_name(out.name + ".lock").exists()
         k = check_log_consistent(out)
         assert 100 < k < 60_000, (out.name, k)
-        sig = [runs[n][1] for n in procs if runs[n][0] == out][0]
         assert _last_event(out) == f"run end at {k / 1000:.3f} s: interrupted ({sig})"
 
 
