@@ -47,14 +47,15 @@ def test_fmu_rebuilds_from_its_own_sources_with_fmpy(fmus, tmp_path, monkeypatch
 
     monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     fmu = tmp_path / "DCMotor.fmu"
-    fmu.write_bytes(fmus["DCMotor"].read_bytes())
-    with zipfile.ZipFile(fmu) as zf:
-        before = zf.read("binaries/linux64/DCMotor.so")
+    with zipfile.ZipFile(fmus["DCMotor"]) as src, zipfile.ZipFile(fmu, "w") as dst:
+        for item in src.infolist():  # the FMU without its binary: sources and description only
+            if not item.filename.startswith("binaries/"):
+                dst.writestr(item, src.read(item))
     r = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; sys.argv = "
                         f"['fmpy', 'compile', {str(fmu)!r}]; main()"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     with zipfile.ZipFile(fmu) as zf:
-        assert zf.read("binaries/linux64/DCMotor.so") != before  # really rebuilt
+        assert "binaries/linux64/DCMotor.so" in zf.namelist()  # built from the sources alone
     assert validate_fmu(str(fmu)) == []
     inst = FmuInstance(fmu, "rebuilt")
     try:

@@ -171,7 +171,9 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
         assert not out.with_name(out.name + ".partial").exists()
         assert not out.with_name(out.name + ".lock").exists()
         k = check_log_consistent(out)
-        assert 100 < k < 60_000, (out.name, k)
+        # the runs were logging ticks when signalled (the foxglove-sdk writer streams its chunks, so
+        # the partial file passes _wait_for_ticks' size a few ticks earlier than it used to)
+        assert 10 < k < 60_000, (out.name, k)
         assert _last_event(out) == f"run end at {k / 1000:.3f} s: interrupted ({sig})"
 
 
