@@ -92,6 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `cosim info LOG | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        if argv is None:
+            # The command is done (its log finalized): a late SIGINT/SIGTERM must not kill the
+            # interpreter's exit either. Python restores SIG_DFL for the handlers it installed when it
+            # finalizes, but leaves SIG_IGN alone (measured: a third quick Ctrl-C killed the process
+            # by SIGINT during the exit, after "cosim: interrupted").
+            for name in ("SIGINT", "SIGTERM"):
+                if hasattr(signal, name):
+                    signal.signal(getattr(signal, name), signal.SIG_IGN)
 
 
 if __name__ == "__main__":
