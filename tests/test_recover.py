@@ -1,4 +1,5 @@
-"""cosim.logging.recover on files cut anywhere: never a crash, always a prefix of the messages."""
+"""cosim.logging.recover on files cut anywhere: never a crash, always a prefix of the messages; and the
+column reader on the same SDK-written log."""
 
 from __future__ import annotations
 
@@ -57,3 +58,11 @@ def test_finalized_log_scans_as_such(full_log):
 def test_recover_refuses_to_overwrite_its_input(full_log):
     with pytest.raises(CosimError, match="--out must differ"):
         recover(full_log, full_log)
+
+
+def test_column_reader_decodes_the_sdk_protobuf_topics(full_log):
+    # cosim.logging.columns (plot, compare) on a foxglove.Log channel: decoded by its schema, not as JSON
+    from cosim.logging.columns import read_columns
+
+    cols = read_columns(full_log, {"/events": ["level", "line"], "/plant/truth": ["x"]})
+    assert cols["/events"]["level"].tolist() == [2] and len(cols["/plant/truth"]["x"]) == 1500

@@ -30,7 +30,7 @@ import numpy as np
 import orjson
 
 from cosim.errors import CosimError
-from cosim.logging.reader import _open_log
+from cosim.logging.reader import _open_log, message_decoder
 from cosim.logging.topics import TOPICS
 from cosim.logging.writer import EPOCH_NS
 
@@ -60,8 +60,9 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 class _Sink:
     """The wanted fields of one topic: rows are buffered per chunk, then moved into numpy arrays."""
 
-    def __init__(self, topic: str, fields: Sequence[str], capacity: int):
+    def __init__(self, topic: str, fields: Sequence[str], capacity: int, loads=orjson.loads):
         self.topic, self.fields = topic, list(fields)
+        self.loads = loads  # orjson for JSON channels; the schema's decoder for the SDK's Protobuf ones
         self.getter = itemgetter(*self.fields) if len(self.fields) > 1 else (lambda d, k=self.fields[0]: (d[k],))
         self.capacity = max(capacity, 16)
         self.n = 0
@@ -76,8 +77,8 @@ class _Sink:
         self.add_block([log_time], [data])
 
     def add_block(self, times, payloads) -> None:
-        """Decode the JSON payloads (bytes or memoryviews) logged at `times` and keep the fields."""
-        getter, loads = self.getter, orjson.loads
+        """Decode the payloads (bytes or memoryviews) logged at `times` and keep the fields."""
+        getter, loads = self.getter, self.loads
         try:
             self.rows.extend([getter(loads(p)) for p in payloads])
         except KeyError as exc:
@@ -168,7 +169,9 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
         by_topic: dict[str, list[_Sink]] = {}
         for cid, channel in summary.channels.items():
             if channel.topic in wanted:
-                sink = _Sink(channel.topic, wanted[channel.topic], counts.get(cid, 0))
+                loads = (orjson.loads if channel.message_encoding == "json" else
+                         message_decoder(summary.schemas.get(channel.schema_id), channel.message_encoding))
+                sink = _Sink(channel.topic, wanted[channel.topic], counts.get(cid, 0), loads)
                 sinks[cid] = sink
                 by_topic.setdefault(channel.topic, []).append(sink)
         for topic in wanted:
