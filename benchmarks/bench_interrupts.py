@@ -23,10 +23,12 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import orjson
 from mcap.reader import NonSeekingReader, make_reader
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from cosim.logging.reader import message_decoder  # noqa: E402
+
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
 NO_DEFER = ("import sys, cosim.interrupts as i\n"
             "i.DeferredInterrupts._handler = lambda self, s, f: self._act(s, f)\n"
@@ -42,12 +44,12 @@ def check(path: Path) -> str:
             topic_of = {c: ch.topic for c, ch in summary.channels.items()}
             stats = Counter({topic_of[c]: n for c, n in summary.statistics.channel_message_counts.items() if n})
             indexed, truth, events = Counter(), [], []
-            for _, ch, m in reader.iter_messages():
+            for schema, ch, m in reader.iter_messages():
                 indexed[ch.topic] += 1
                 if ch.topic == "/plant/truth":
                     truth.append(m.log_time - EPOCH_NS)
-                elif ch.topic == "/events":
-                    events.append(orjson.loads(m.data)["message"])
+                elif ch.topic == "/events":  # foxglove.Log, the SDK's Protobuf schema
+                    events.append(message_decoder(schema, ch.message_encoding)(m.data)["message"])
             f.seek(0)
             streamed = Counter(ch.topic for _, ch, _ in NonSeekingReader(f, validate_crcs=True).iter_messages())
     except Exception as exc:  # noqa: BLE001
