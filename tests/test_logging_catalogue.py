@@ -1,16 +1,20 @@
-"""The topic catalogue, the Foxglove schemas our messages must fit, and the shipped Foxglove layout."""
+"""The topic catalogue, what Foxglove makes of real logs' schemas, and the shipped Foxglove layout."""
 
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
+import fastjsonschema
+import jsonschema
 import pytest
+from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema, resolve_path
+from mcap.reader import make_reader
 
-from cosim.logging import TOPICS, foxglove, read_messages
+from cosim.layout import layout_text, sdk_layout
+from cosim.logging import TOPICS, read_messages
+from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
-from cosim.logging.writer import EPOCH_NS, McapLog
 
 LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "turtle-layout.json"
 
@@ -41,72 +45,100 @@ def test_generated_schema_matches_fields():
             prop = schema["properties"][f.name]
             if f.size is not None:
                 assert prop["type"] == "array" and prop["minItems"] == prop["maxItems"] == f.size
+                assert prop["items"]["type"] == f.type
+            else:
+                assert prop["type"] == f.type  # one JSON type, never a list
             if f.unit:
                 assert f"[{f.unit}]" in prop["description"]
         # every example payload is valid against its own schema
-        conforms(example_payload(name, 1.0), schema, name)
+        jsonschema.validate(example_payload(name, 1.0), schema)
 
 
-def conforms(value, schema: dict, where: str) -> None:
-    """A small JSON Schema check (type, properties, items, oneOf consts): enough to prove that our
-    messages only use what Foxglove's schemas declare."""
-    if "oneOf" in schema:
-        assert value in [c["const"] for c in schema["oneOf"]], where
-        return
-    kind = schema.get("type")
-    kinds = kind if isinstance(kind, list) else [kind]
-    checks = {"object": lambda v: isinstance(v, dict), "array": lambda v: isinstance(v, list),
-              "string": lambda v: isinstance(v, str), "boolean": lambda v: isinstance(v, bool),
-              "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-              "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
-              "null": lambda v: v is None}
-    assert any(checks[k](value) for k in kinds), f"{where}: {value!r} is not {kinds}"
-    if isinstance(value, dict):
-        props = schema["properties"]
-        for key, sub in value.items():
-            assert key in props, f"{where}.{key} is not in the schema"
-            conforms(sub, props[key], f"{where}.{key}")
-    elif isinstance(value, list):
-        for i, item in enumerate(value):
-            conforms(item, schema["items"], f"{where}[{i}]")
-    if isinstance(value, int) and "minimum" in schema:
-        assert schema["minimum"] <= value <= schema.get("maximum", value), where
+def _channels(path):
+    """{topic: (channel, schema)} of a log, from its summary."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    return {ch.topic: (ch, summary.schemas[ch.schema_id]) for ch in summary.channels.values()}
 
 
-def test_foxglove_messages_fit_foxglove_schemas(tmp_path):
-    time = EPOCH_NS + 1_234_567_890
-    conforms(foxglove.frame_transform(time, "world", "robot", 1.0, 2.0, 0.3),
-             foxglove.FRAME_TRANSFORM_SCHEMA, "tf")
-    conforms(foxglove.log_message(time, 3, "hello"), foxglove.LOG_SCHEMA, "log")
-    scene = {"deletions": [{"timestamp": foxglove.stamp(time), "type": 1, "id": ""}],
-             "entities": [foxglove.field_entity(time), foxglove.robot_entity(time),
-                          foxglove.robot_entity(time, "robot_estimate", estimate=True),
-                          foxglove.target_entity(time, 1.0, 2.0, 0.5)]}
-    conforms(scene, foxglove.SCENE_UPDATE_SCHEMA, "scene")
-    # and what McapLog.write_scene actually writes
-    with McapLog(tmp_path / "s.mcap") as log:
-        log.write_scene(0, (1.0, 2.0, 0.5))
-    (_, _, written), = read_messages(tmp_path / "s.mcap")
-    conforms(written, foxglove.SCENE_UPDATE_SCHEMA, "written scene")
+def test_every_channel_schema_of_every_builtin_log_parses_in_foxglove_and_every_message_fits(builtin_logs):
+    """What Foxglove does with a log: parse each channel's schema with its own rules (Studio's
+    JSON Schema parser: object root, one type per field, items for arrays; Protobuf descriptors for
+    the SDK's topics), then decode the messages. Every JSON message must validate against its
+    schema (checked against the Draft 2020-12 metaschema by jsonschema, messages validated by
+    fastjsonschema): all fields present, right types, no null, no extra field;
+    every Protobuf message must decode with its schema's descriptors."""
+    every = set()
+    for scenario, path in builtin_logs.items():
+        channels = _channels(path)
+        assert set(channels) <= set(TOPICS), scenario
+        every |= set(channels)
+        validators, decoders = {}, {}
+        for topic, (channel, schema) in channels.items():
+            entry = TOPICS[topic]
+            assert schema.name == entry.schema_name
+            if entry.is_custom:
+                assert (channel.message_encoding, schema.encoding) == ("json", "jsonschema"), topic
+                js = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(js)
+                types = parse_json_schema(js, schema.name)[schema.name]
+                assert set(types) == set(entry.field_names()) == set(js["required"]), topic
+                assert js["additionalProperties"] is False
+                # compiled validator (fastjsonschema): the same rules as jsonschema, ~50x faster a message
+                validators[topic] = fastjsonschema.compile(js)
+            else:  # the SDK's typed schemas, byte for byte
+                assert (channel.message_encoding, schema.encoding) == ("protobuf", "protobuf"), topic
+                sdk = entry.foxglove_type.get_schema()
+                assert (schema.name, schema.data) == (sdk.name, sdk.data), topic
+                parse_protobuf_schema(schema.data, schema.name)
+                decoders[topic] = message_decoder(schema, channel.message_encoding)
+        seen = set()
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages():
+                if channel.topic in validators:
+                    payload = json.loads(message.data)
+                    try:
+                        validators[channel.topic](payload)
+                    except fastjsonschema.JsonSchemaValueException as exc:
+                        raise AssertionError((scenario, channel.topic, exc.message)) from None
+                else:
+                    assert decoders[channel.topic](message.data), channel.topic  # decodes, not empty
+                seen.add(channel.topic)
+        assert seen == set(channels), scenario  # no channel without messages
+    assert every == set(TOPICS)  # together the built-in scenarios log every catalogue topic
 
 
-def test_foxglove_schema_shapes():
-    assert foxglove.FRAME_TRANSFORM_SCHEMA["title"] == "foxglove.FrameTransform"
-    assert set(foxglove.FRAME_TRANSFORM_SCHEMA["properties"]) == {
-        "timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
-    levels = foxglove.LOG_SCHEMA["properties"]["level"]["oneOf"]
-    assert [(c["title"], c["const"]) for c in levels] == [
-        ("UNKNOWN", 0), ("DEBUG", 1), ("INFO", 2), ("WARNING", 3), ("ERROR", 4), ("FATAL", 5)]
-    entity = foxglove.SCENE_UPDATE_SCHEMA["properties"]["entities"]["items"]["properties"]
-    assert {"arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"} <= set(entity)
-    stamp = foxglove.stamp(EPOCH_NS + 2_000_000_001)
-    assert stamp == {"sec": EPOCH_NS // 10**9 + 2, "nsec": 1}
+def test_studio_rules_reject_what_foxglove_drops():
+    # The old nullable numbers, an array without items, a non-object root: each is dropped by the app.
+    with pytest.raises(Unsupported, match="Unsupported type"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": ["number", "null"]}}}, "t")
+    with pytest.raises(Unsupported, match="array without items"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": "array"}}}, "t")
+    with pytest.raises(Unsupported, match="object"):
+        parse_json_schema({"type": "array", "items": {"type": "number"}}, "t")
+    with pytest.raises(Unsupported, match="Unsupported type"):
+        parse_json_schema({"type": "object", "properties": {"x": {"type": "array", "items": {
+            "type": "array", "items": {"type": "number"}}}}}, "t")
+    # and every catalogue schema passes them
+    for topic in TOPICS.values():
+        if topic.is_custom:
+            parse_json_schema(topic.json_schema(), topic.schema_name)
+
+
+def test_scene_lines_carry_colors_and_indices(builtin_logs):
+    """foxglove.SceneUpdate's LinePrimitive: points, a color, and colors / indices (empty: solid
+    color, no indexing), in every /scene message."""
+    scenes = [p for _, _, p in read_messages(builtin_logs["wet-patch"], ["/scene"])]
+    assert scenes
+    for scene in scenes:
+        lines = [line for e in scene["entities"] for line in e["lines"]]
+        assert len(lines) >= 8
+        for line in lines:
+            assert line["points"] and line["color"]["a"] > 0
+            assert line["colors"] == [] and line["indices"] == []
 
 
 # ---------------------------------------------------------------- the shipped layout
-_PATH = re.compile(r"^(?P<topic>/[\w/]+)\.(?P<field>\w+)(?:\[(?P<index>\d+)\])?$")
-
-
 def layout_paths(layout: dict) -> list[str]:
     return [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
 
@@ -117,33 +149,70 @@ def panel_ids(tree) -> list[str]:
     return panel_ids(tree["first"]) + panel_ids(tree["second"])
 
 
-def check_path(path: str) -> None:
-    """Assert that a Foxglove message path names a catalogue field (with a valid index for arrays)."""
-    m = _PATH.match(path)
-    assert m, f"unsupported message path {path!r}"
-    topic = TOPICS.get(m["topic"])
-    assert topic is not None and topic.is_custom, f"{path}: unknown topic"
-    fields = {f.name: f for f in topic.fields}
-    assert m["field"] in fields, f"{path}: no field {m['field']} in {topic.name}"
-    size = fields[m["field"]].size
-    if m["index"] is None:
-        assert size is None, f"{path}: array field plotted without an index"
-    else:
-        assert size is not None and int(m["index"]) < size, f"{path}: bad index"
+def log_types(path) -> dict[str, tuple[str, dict]]:
+    """{topic: (root type, message definitions)} as Foxglove builds them from a log's schemas."""
+    out = {}
+    for topic, (channel, schema) in _channels(path).items():
+        if schema.encoding == "jsonschema":
+            out[topic] = (schema.name, parse_json_schema(json.loads(schema.data), schema.name))
+        else:
+            out[topic] = (schema.name, parse_protobuf_schema(schema.data, schema.name))
+    return out
 
 
-def test_layout_paths_exist_in_catalogue():
-    paths = layout_paths(json.loads(LAYOUT.read_text()))
-    assert len(paths) >= 20
-    for path in paths:
-        check_path(path)
+def test_layout_file_is_the_one_built_from_code():
+    assert LAYOUT.read_text() == layout_text(), "run: .venv/bin/python -m cosim.layout"
+    # and the SDK's own Layout of the same panels serializes
+    sdk = json.loads(sdk_layout().to_json())
+    assert sdk["version"] == 1 and sdk["content"]["type"] == "split"
 
 
-@pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation",
-                                 "/plant/wheels.slip", "/plant/wheels.slip[3]", "/planner.ax[0]"])
-def test_path_check_catches_bad_paths(bad):
+def test_plot_panels_are_titled_with_foxglove_panel_title():
+    layout = json.loads(LAYOUT.read_text())
+    plots = {k: c for k, c in layout["configById"].items() if k.startswith("Plot!")}
+    assert len(plots) == 7
+    for key, config in plots.items():
+        assert "title" not in config, key  # not a Plot key: the app drops it
+        assert config["foxglovePanelTitle"], key
+    assert sum(len(c["paths"]) for c in plots.values()) >= 30
+
+
+def test_every_topic_and_path_of_the_layout_exists_in_the_builtin_logs(builtin_logs):
+    """Every plot line resolves, in every built-in log that has its topic, to a number (or boolean)
+    Foxglove can plot; every topic of the layout is in at least one built-in log (optional topics,
+    such as /traction/wheels, only in the scenarios that log them); the 3D and Log panels' topics
+    and frames exist with the right schemas."""
+    layout = json.loads(LAYOUT.read_text())
+    configs = layout["configById"]
+    paths = layout_paths(layout)
+    resolved = {p: 0 for p in paths}
+    for scenario, path in builtin_logs.items():
+        types = log_types(path)
+        for p in paths:
+            if any(p.startswith(topic + ".") for topic in types):
+                assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
+                resolved[p] += 1
+        for topic in ("/plant/truth", "/planner", "/traction", "/tf", "/scene", "/events"):
+            assert topic in types, (scenario, topic)
+        frames = {m["child_frame_id"] for _, _, m in read_messages(path, ["/tf"])}
+        for key, config in configs.items():
+            if key.startswith("3D!"):
+                assert config["followTf"] in frames
+                assert {k.removeprefix("frame:") for k in config["transforms"]} <= frames
+                for topic in config["topics"]:
+                    assert types[topic][0] == "foxglove.SceneUpdate", topic
+            if key.startswith("RosOut!"):
+                assert types[config["topicToRender"]][0] == "foxglove.Log"
+    assert all(resolved.values()), [p for p, n in resolved.items() if not n]
+    assert min(resolved[p] for p in paths if not p.startswith("/traction/wheels")) == len(builtin_logs)
+
+
+@pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation.w",
+                                 "/plant/wheels.slip", "/planner.ax[0]", "/tf.translation[0]"])
+def test_path_check_catches_bad_paths(builtin_logs, bad):
     with pytest.raises(AssertionError):
-        check_path(bad)
+        resolve_path(bad, log_types(builtin_logs["x-move"]))
+    assert resolve_path("/tf.translation.x", log_types(builtin_logs["x-move"])) == "float64"
 
 
 def test_layout_panels_cover_the_report_figures():
@@ -161,3 +230,14 @@ def test_layout_panels_cover_the_report_figures():
                    "/plant/truth.vx", "/plant/truth.vy", "/plant/wheels.slip[0]",
                    "/plant/wheels.slip[1]", "/plant/wheels.slip[2]"):
         assert needed in paths
+
+
+def test_message_validation_catches_what_foxglove_would_not_show():
+    # the validator of the schema test, on messages that break the rules
+    validate = fastjsonschema.compile(TOPICS["/planner"].json_schema())
+    good = example_payload("/planner", 1.0)
+    validate(good)
+    for bad in ({**good, "ax": None}, {**good, "case_x": 1.5}, {k: v for k, v in good.items() if k != "eta"},
+                {**good, "extra": 1.0}):
+        with pytest.raises(fastjsonschema.JsonSchemaValueException):
+            validate(bad)
