@@ -1,21 +1,28 @@
 """The `cosim` command. Each subcommand lives in its own module, which provides
 `register(subparsers)` adding a parser whose `func(args) -> int` does the work.
 
-Exit codes: 0 done; 2 bad input (a CosimError: one line `cosim: error: ...`, no traceback; argparse's
-usage errors too); 1 a run that started and failed (an FMU error); 130 Ctrl-C; 143 SIGTERM (both
-leave a finalized log and print the run's summary so far).
+Exit codes: 0 done; 2 bad input (a CosimError: one line `cosim: error: ...` naming the field);
+1 the run failed (a RunError: an FMU error, a full disk; the log is finalized with what it kept);
+128 + signal for a stop signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (`cosim.signals`).
+No traceback reaches the user.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import signal
+# Stop signals first, before any heavy import: Ctrl-C during start-up gives the one-line message.
 import sys
 
-from cosim import __version__
-from cosim.errors import CosimError
+from cosim import signals as _signals
+
+if __name__ == "__main__" or sys.argv[0].rsplit("/", 1)[-1] == "cosim":  # the process's entry point
+    _signals.install()
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
+
+from cosim import __version__  # noqa: E402
+from cosim.errors import CosimError, RunError  # noqa: E402
 
 # Modules that register a subcommand, in the order --help lists them.
 COMMAND_MODULES = [
@@ -45,63 +52,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
-
-_interrupted = False
-
-
-def _terminate(signum, frame):
-    # SIGTERM (a CI timeout, `kill`) ends a run like Ctrl-C: the log is finalized on the way out.
-    raise KeyboardInterrupt("SIGTERM")
-
-
-def _interrupt_once(signum, frame):
-    # The program's handler for SIGINT and SIGTERM: the first one ends the command (the run's log is
-    # finalized on the way out); later ones are ignored, so that pressing Ctrl-C twice cannot cut the
-    # finalization or the interpreter's exit short (SIGKILL still ends the process). The
-    # KeyboardInterrupt carries the signal's name: SIGTERM exits 143, SIGINT 130.
-    global _interrupted
-    if _interrupted:
-        return
-    _interrupted = True
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+def _say(text: str) -> None:
+    """One line on stderr; a closed terminal (SIGHUP, ssh gone) must not turn it into a traceback."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The `cosim` program (argv None: sys.argv, as the console script and `python -m cosim.cli` call
-    it, with the program's signal handling) or a command run in-process (argv given: the caller's
-    SIGINT handling is kept, SIGTERM acts like Ctrl-C)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if argv is None:
-        for name in ("SIGINT", "SIGTERM"):
-            if hasattr(signal, name):
-                signal.signal(getattr(signal, name), _interrupt_once)
-    elif hasattr(signal, "SIGTERM"):
-        signal.signal(signal.SIGTERM, _terminate)
+    """The command line (argv None: the process's own, and this is its entry point); returns the
+    exit code. Called with an argv list (tests, scripts), the caller's signal handlers are kept."""
+    entry = argv is None
+    previous = _signals.install()
     try:
+        return _main(argv)
+    finally:
+        if entry:
+            _signals.quiet()  # a signal during interpreter shutdown (atexit hooks) is only recorded
+        else:
+            _signals.restore(previous)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # the reader left (`| head`) or the terminal closed
+                try:
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
+                except (OSError, ValueError):
+                    pass
+
+
+def _main(argv: list[str] | None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return int(args.func(args) or 0)
-    except CosimError as exc:
-        print(f"cosim: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt as exc:  # named by the handlers (and cosim.interrupts): SIGINT or SIGTERM
-        if str(exc) == "SIGTERM":
-            print("cosim: terminated (SIGTERM)", file=sys.stderr)
-            return EXIT_TERMINATED
-        print("cosim: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except SystemExit as exc:   # argparse: --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else 2
+    except RunError as exc:     # the input was fine, the run failed (an FMU error, a full disk)
+        _say(f"cosim: error: {exc}")
+        return 1
+    except CosimError as exc:   # bad input
+        _say(f"cosim: error: {exc}")
+        return 2
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", None) or _signals.received() or 2
+        where = ""
+        summary = getattr(exc, "summary", None)
+        if summary is not None:
+            where = f" at {summary.sim_time_s:.3f} s" + (f"; log finalized: {summary.log_path}"
+                                                          if summary.log_path else "")
+        _say(f"cosim: interrupted by {_signals.NAMES.get(signum, f'signal {signum}')}{where}")
+        return 128 + int(signum)
     except BrokenPipeError:  # `cosim info LOG | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    finally:
-        if argv is None:
-            # The command is done (its log finalized): a late SIGINT/SIGTERM must not kill the
-            # interpreter's exit either. Python restores SIG_DFL for the handlers it installed when it
-            # finalizes, but leaves SIG_IGN alone (measured: a third quick Ctrl-C killed the process
-            # by SIGINT during the exit, after "cosim: interrupted").
-            for name in ("SIGINT", "SIGTERM"):
-                if hasattr(signal, name):
-                    signal.signal(getattr(signal, name), signal.SIG_IGN)
+    except RecursionError:
+        _say("cosim: error: input nested too deeply")
+        return 2
+    except MemoryError:
+        _say("cosim: error: out of memory")
+        return 1
+    except OSError as exc:      # a file we could not read or write that no command caught itself
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        _say(f"cosim: error:{where}: {exc.strerror or exc}")
+        return 1
 
 
 if __name__ == "__main__":

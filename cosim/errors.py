@@ -19,3 +19,7 @@ def require_finite(name: str, value: float) -> float:
     if not math.isfinite(v):
         raise CosimError(f"{name}: expected a finite number, got {value!r}")
     return v
+
+
+class RunError(CosimError):
+    """The input was fine but the run failed (an FMU error, a full disk): exit code 1, not 2."""

@@ -19,7 +19,9 @@ from __future__ import annotations
 import signal
 import threading
 
-_SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s)
+# SIGHUP too: a closed terminal or a dropped ssh session ends a run like Ctrl-C, with a finalized log.
+_SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None),
+                             getattr(signal, "SIGHUP", None)) if s)
 
 
 class DeferredInterrupts:

@@ -814,7 +814,9 @@ class Simulation:
     # ------------------------------------------------------------------ whole run
     def finish(self, error: str | None = None) -> Summary:
         """End the run: finalize the log and move it onto its target (also after an error or an
-        interrupt; the log's last /events message says why it ended), free the FMUs."""
+        interrupt; the log's last /events message says why it ended), free the FMUs. A further
+        Ctrl-C waits until the log is finalized. If the log cannot be written or finalized (a full
+        disk), the summary's error says so and how much it kept."""
         intr = self._interrupts
         intr.critical = True   # a further Ctrl-C waits until the log is finalized
         try:
@@ -832,21 +834,25 @@ class Simulation:
             final_err = math.hypot(out[0] - tx, out[1] - ty)
         except Exception:  # noqa: BLE001 - the plant may be the reason we stop
             final_err = float("nan")
-        q = self.quality
-        summary = Summary(self.scenario.name, self.scenario.seed, self.k * TS, wall,
-                          None if self._t_target is None else self._t_target * 1e-9, final_err,
-                          self._peak_slip, self._min_sf, self.k >= self.n_ticks and error is None,
-                          str(self.log_path) if self.log_path else None, error,
-                          q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m)
         try:
             if self.log:
                 try:
-                    level = "info" if error is None else "error"
-                    self.log.write_event(self.log.last_time_ns, level,
-                                         f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
-                finally:
+                    if not self.log.closed:
+                        level = "info" if error is None else "error"
+                        self.log.write_event(self.log.last_time_ns, level,
+                                             f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
+                except CosimError:
+                    pass  # the log failed (its own error is raised by close() or was raised already)
+                try:
                     self.log.close()
-                self._output.commit()
+                except CosimError as exc:   # a full disk: salvage kept what fit, or nothing
+                    if error is None or not error.startswith("log:"):
+                        error = str(exc) if error is None else f"{error}; {exc}"
+                if self.log.error and "nothing readable" in self.log.error:
+                    if self._output is not None and self._output.locked:
+                        self._output.abandon()   # not finalized: the partial file stays for recovery
+                else:
+                    self._output.commit()        # finalized, also with what fit on a full disk
         except BaseException:
             # Not finalized or not moved (a full disk...): the partial file stays for recovery.
             if self._output is not None and self._output.locked:
@@ -854,13 +860,26 @@ class Simulation:
             raise
         finally:
             for f in (self.plant, *self.motors):
-                f.free()
-        return summary
+                try:
+                    f.free()
+                except Exception:  # noqa: BLE001 - freeing after an FMU error must not hide the error
+                    pass
+        q = self.quality
+        return Summary(self.scenario.name, self.scenario.seed, self.k * TS, wall,
+                       None if self._t_target is None else self._t_target * 1e-9, final_err,
+                       self._peak_slip, self._min_sf, self.k >= self.n_ticks and error is None,
+                       str(self.log_path) if self.log_path else None, error,
+                       q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m)
 
     def run(self, on_tick: Callable[[TickState], None] | None = None,
             progress: Callable[[int, int], None] | None = None) -> Summary:
-        """Run the whole scenario. A CosimError (e.g. an FMU error) or Ctrl-C ends the run early with
-        a finalized log; the error is in the summary (and re-raised for Ctrl-C)."""
+        """Run the whole scenario. A CosimError (e.g. an FMU error, a full disk) ends the run early
+        with a finalized log; the error is in the summary. SIGINT (Ctrl-C), SIGTERM and SIGHUP stop
+        the run between two ticks (cosim.interrupts): the log keeps every tick up to the stop, is
+        finalized, and `cosim.signals.Interrupted` (a KeyboardInterrupt carrying the signal and the
+        summary) is raised. Any other exception (from on_tick, say) finalizes the log and is re-raised."""
+        from cosim.signals import Interrupted
+
         self.start()
         error = None
         try:
@@ -873,13 +892,26 @@ class Simulation:
         except CosimError as exc:
             error = str(exc)
         except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
-            # kept for the caller (the CLI prints it)
-            self.summary = self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
-            raise
+            # kept for the caller (the CLI prints it) and carried by the Interrupted
+            self.summary = summary = self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
+            raise Interrupted(_signum(exc), summary) from None
         except BaseException as exc:
             self.finish(f"{type(exc).__name__}: {exc}")
             raise
         return self.finish(error)
+
+
+def _signum(exc: KeyboardInterrupt) -> int:
+    """The signal a KeyboardInterrupt stands for: its own, the name cosim.interrupts gives it, or
+    SIGINT (a plain Ctrl-C or a KeyboardInterrupt raised by a callback)."""
+    import signal
+
+    if getattr(exc, "signum", None):
+        return int(exc.signum)
+    try:
+        return int(signal.Signals[str(exc)])
+    except KeyError:
+        return int(signal.SIGINT)
 
 
 def _log_options() -> dict:

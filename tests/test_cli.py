@@ -171,7 +171,7 @@ def test_sigterm_ends_a_run_with_a_finalized_log(tmp_path, fmus):
     proc.send_signal(signal.SIGTERM)
     stdout, err = proc.communicate(timeout=60)
     assert proc.returncode == 143 and "Traceback" not in err
-    assert "terminated (SIGTERM)" in err and "(stopped early)" in stdout  # the summary so far
+    assert "interrupted by SIGTERM" in err and "(stopped early)" in stdout  # the summary so far
     s = log_summary(out)
     assert 0 < s.duration_s < 60
     assert any(t.topic == "/plant/truth" and t.count > 100 for t in s.topics)
