@@ -209,13 +209,26 @@ def ensure_fmus(force: bool = False, models=MODELS) -> dict[str, Path]:
 
 def _ensure(force: bool, models) -> tuple[dict[str, Path], list[str]]:
     built: list[str] = []
-    with _build_lock():
+    try:
+        # Current FMUs need no lock (and no write access: a read-only checkout runs); the lock is
+        # taken only to build, and the check repeated under it (another process may have built).
+        if not force and all(_up_to_date(model, _hash(model)) for model in models):
+            return {model: fmu_path(model) for model in models}, built
         for model in models:
-            digest = _hash(model)
-            if force or not _up_to_date(model, digest):
-                _check_tools()
-                _build(model, digest)
-                built.append(model)
+            if fmu_path(model).is_dir():
+                raise CosimError(f"build-fmus: {fmu_path(model)} is a directory, not an FMU file; "
+                                 "remove it and run `cosim build-fmus --force`")
+        with _build_lock():
+            for model in models:
+                digest = _hash(model)
+                if force or not _up_to_date(model, digest):
+                    _check_tools()
+                    _build(model, digest)
+                    built.append(model)
+    except OSError as exc:
+        where = exc.filename or BUILD_DIR
+        raise CosimError(f"build-fmus: {where}: {exc.strerror or exc} (while building the FMUs, "
+                         "whose sources changed or which are missing)") from None
     return {model: fmu_path(model) for model in models}, built
 
 
