@@ -376,10 +376,21 @@ def _episodes(t, true_slip, stable, flags):
 
 
 def cmd_compare(args) -> int:
-    cmp_ = compare_log(args.log)
-    print(cmp_.table())
+    try:
+        cmp_ = compare_log(args.log)
+        table = cmp_.table()
+    except (IndexError, TypeError, ValueError, KeyError, ZeroDivisionError) as exc:  # a log of another shape
+        raise CosimError(f"log: {args.log}: cannot compare: {type(exc).__name__}: {exc}") from None
+    print(table)
     if args.out:
-        for p in cmp_.plots(args.out):
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise CosimError(f"--out: {out} is not a folder")
+        try:
+            paths = cmp_.plots(out)
+        except OSError as exc:
+            raise CosimError(f"--out: cannot write into {out}: {exc.strerror or exc}") from None
+        for p in paths:
             print(f"cosim compare: wrote {p}")
     return 0
 

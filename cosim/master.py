@@ -166,10 +166,12 @@ class Simulation:
     and `finish()` (what `run()` does), e.g. to change inputs from a script between ticks."""
 
     def __init__(self, scenario: Scenario, log_path: str | Path | None = None,
-                 fmu_paths: dict[str, Path] | None = None, validate_log: bool = False):
+                 fmu_paths: dict[str, Path] | None = None, validate_log: bool = False,
+                 allow_unphysical: bool = False):
         from cosim.build_fmus import ensure_fmus, fmu_hashes
 
         self.scenario = sc = scenario
+        self.allow_unphysical = bool(allow_unphysical)
         self.log_path = Path(log_path) if log_path else None
         self.validate_log = validate_log
         self.fmu_paths = fmu_paths or ensure_fmus()
@@ -191,6 +193,10 @@ class Simulation:
             self._setup_estimator(dict(sc.section("estimator")), pp, vis_p, acc_p)
         except ValueError as exc:  # the blocks' own checks name the field; make them user errors
             raise CosimError(str(exc)) from None
+        if not self.allow_unphysical:  # values no robot like the Turtle has (cosim/plausibility.py)
+            from cosim.plausibility import check as check_plausible
+
+            check_plausible(sc)
         self.manipulators = Manipulators(sc.events)
         self.inputs = RunInputs(target=(self._pose0[0], self._pose0[1], self._pose0[2], 0.0, 0.0))
 
@@ -412,7 +418,8 @@ class Simulation:
             "scenario": {"name": self.scenario.name, "source": str(self.scenario.source),
                          "toml": json.dumps(self.scenario.to_dict())},
             "run": {"seed": str(self.scenario.seed), "duration_s": repr(self.scenario.duration_s),
-                    "version": __version__, "step_s": repr(TS)},
+                    "version": __version__, "step_s": repr(TS),
+                    **({"allow_unphysical": "true"} if self.allow_unphysical else {})},
             "parameters.plant": {k: repr(v) for k, v in {**self.plant_defaults, **self.plant_params}.items()},
             "parameters.motor": {k: repr(v) for k, v in {**self.motor_defaults, **self.motor_params}.items()},
             "parameters.motion": {k: str(v) for k, v in self.motion_options.as_dict().items()},

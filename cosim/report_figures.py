@@ -82,7 +82,14 @@ def _main(args: argparse.Namespace) -> int:
     for n in names or []:
         if n not in REPORT_SCENARIOS:
             raise CosimError(f"--only: unknown simulation {n!r} (known: {', '.join(REPORT_SCENARIOS)})")
-    for p in make_figures(Path(args.out), names):
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CosimError(f"--out: {out} is not a folder")
+    try:
+        paths = make_figures(out, names)
+    except OSError as exc:
+        raise CosimError(f"--out: cannot write into {out}: {exc.strerror or exc}") from None
+    for p in paths:
         print(p)
     return 0
 

@@ -138,7 +138,7 @@ def cmd_run(args) -> int:
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
-        sim = Simulation(sc, out)
+        sim = Simulation(sc, out, allow_unphysical=args.allow_unphysical)
     except (ValueError, TypeError, ArithmeticError) as exc:
         # Safety net: a scenario value that the master's own validation let through (it should
         # raise CosimError naming the field). Bad input must not end in a traceback.
@@ -202,6 +202,9 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show the progress line even without a terminal")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--allow-unphysical", action="store_true",
+                   help="run values outside the physical ranges of cosim/plausibility.py (a mass of "
+                        "1e9 kg, a 1 nm wheel); refused otherwise")
     p.set_defaults(func=cmd_run)
     q = sub.add_parser("scenarios", help="list the built-in scenarios")
     q.set_defaults(func=cmd_scenarios)

@@ -50,6 +50,22 @@ EVENT_KINDS = {
 # table, flattened here back to the name "mu.c1".
 FLAT_SECTIONS = ("plant", "motor", "sensors")
 TOP_KEYS = {"name", "description", "duration", "seed", "events", *SECTIONS}
+MAX_DURATION_S = 24 * 3600
+#: Tables nested deeper than this are refused (the deepest real name, "acc.rpy[1]" in [plant], is 3).
+MAX_DEPTH = 16
+
+
+def _check_depth(d: Any, source: str) -> None:
+    """Refuse absurdly nested tables and arrays up front, without recursion (RecursionError)."""
+    stack = [(d, 0)]
+    while stack:
+        obj, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise CosimError(f"{source}: tables or arrays nested more than {MAX_DEPTH} deep")
+        if isinstance(obj, dict):
+            stack.extend((v, depth + 1) for v in obj.values())
+        elif isinstance(obj, list):
+            stack.extend((v, depth + 1) for v in obj)
 
 
 @dataclass(frozen=True)
@@ -121,8 +137,8 @@ def _parse_event(i: int, ev: Any) -> Event:
     if "t" not in ev:
         raise CosimError(f"{where}.t: missing (time of the event in s)")
     t = _number(f"{where}.t", ev["t"])
-    if t < 0:
-        raise CosimError(f"{where}.t: must be >= 0, got {t}")
+    if not 0 <= t <= MAX_DURATION_S:
+        raise CosimError(f"{where}.t: must be in [0, {MAX_DURATION_S}] s, got {t}")
     kinds = [k for k in ev if k != "t"]
     if len(kinds) != 1 or kinds[0] not in EVENT_KINDS:
         raise CosimError(f"{where}: expected exactly one of {sorted(EVENT_KINDS)}, got {kinds}")
@@ -153,10 +169,13 @@ def _parse_event(i: int, ev: Any) -> Event:
     return Event(round(t * 1e9), kind, out)
 
 
-def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
-    """Validate a scenario given as plain data; raises CosimError naming the bad field."""
+def from_dict(d: dict[str, Any], source: str = "<code>", events_past_end: bool = False) -> Scenario:
+    """Validate a scenario given as plain data; raises CosimError naming the bad field. An event after
+    the end of the run is an error, unless events_past_end (a --duration that shortens a scenario:
+    its later events simply do not happen)."""
     if not isinstance(d, dict):
         raise CosimError(f"{source}: expected a table at the top level")
+    _check_depth(d, source)
     unknown = set(d) - TOP_KEYS
     if unknown:
         raise CosimError(f"{source}: unknown top-level field(s) {sorted(unknown)}; allowed: {sorted(TOP_KEYS)}")
@@ -164,7 +183,7 @@ def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise CosimError(f"name: expected a non-empty string, got {name!r}")
     duration = _number("duration", d.get("duration", 5.0))
-    if not 1e-3 <= duration <= 24 * 3600:
+    if not 1e-3 <= duration <= MAX_DURATION_S:
         raise CosimError(f"duration: must be in [0.001, 86400] s, got {duration}")
     if abs(duration * 1000 - round(duration * 1000)) > 1e-6:
         raise CosimError(f"duration: must be a whole number of 1 ms steps, got {duration}")
@@ -181,6 +200,13 @@ def from_dict(d: dict[str, Any], source: str = "<code>") -> Scenario:
     if not isinstance(events_raw, list):
         raise CosimError(f"events: expected an array of tables, got {events_raw!r}")
     events = sorted((_parse_event(i, e) for i, e in enumerate(events_raw)), key=lambda e: e.t_ns)
+    if not events_past_end:
+        end_ns = round(duration * 1e9)
+        for i, e in enumerate(events_raw):
+            t_ns = round(e["t"] * 1e9)
+            if t_ns >= end_ns and t_ns > 0:
+                raise CosimError(f"events[{i}].t: {e['t']} s is at or after the end of the run "
+                                 f"(duration {duration} s); the event would never happen")
     return Scenario(name, str(d.get("description", "")), duration, seed, sections, events, source)
 
 
@@ -202,6 +228,10 @@ def load(name_or_path: str | Path) -> Scenario:
         raise CosimError(f"scenario {p.name}: invalid TOML: {exc}") from None
     except UnicodeDecodeError:
         raise CosimError(f"scenario {p.name}: not a UTF-8 text file") from None
+    except RecursionError:
+        raise CosimError(f"scenario {p.name}: tables or arrays nested too deeply") from None
+    except OSError as exc:
+        raise CosimError(f"scenario {p.name}: cannot read: {exc.strerror or exc}") from None
     d.setdefault("name", p.stem)
     return from_dict(d, source)
 
@@ -226,13 +256,14 @@ def parse_value(text: str) -> Any:
     string, and a string is never accepted where a number is expected ("6", a full-width digit)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text
 
 
 def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
     """Apply `key=value` overrides (dotted paths into the sections or top-level fields)."""
     d = sc.to_dict()
+    shortened = False
     for item in overrides:
         if "=" not in item:
             raise CosimError(f"--set {item!r}: expected key=value, e.g. planner.a_max=6")
@@ -245,10 +276,14 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
         top, _, rest = key.partition(".")
         if top in ("duration", "seed", "name", "description") and not rest:
             d[top] = value
+            shortened = shortened or top == "duration"
         elif top in SECTIONS and rest:
             # Plant/motor variable names contain dots themselves ("mu.c1"): keep the rest whole.
             d.setdefault(top, {})[rest] = value
         else:
             raise CosimError(f"--set {key!r}: unknown key; use duration, seed, or SECTION.NAME "
                              f"with SECTION one of {', '.join(SECTIONS)}")
-    return from_dict(d, sc.source)
+    # a scenario shortened before keeps its later events (they never happen)
+    end_ns = round(sc.duration_s * 1e9)
+    past = shortened or any(e.t_ns >= end_ns and e.t_ns > 0 for e in sc.events)
+    return from_dict(d, sc.source, events_past_end=past)

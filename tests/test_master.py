@@ -356,8 +356,10 @@ def test_failed_start_frees_the_fmus(tmp_path, fmus):
 
 def test_parameter_rejected_by_the_fmu_fails_before_the_first_step(tmp_path, fmus):
     # Range checks that only the FMU knows: the CosimError carries the FMU's message and no log is left.
+    # (mu.c1 = 0 is also outside the physical range; allowed here so that the FMU's own check is tested.)
     path = tmp_path / "never.mcap"
-    sim = Simulation(scenario("x-move", "duration=0.5", "plant.mu.c1=0"), path, fmu_paths=fmus)
+    sim = Simulation(scenario("x-move", "duration=0.5", "plant.mu.c1=0"), path, fmu_paths=fmus,
+                     allow_unphysical=True)
     with pytest.raises(CosimError, match=r"mu\.c1 = 0 is out of range"):
         sim.run()
     assert not path.exists()

@@ -259,3 +259,24 @@ def log_summary(path: str | Path) -> LogSummary:
         size = os.fstat(f.fileno()).st_size
     return LogSummary(str(path), header.library, header.profile, start, end, stats.message_count,
                       stats.chunk_count, size, tuple(topics), metadata)
+
+
+def check_columns(path: str | Path, topic: str, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The columns of a catalogue topic, checked against the catalogue: every number field a float
+    (or bool) column of one value per message, every array field one of `size` numbers per message.
+    A log written by someone else (or damaged) with other lengths or types raises CosimError naming
+    topic.field, instead of an IndexError or TypeError further on. Returns the columns."""
+    entry = TOPICS.get(topic)
+    if entry is None or not entry.is_custom:
+        return columns
+    n = len(columns["t_ns"])
+    for f in entry.fields:
+        col = columns.get(f.name)
+        if col is None or f.type == "string":
+            continue
+        want = (n,) if f.size is None else (n, f.size)
+        if col.dtype == object or col.shape != want:
+            shape = "one number" if f.size is None else f"arrays of {f.size} numbers"
+            raise CosimError(f"log: {path}: {topic} {f.name} is not {shape} per message "
+                             f"(got shape {col.shape}, {col.dtype}); not a log this version can read")
+    return columns
