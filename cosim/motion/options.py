@@ -16,6 +16,10 @@ Fixes of bugs found in appendix C / ch. 7 while porting (default off in report m
                              the fix returns the time accumulated so far instead
   planner.reset_overshoot    the C never writes the overshootflag in a converged (or zeroed) axis, so
                              a stale flag 3 keeps the parking brake amplifying; the fix writes 0 there
+  planner.rescale_after_snap  the 0.3 m/s snap of the final velocities can push their speed past
+                             0.8 v_max again (e.g. (0.66, -0.23) -> (0.657, -0.3) m/s at v_max 0.87);
+                             the C keeps it (and divides by zero only if a component reaches v_max,
+                             where report mode rescales too); the fix rescales to 0.8 v_max
   planner.no_cruise_overshoot  a case-3 cruise correction with v just above v_max raises
                              overshootflag 3 (the next estimate step, case 4, never converges), so
                              the parking brake triples it; the fix raises no flag in case 3
@@ -50,6 +54,7 @@ class PlannerOptions:
     eta_unconverged: bool = False
     reset_overshoot: bool = False
     no_cruise_overshoot: bool = False
+    rescale_after_snap: bool = False
     sample_time: float = 0.001  # s, SAMPLE_TIME of the listing
     eps_position: float = 0.005  # m, EPSILON_POSITION_CONVERGED
     eps_velocity: float = 0.0025  # m/s, EPSILON_VELOCITY_CONVERGED (0.001*2.5) in check_case
@@ -96,7 +101,7 @@ class MotionOptions:
         if mode == "fixed":
             p, t = opts.planner, opts.traction
             p.clamp_accel = p.hysteresis = p.eta_unconverged = p.reset_overshoot = True
-            p.no_cruise_overshoot = True
+            p.no_cruise_overshoot = p.rescale_after_snap = True
             t.hold = t.merge_slip = t.settle = True
         return opts
 

@@ -11,9 +11,11 @@ the fixes are named options (cosim.motion.options). Where the listings are ambig
     In branch 4 both calls are made first, so the corrected a_max reaches every sub-branch (keeper,
     not syncable, bisection): "the same a_max is used for both directions" (section 7.4.3). The x
     overshootflag of the first synchronised estimate is zeroed when the x call corrected, as 7.7 does.
-  * The final velocities are scaled to 0.8 v_max again after the 0.3 m/s snap: for v_max < 0.375
-    m/s the snap pushes them to or past v_max, where the C computes acos(>= 1) and then divides by
-    a_max_y = sin(0) * a_max = 0 (NaN/inf outputs). Where the C is defined nothing changes.
+  * The final velocities are scaled to 0.8 v_max again after the 0.3 m/s snap only where the snap
+    pushes one of them to or past v_max (possible for v_max < 0.375 m/s): there the C computes
+    acos(>= 1) and then divides by a_max_y = sin(0) * a_max = 0 (NaN/inf outputs). Where the C is
+    defined nothing changes; planner.rescale_after_snap (a named option, on in "fixed" mode) scales
+    whenever the snapped speed exceeds 0.8 v_max.
   * The bookkeeping copies tract.overshootflag* of listings 7.4-7.6 (which swap x and y in 7.6 and
     write -1 in 7.5) feed nothing and are not kept; the output's flags are povershootflag.
   * appendix C keeps `alpha` and `overshootflag` in C statics shared by every block instance; here
@@ -265,16 +267,7 @@ class TrajectoryPlanner:
         self._ret = 0
 
         # feasibility of the final velocities (also keeps alpha_min <= alpha_max)
-        v_max_d = math.sqrt(xfdot * xfdot + yfdot * yfdot)
-        if v_max_d > 0.8 * v_max:
-            xfdot = xfdot * (0.8 * v_max) / v_max_d
-            yfdot = yfdot * (0.8 * v_max) / v_max_d
-        xfdot = _snap(xfdot, e_v2)
-        yfdot = _snap(yfdot, e_v2)
-        v_max_d = math.sqrt(xfdot * xfdot + yfdot * yfdot)
-        if v_max_d > 0.8 * v_max:  # not in the C: the snap can exceed v_max (then acos -> NaN)
-            xfdot = xfdot * (0.8 * v_max) / v_max_d
-            yfdot = yfdot * (0.8 * v_max) / v_max_d
+        xfdot, yfdot = final_velocities(xfdot, yfdot, v_max, e_v2, o.rescale_after_snap)
 
         alpha_min = 0.0
         alpha_max = _HALF_PI
@@ -427,6 +420,27 @@ class TrajectoryPlanner:
             q_x, q_y, eta, eta_x, eta_y, alpha, case_x, case_y, self.flag_x, self.flag_y, branch, iters,
             slip_x, slip_y, tc.sf_last, tc.dif_sf_last, a_max, tc.roundmax_x, tc.roundmax_y, self._ret,
         )
+
+
+def final_velocities(xfdot: float, yfdot: float, v_max: float, e_v2: float,
+                     rescale_after_snap: bool = False) -> tuple[float, float]:
+    """Appendix C's feasibility of the final velocities: scaled to 0.8 v_max if faster, then snapped
+    (below e_v2/2 to 0, else at least e_v2). Not in the C: after the snap a component at or past
+    v_max makes acos/asin give 0 or NaN and calculate_time divide by zero; only there is the pair
+    scaled to 0.8 v_max again (report mode = the C wherever the C is defined). rescale_after_snap
+    (planner.rescale_after_snap) scales it whenever the snapped speed exceeds 0.8 v_max."""
+    v_max_d = math.sqrt(xfdot * xfdot + yfdot * yfdot)
+    if v_max_d > 0.8 * v_max:
+        xfdot = xfdot * (0.8 * v_max) / v_max_d
+        yfdot = yfdot * (0.8 * v_max) / v_max_d
+    xfdot = _snap(xfdot, e_v2)
+    yfdot = _snap(yfdot, e_v2)
+    if abs(xfdot) >= v_max or abs(yfdot) >= v_max or rescale_after_snap:
+        v_max_d = math.sqrt(xfdot * xfdot + yfdot * yfdot)
+        if v_max_d > 0.8 * v_max:
+            xfdot = xfdot * (0.8 * v_max) / v_max_d
+            yfdot = yfdot * (0.8 * v_max) / v_max_d
+    return xfdot, yfdot
 
 
 def _clip(v: float, lim: float) -> float:
