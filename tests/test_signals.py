@@ -1,0 +1,163 @@
+"""Real stop signals to real `cosim run` processes at random moments (issue 12): SIGINT once and twice
+(the second while the log is being finalized), SIGTERM, SIGHUP, and Ctrl-C during start-up. Every
+run must end with one line on stderr, exit 128 + signal, and, once the log exists, a finalized log
+that the mcap reader reads back in full (CRCs checked) holding every tick up to the stop.
+
+A full disk: `--out /dev/full`, and a file-size limit (RLIMIT_FSIZE) that stops the writes mid-run.
+
+`make test` runs one of each; `make fuzz` (COSIM_FUZZ=N) runs N rounds of the matrix and prints it
+(signal x moment -> ticks kept vs ticks run)."""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.logging.reader import log_summary, read_messages
+
+ROOT = Path(__file__).resolve().parent.parent
+ROUNDS = max(1, int(os.environ.get("COSIM_FUZZ", "0") or 0))
+MATRIX: list[dict] = []
+
+CASES = [  # (label, first signal, second signal or None, moment)
+    ("SIGINT once", signal.SIGINT, None, "run"),
+    ("SIGINT twice", signal.SIGINT, signal.SIGINT, "run"),
+    ("SIGTERM", signal.SIGTERM, None, "run"),
+    ("SIGHUP", signal.SIGHUP, None, "run"),
+    ("SIGINT start-up", signal.SIGINT, signal.SIGINT, "start-up"),
+]
+if ROUNDS > 1:
+    CASES += [
+        ("SIGTERM twice", signal.SIGTERM, signal.SIGINT, "run"),
+        ("SIGHUP then SIGINT", signal.SIGHUP, signal.SIGINT, "run"),
+        ("SIGTERM start-up", signal.SIGTERM, None, "start-up"),
+        ("SIGHUP start-up", signal.SIGHUP, None, "start-up"),
+    ]
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+
+
+def _start(out: Path, duration: float = 30.0, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", str(duration),
+                             "--out", str(out), "--quiet"], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _log_kept(out: Path) -> tuple[int, float | None]:
+    """Ticks in the log (every /plant/truth message, all read back) and the run's end time (s)."""
+    ticks, end = 0, None
+    for topic, _, msg in read_messages(out):
+        if topic == "/plant/truth":
+            ticks += 1
+        elif topic == "/events" and msg["message"].startswith("run end at "):
+            end = float(re.match(r"run end at ([0-9.]+) s", msg["message"]).group(1))
+    return ticks, end
+
+
+def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Random) -> dict:
+    out = tmp_path / f"{label.replace(' ', '_')}-{rng.randrange(10**9)}.mcap"
+    proc = _start(out)
+    t0 = time.monotonic()
+    if moment == "start-up":
+        # imports, FMU check and extraction (the first ~0.1 s are the interpreter's own start-up,
+        # before any code of ours runs: a signal there gets Python's default handling)
+        time.sleep(rng.uniform(0.1, 0.6))
+    else:
+        while not out.exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.05, 1.5))   # a random tick of the run
+    proc.send_signal(first)
+    if second is not None:
+        time.sleep(rng.uniform(0.0, 0.05))   # people press it twice: during the finalization
+        proc.send_signal(second)
+    _, err = proc.communicate(timeout=120)
+    row = {"case": label, "moment": moment, "rc": proc.returncode, "stderr": err.strip(),
+           "log": out.exists(), "kept": None, "run": None, "lost": False}
+    assert "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("cosim: interrupted by "), err
+    assert proc.returncode == 128 + int(first), (proc.returncode, err)
+    if out.exists():
+        try:
+            s = log_summary(out)
+            kept, end = _log_kept(out)
+        except Exception as exc:  # noqa: BLE001 - recorded, then the test fails on it
+            row["lost"] = True
+            MATRIX.append(row)
+            raise AssertionError(f"{label}: unreadable log: {exc}") from None
+        row["kept"], row["run"] = kept, None if end is None else round(end * 1000)
+        # every tick up to the stop: ticks 0..k-1 logged, the end event says k ms
+        assert end is not None and kept == round(end * 1000), (kept, end)
+        assert s.duration_s >= 0
+        m = re.search(r" at ([0-9.]+) s", err)
+        assert m and round(float(m.group(1)) * 1000) == kept, err
+    else:
+        assert moment == "start-up", f"{label}: the run had started but left no log"
+    MATRIX.append(row)
+    return row
+
+
+@pytest.mark.parametrize("label, first, second, moment", CASES, ids=[c[0] for c in CASES])
+def test_signal_leaves_a_finalized_log_with_every_tick(tmp_path, fmus, label, first, second, moment):
+    rng = random.Random(f"{label}-{os.getpid()}-{time.time_ns()}")
+    for _ in range(ROUNDS):
+        _one(tmp_path, label, first, second, moment, rng)
+
+
+def test_zz_print_signal_matrix():
+    """The matrix, for the issue's figures (`make fuzz` shows it)."""
+    if not MATRIX:
+        pytest.skip("no signal runs in this session")
+    print("\nsignal matrix: case, moment -> runs, logs, lost, ticks kept == ticks run")
+    for label in dict.fromkeys(r["case"] for r in MATRIX):
+        rows = [r for r in MATRIX if r["case"] == label]
+        with_log = [r for r in rows if r["log"]]
+        equal = sum(1 for r in with_log if r["kept"] == r["run"])
+        kept = ", ".join(f"{r['kept']}/{r['run']}" for r in with_log[:6])
+        print(f"  {label:20s} {rows[0]['moment']:9s} runs {len(rows):3d}  logs {len(with_log):3d}  "
+              f"lost {sum(r['lost'] for r in rows)}  kept==run {equal}/{len(with_log)}  e.g. {kept}")
+
+
+# ---------------------------------------------------------------------------------------------------
+# A full disk
+
+
+def test_dev_full_is_one_line_and_exit_1(tmp_path, fmus):
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", "0.05",
+                        "--out", "/dev/full", "--quiet"], cwd=ROOT, env=_env(), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "No space left on device" in lines[0] and "/dev/full" in lines[0], r.stderr
+
+
+def test_disk_that_fills_mid_run_keeps_what_fit(tmp_path, fmus):
+    out = tmp_path / "limited.mcap"
+    limit = 1_500_000   # bytes: about 1 s of log, then every write fails (EFBIG, like ENOSPC)
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", "3",
+                        "--out", str(out), "--quiet"], cwd=ROOT, env=_env(), capture_output=True,
+                       text=True, timeout=180, preexec_fn=cap)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write" in lines[0] and "finalized with what fit" in lines[0], r.stderr
+    kept = int(re.search(r"what fit: (\d+) messages up to ([0-9.]+) s", lines[0]).group(1))
+    assert out.stat().st_size <= limit
+    s = log_summary(out)   # finalized: summary and footer present, CRCs fine
+    msgs = list(read_messages(out))
+    assert len(msgs) == kept == sum(t.count for t in s.topics) and kept > 1000
+    truth = [m for m in msgs if m[0] == "/plant/truth"]
+    assert [t for _, t, _ in truth] == [k * 1_000_000 for k in range(len(truth))]   # no gap
