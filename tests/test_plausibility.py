@@ -1,0 +1,113 @@
+"""Physical plausibility (issue 12): values no robot like the Turtle has are refused with their range,
+unless allow_unphysical; the one table covers every plant, motor, sensor, robot and event value; bad
+scenario shapes (events after the end, absurd times, deep nesting) are one-line errors."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from cosim import plausibility, scenario
+from cosim.errors import CosimError
+from cosim.master import Simulation
+
+
+def _sc(*overrides: str):
+    return scenario.apply_overrides(scenario.load("x-move"), ["duration=0.01", *overrides])
+
+
+ISSUE_CASES = ["plant.m=1e9", "plant.r_wheel=1e-9", "motor.I_max=1e-9", "motor.gear_ratio=1e-9",
+               "plant.R[1]=1e9", "plant.acc.r[1]=1e9", "plant.mu.c1=1e9", "plant.m=0.5",
+               "sensors.vision.latency_s=5", "planner.a_max=99", "robot.x0=1000"]
+
+
+@pytest.mark.parametrize("setting", ISSUE_CASES)
+def test_unphysical_values_are_refused_with_their_range(tmp_path, fmus, setting):
+    name = setting.split("=")[0]
+    rng = plausibility.RANGES[name]
+    with pytest.raises(CosimError) as e:
+        Simulation(_sc(setting), tmp_path / "x.mcap", fmu_paths=fmus)
+    text = str(e.value)
+    assert text.startswith(f"{name} = ") and rng.text() in text and "--allow-unphysical" in text
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_allow_unphysical_runs_it_and_says_so_in_the_log(tmp_path, fmus):
+    from cosim.logging.reader import log_summary
+
+    path = tmp_path / "heavy.mcap"
+    summary = Simulation(_sc("plant.m=1e9"), path, fmu_paths=fmus, allow_unphysical=True).run()
+    assert summary.completed
+    assert log_summary(path).metadata["run"]["allow_unphysical"] == "true"
+
+
+def test_every_parameter_of_the_fmus_and_sensors_has_a_range_holding_its_default(fmus):
+    import dataclasses
+
+    from cosim.fmu import FmuInstance
+    from cosim.sensors import AccelerometerParams, VisionParams
+
+    for section, model in (("plant", "TurtlePlant"), ("motor", "DCMotor")):
+        for name, default in FmuInstance.default_parameters(fmus[model]).items():
+            rng = plausibility.RANGES[f"{section}.{name}"]
+            assert rng.lo <= default <= rng.hi, (section, name, default)
+    for prefix, cls in (("vision", VisionParams), ("accelerometer", AccelerometerParams)):
+        for f in dataclasses.fields(cls):
+            rng = plausibility.RANGES[f"sensors.{prefix}.{f.name}"]
+            assert rng.lo <= f.default <= rng.hi
+    for kind, fields in scenario.EVENT_KINDS.items():
+        for f in fields - {"wheels"}:
+            assert f"events.{kind}.{f}" in plausibility.RANGES
+
+
+def test_every_builtin_scenario_is_plausible():
+    for name in scenario.builtin_names():
+        plausibility.check(scenario.load(name))
+
+
+@pytest.mark.parametrize("event, fragment", [
+    ({"t": 0.5, "force": {"Fx": 1e5}}, "events[0].force.Fx = 100000.0 is out of range"),
+    ({"t": 0.5, "surface": {"wheels": [1], "mu_scale": 50.0}}, "events[0].surface.mu_scale"),
+    ({"t": 0.5, "target": {"x": 1e4}}, "events[0].target.x"),
+    ({"t": 0.5, "accel_error": {"x": -3.0}}, "events[0].accel_error.x"),
+])
+def test_unphysical_events_are_refused(event, fragment):
+    sc = scenario.from_dict({"duration": 1.0, "events": [event]})
+    with pytest.raises(CosimError, match=fragment.replace(".", r"\.").replace("[", r"\[").replace("]", r"\]")):
+        plausibility.check(sc)
+
+
+@pytest.mark.parametrize("d, fragment", [
+    ({"duration": 1.0, "events": [{"t": 2.0, "force": {"Fx": 1.0}}]}, "after the end of the run"),
+    ({"duration": 1.0, "events": [{"t": 1.0, "force": {"Fx": 1.0}}]}, "after the end of the run"),
+    ({"duration": 1.0, "events": [{"t": 1e300, "force": {"Fx": 1.0}}]}, "events[0].t"),
+    ({"duration": 1.0, "events": [{"t": 0.5, "surface": {"wheels": [1], "mu_scale": -0.1}}]}, "mu_scale"),
+])
+def test_bad_events_are_errors(d, fragment):
+    with pytest.raises(CosimError, match=fragment.replace(".", r"\.").replace("[", r"\[").replace("]", r"\]")):
+        scenario.from_dict(d)
+
+
+def test_a_shorter_duration_drops_later_events_without_error():
+    sc = scenario.apply_overrides(scenario.load("wet-patch"), ["duration=0.2"])
+    assert sc.duration_s == 0.2 and any(e.t_ns > 0.2e9 for e in sc.events)
+    scenario.apply_overrides(sc, ["seed=3"])   # and it stays valid
+
+
+def test_deeply_nested_toml_is_one_error(tmp_path):
+    cases = {"tables": "[plant]\n" + "a." * 3000 + "b = 1\n",
+             "arrays": "[planner]\nx = " + "[" * 3000 + "]" * 3000 + "\n",
+             "inline": "x = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n"}
+    for name, text in cases.items():
+        p = tmp_path / f"{name}.toml"
+        p.write_text(text)
+        with pytest.raises(CosimError, match="nested"):
+            scenario.load(p)
+    assert scenario.parse_value("[" * 3000) == "[" * 3000   # a --set value: kept as a string
+
+
+def test_ranges_print_as_the_readme_shows():
+    assert plausibility.RANGES["plant.m"].text() == "1 to 500 kg (robot mass)"
+    assert plausibility.RANGES["plant.phi0"].text().startswith("-2 pi to 2 pi rad")
+    assert all(r.lo < r.hi and math.isfinite(r.lo) and math.isfinite(r.hi) for r in plausibility.RANGES.values())
