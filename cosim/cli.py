@@ -52,6 +52,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_CONTROL = {c: f"\\x{c:02x}" for c in (*range(0x20), 0x7F) if c != 0x0A}
+
+
+def _error(exc: BaseException) -> str:
+    """`cosim: error: ...` on one line: a name or value from the input may hold control characters
+    (a TOML key "\r"), which are escaped; only a compiler's output (build-fmus) keeps its lines."""
+    text = str(exc).translate(_CONTROL)
+    if "build-fmus:" not in text.split("\n", 1)[0]:
+        text = text.replace("\n", "\\n")
+    return f"cosim: error: {text}"
+
+
 def _say(text: str) -> None:
     """One line on stderr; a closed terminal (SIGHUP, ssh gone) must not turn it into a traceback."""
     try:
@@ -90,10 +102,10 @@ def _main(argv: list[str] | None) -> int:
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else 2
     except RunError as exc:     # the input was fine, the run failed (an FMU error, a full disk)
-        _say(f"cosim: error: {exc}")
+        _say(_error(exc))
         return 1
     except CosimError as exc:   # bad input
-        _say(f"cosim: error: {exc}")
+        _say(_error(exc))
         return 2
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", None) or _signals.received() or 2

@@ -172,6 +172,10 @@ class Simulation:
 
         self.scenario = sc = scenario
         self.allow_unphysical = bool(allow_unphysical)
+        if not self.allow_unphysical:  # values no robot like the Turtle has (cosim/plausibility.py)
+            from cosim.plausibility import check as check_plausible
+
+            check_plausible(sc)
         self.log_path = Path(log_path) if log_path else None
         self.validate_log = validate_log
         self.fmu_paths = fmu_paths or ensure_fmus()
@@ -193,10 +197,6 @@ class Simulation:
             self._setup_estimator(dict(sc.section("estimator")), pp, vis_p, acc_p)
         except ValueError as exc:  # the blocks' own checks name the field; make them user errors
             raise CosimError(str(exc)) from None
-        if not self.allow_unphysical:  # values no robot like the Turtle has (cosim/plausibility.py)
-            from cosim.plausibility import check as check_plausible
-
-            check_plausible(sc)
         self.manipulators = Manipulators(sc.events)
         self.inputs = RunInputs(target=(self._pose0[0], self._pose0[1], self._pose0[2], 0.0, 0.0))
 

@@ -8,6 +8,8 @@ from cosim.errors import CosimError
 
 
 def plot_log(log: str | Path, out: str | Path) -> Path:
+    if Path(out).is_dir():   # matplotlib would write DIR.png beside it
+        raise CosimError(f"--out: {out} is a folder; give the PNG file to write, e.g. {Path(out) / 'plot.png'}")
     import matplotlib
     import numpy as np
 

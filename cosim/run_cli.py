@@ -164,9 +164,11 @@ def cmd_run(args) -> int:
     if interrupted is not None:
         raise interrupted
     if summary.error:
-        # The run started and failed (e.g. an FMU error): exit 1; the summary of what ran and the
-        # finalized log are there.
-        print(f"cosim: error: run stopped at {summary.sim_time_s:.3f} s: {summary.error}", file=sys.stderr)
+        # The run failed (an FMU error, a full disk): one line, exit 1 (cosim.cli); the summary of
+        # what ran and the finalized log are there.
+        from cosim.cli import _error
+
+        print(_error(f"run stopped at {summary.sim_time_s:.3f} s: {summary.error}"), file=sys.stderr)
         return 1
     return 0
 

@@ -72,7 +72,9 @@ def loop_transfer(gains: ControllerGains, tau_e: float):
 @functools.lru_cache(maxsize=64)
 def design(natural_frequency_hz: float = 5.0, zeta: float = 0.8, ki_ratio: float = 0.2,
            velocity_window: int = 4, tau_e: float = 0.082e-3 / 0.299, ts: float = 1e-3) -> ControllerDesign:
-    """Gains for the given natural frequency and damping, with the discrete loop's margins."""
+    """Gains for the given natural frequency and damping, with the discrete loop's margins.
+    Cached (the result is frozen): the margins cost ~0.25 s, and every run of a process designs the
+    same controller."""
     import control as ct
 
     if not (0 < natural_frequency_hz < 0.5 / ts / 4):
