@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 COSIM  := $(VENV)/bin/cosim
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test fmus venv bench clean
+.PHONY: run test fuzz fmus venv bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,13 @@ run: fmus
 
 test: fmus
 	$(PY) -m pytest -q
+
+# Nightly-style robustness run (issue 12): >= 1000 hypothesis examples per fuzz test, a bigger signal
+# matrix, 10000 rounds per FMU of the C fuzz under ASan/UBSan; prints the counts. COSIM_FUZZ=N scales.
+COSIM_FUZZ ?= 1
+fuzz: fmus
+	COSIM_FUZZ=$(COSIM_FUZZ) $(PY) -m pytest -q -s -p no:cacheprovider tests/test_fuzz_cli.py \
+		tests/test_signals.py tests/test_fmu_fuzz.py tests/test_fmu_faults.py
 
 bench: fmus
 	$(PY) benchmarks/run_all.py

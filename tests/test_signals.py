@@ -5,8 +5,8 @@ that the mcap reader reads back in full (CRCs checked) holding every tick up to 
 
 A full disk: `--out /dev/full`, and a file-size limit (RLIMIT_FSIZE) that stops the writes mid-run.
 
-`make test` runs one of each; `make fuzz` (COSIM_FUZZ=N) runs N rounds of the matrix and prints it
-(signal x moment -> ticks kept vs ticks run)."""
+`make test` runs one of each; `make fuzz` (COSIM_FUZZ=N) adds cases and runs 4 N rounds of each
+(COSIM_SIGNAL_ROUNDS overrides), and prints the matrix (signal x moment -> ticks kept vs ticks run)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ import pytest
 from cosim.logging.reader import log_summary, read_messages
 
 ROOT = Path(__file__).resolve().parent.parent
-ROUNDS = max(1, int(os.environ.get("COSIM_FUZZ", "0") or 0))
+FUZZ = int(os.environ.get("COSIM_FUZZ", "0") or 0)
+ROUNDS = int(os.environ.get("COSIM_SIGNAL_ROUNDS", "0") or 0) or (4 * FUZZ if FUZZ else 1)
 MATRIX: list[dict] = []
 
 CASES = [  # (label, first signal, second signal or None, moment)
@@ -35,7 +36,7 @@ CASES = [  # (label, first signal, second signal or None, moment)
     ("SIGHUP", signal.SIGHUP, None, "run"),
     ("SIGINT start-up", signal.SIGINT, signal.SIGINT, "start-up"),
 ]
-if ROUNDS > 1:
+if FUZZ:
     CASES += [
         ("SIGTERM twice", signal.SIGTERM, signal.SIGINT, "run"),
         ("SIGHUP then SIGINT", signal.SIGHUP, signal.SIGINT, "run"),

@@ -99,6 +99,25 @@ static void fmu_free(ModelInstance *comp, void *p) {
     else free(p);
 }
 
+/* Finite inputs and parameters can still drive a model past the range of a double (a torque of
+ * 1e308, a huge start position): such a step or initialization is refused, with the variable named,
+ * rather than handing out inf/NaN as fmi2OK values. 1 = every Real variable finite. */
+static int all_finite(ModelInstance *comp, const char *call) {
+    size_t k;
+    for (k = 0; k < MODEL_N_VARIABLES; k++) {
+        const VarInfo *v = &MODEL_VARIABLES[k];
+        double x;
+        if (v->type != VAR_REAL) continue;
+        x = *(const double *)((const char *)&comp->data + v->offset);
+        if (!isfinite(x)) {
+            fmu_log_error(comp, "%s: %s = %g at t = %.9g: the inputs or parameters drove the model out of "
+                          "range", call, v->name, x, comp->time);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 static void update_outputs(ModelInstance *comp) {
     if (!comp->dirty) return;
     /* Before the first step the state still follows the (possibly changed) initial parameters. */
@@ -218,6 +237,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     model_initialize(&comp->data);
     model_calculate_values(&comp->data);
     comp->dirty = 0;
+    if (!all_finite(comp, "fmi2ExitInitializationMode")) {
+        comp->state = STATE_ERROR;
+        return fmi2Error;
+    }
     comp->state = STATE_STEP_COMPLETE;
     log_call(comp, "fmi2ExitInitializationMode");
     return fmi2OK;
@@ -571,6 +594,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     comp->time = currentCommunicationPoint + communicationStepSize;
     comp->dirty = 1;
+    update_outputs(comp);
+    if (!all_finite(comp, "fmi2DoStep")) {
+        comp->state = STATE_ERROR;
+        return fmi2Error;
+    }
     return fmi2OK;
 }
 
