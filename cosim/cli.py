@@ -126,8 +126,8 @@ def _main(argv: list[str] | None) -> int:
         _say("cosim: error: out of memory")
         return 1
     except OSError as exc:      # a file we could not read or write that no command caught itself
-        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        _say(f"cosim: error:{where}: {exc.strerror or exc}")
+        where = exc.filename if getattr(exc, "filename", None) else "cannot write the output"
+        _say(f"cosim: error: {where}: {exc.strerror or exc}")
         return 1
 
 
