@@ -69,14 +69,6 @@ def _copy_build(tmp_path: Path) -> Path:
     return build
 
 
-def _cosim_with_build(build: Path, *args: str) -> subprocess.CompletedProcess:
-    code = ("import sys; from pathlib import Path; import cosim.build_fmus as b; "
-            "b.BUILD_DIR = Path(sys.argv[1]); from cosim.cli import main; sys.exit(main(sys.argv[2:]))")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, "-c", code, str(build), *args], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=120)
-
-
 # One process runs the CLI on every broken build in turn (in-process `cosim.cli.main`, stderr captured
 # per call): a crash (SIGBUS from a truncated binary) would end it, and fail every case.
 _RUNNER = """
@@ -88,7 +80,7 @@ results = {}
 for name, build, out in json.loads(sys.argv[1]):
     b.BUILD_DIR = Path(build)
     err = io.StringIO()
-    with contextlib.redirect_stderr(err):
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(["run", "x-move", "--duration", "0.01", "--out", out, "--quiet"])
     results[name] = {"rc": rc, "stderr": err.getvalue()}
 print(json.dumps(results))
@@ -108,6 +100,16 @@ def fault_results(tmp_path_factory, fmus):
         os.replace(target, src)
         make(src, target)
         jobs.append((name, str(build), str(base / "never.mcap")))
+    # The build lock is taken only to build: with a lock that cannot be opened for writing (as a
+    # read-only folder would make it; a directory in its place fails even for root) current FMUs run,
+    # and FMUs that need building give one line.
+    for name, stale in (("lock-unwritable-current", False), ("lock-unwritable-stale", True)):
+        base = tmp_path_factory.mktemp(name)
+        build = _copy_build(base)
+        (build / ".build.lock").mkdir()
+        if stale:
+            (build / "DCMotor.fmu.sha256").write_text("stale\n")
+        jobs.append((name, str(build), str(base / "run.mcap")))
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     r = subprocess.run([sys.executable, "-c", _RUNNER, json.dumps(jobs)], capture_output=True, text=True,
                        cwd=ROOT, env=env, timeout=300)
@@ -118,6 +120,7 @@ def fault_results(tmp_path_factory, fmus):
 
 @pytest.mark.parametrize("fault", list(FAULTS))
 def test_broken_fmu_is_one_line_with_the_rebuild_hint(fault_results, fault):
+    """Each broken FMU: exit 2, one line with the hint, no log."""
     res, out = fault_results[fault]
     assert res["rc"] == 2, res
     assert "Traceback" not in res["stderr"]
@@ -138,22 +141,15 @@ def test_missing_fmu_file_is_a_cosim_error(tmp_path):
         FmuInstance(tmp_path / "nowhere.fmu", "plant")
 
 
-def test_current_fmus_need_no_writable_build_folder(tmp_path, fmus):
-    # The build lock is taken only to build: with a lock that cannot be opened for writing (as a
-    # read-only folder would make it; a directory in its place fails even for root) current FMUs run.
-    build = _copy_build(tmp_path)
-    (build / ".build.lock").mkdir()
-    out = tmp_path / "ok.mcap"
-    r = _cosim_with_build(build, "run", "x-move", "--duration", "0.02", "--out", str(out), "--quiet")
-    assert r.returncode == 0, r.stderr
+def test_current_fmus_need_no_writable_build_folder(fault_results):
+    res, out = fault_results["lock-unwritable-current"]
+    assert res["rc"] == 0, res
     assert out.exists()
 
 
-def test_fmus_to_build_in_an_unwritable_folder_is_one_line(tmp_path, fmus):
-    build = _copy_build(tmp_path)
-    (build / "DCMotor.fmu.sha256").write_text("stale\n")   # the DCMotor needs rebuilding
-    (build / ".build.lock").mkdir()                        # ... and the lock cannot be taken
-    r = _cosim_with_build(build, "run", "x-move", "--duration", "0.02", "--out", str(tmp_path / "x.mcap"))
-    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "build-fmus" in lines[0] and ".build.lock" in lines[0], r.stderr
+def test_fmus_to_build_in_an_unwritable_folder_is_one_line(fault_results):
+    res, out = fault_results["lock-unwritable-stale"]
+    assert res["rc"] == 2 and "Traceback" not in res["stderr"], res
+    lines = res["stderr"].strip().splitlines()
+    assert len(lines) == 1 and "build-fmus" in lines[0] and ".build.lock" in lines[0], res
+    assert not out.exists()

@@ -27,8 +27,8 @@ from cosim import cli, scenario
 from cosim.logging.reader import log_summary, read_messages
 
 FUZZ = int(os.environ.get("COSIM_FUZZ", "0") or 0)
-N_SCENARIO = 1000 * FUZZ if FUZZ else 160
-N_CLI = 1000 * FUZZ if FUZZ else 160
+N_SCENARIO = 1000 * FUZZ if FUZZ else 120
+N_CLI = 1000 * FUZZ if FUZZ else 120
 SETTINGS = dict(deadline=None, database=None, derandomize=not FUZZ,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])

@@ -55,6 +55,17 @@ def _start(out: Path, duration: float = 30.0, **kw) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
+def _handlers_installed(pid: int) -> bool:
+    """cosim.signals.install() has run in the process: SIGTERM is caught (Linux /proc)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except OSError:
+        return False
+    return False
+
+
 def _log_kept(out: Path) -> tuple[int, float | None]:
     """Ticks in the log (every /plant/truth message, all read back) and the run's end time (s)."""
     ticks, end = 0, None
@@ -71,13 +82,16 @@ def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Ran
     proc = _start(out)
     t0 = time.monotonic()
     if moment == "start-up":
-        # imports, FMU check and extraction (the first ~0.1 s are the interpreter's own start-up,
-        # before any code of ours runs: a signal there gets Python's default handling)
-        time.sleep(rng.uniform(0.1, 0.6))
+        # imports, FMU check and extraction: from the moment our handlers are in place (the
+        # interpreter's own start-up before that runs no code of ours: a signal there gets Python's
+        # default handling) to a random moment before the log exists
+        while not _handlers_installed(proc.pid) and proc.poll() is None and time.monotonic() - t0 < 60:
+            time.sleep(0.002)
+        time.sleep(rng.uniform(0.0, 0.5))
     else:
         while not out.exists() and time.monotonic() - t0 < 60:
             time.sleep(0.01)
-        time.sleep(rng.uniform(0.05, 1.5))   # a random tick of the run
+        time.sleep(rng.uniform(0.02, 0.8))   # a random tick of the run
     proc.send_signal(first)
     if second is not None:
         time.sleep(rng.uniform(0.0, 0.05))   # people press it twice: during the finalization
@@ -108,11 +122,34 @@ def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Ran
     return row
 
 
-@pytest.mark.parametrize("label, first, second, moment", CASES, ids=[c[0] for c in CASES])
-def test_signal_leaves_a_finalized_log_with_every_tick(tmp_path, fmus, label, first, second, moment):
-    rng = random.Random(f"{label}-{os.getpid()}-{time.time_ns()}")
-    for _ in range(ROUNDS):
-        _one(tmp_path, label, first, second, moment, rng)
+@pytest.fixture(scope="module")
+def signal_runs(tmp_path_factory, fmus):
+    """Every case x round, five processes at a time (most of a run's wall time is waiting)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    tmp = tmp_path_factory.mktemp("signals")
+    seed = f"{os.getpid()}-{time.time_ns()}"
+
+    def job(i, case):
+        label, first, second, moment = case
+        try:
+            return label, _one(tmp, label, first, second, moment, random.Random(f"{seed}-{i}")), None
+        except AssertionError as exc:
+            return label, None, str(exc)
+
+    jobs = [case for case in CASES for _ in range(ROUNDS)]
+    with ThreadPoolExecutor(max_workers=5) as pool:
+        results = list(pool.map(job, range(len(jobs)), jobs))
+    out: dict[str, list] = {}
+    for label, row, error in results:
+        out.setdefault(label, []).append((row, error))
+    return out
+
+
+@pytest.mark.parametrize("label", [c[0] for c in CASES])
+def test_signal_leaves_a_finalized_log_with_every_tick(signal_runs, label):
+    errors = [e for _, e in signal_runs[label] if e]
+    assert not errors, errors
 
 
 def test_zz_print_signal_matrix():
