@@ -66,3 +66,17 @@ def test_fmu_survives_random_calls_under_sanitizers(harnesses, model):
     counts = dict(re.findall(r"(\w+) (\d+)", summary))
     assert int(counts["rejected"]) > 0 and int(counts["ok_steps"]) > 0   # it did reach both sides
     assert counts["silent_errors"] == counts["bad_status"] == counts["nonfinite_outputs"] == "0"
+
+
+def test_a_step_that_overflows_the_plant_is_refused_with_the_variable_named(fmus):
+    # found by the C fuzz: finite but absurd inputs (a torque of 1e300) drove the state to inf and
+    # fmi2DoStep returned fmi2OK with inf/NaN outputs; now the step is an fmi2Error naming the value
+    from cosim.fmu import FmuError, FmuInstance
+
+    with FmuInstance(fmus["TurtlePlant"], "plant") as p:
+        p.initialize()
+        taus = p.vrs(["wheel[1].tau", "wheel[2].tau", "wheel[3].tau"])
+        p.set(taus, [1e300, -1e300, 1e300])
+        with pytest.raises(FmuError, match=r"fmi2DoStep: \S+ = -?(inf|nan) at t = .*out of range"):
+            for k in range(1000):
+                p.do_step(k * 1e-3, 1e-3)

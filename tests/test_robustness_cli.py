@@ -1,0 +1,102 @@
+"""Odd outputs and odd logs through the CLI (issue 12), and a real signal inside a scripted run."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import signal
+
+import numpy as np
+import pytest
+
+from cosim import cli
+from cosim.logging.reader import read_messages, read_topics_arrays
+from cosim.logging.writer import McapLog
+
+
+def _main(*argv) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = cli.main([str(a) for a in argv])
+    return rc, err.getvalue()
+
+
+def _one_error(rc, err, *fragments, code=2):
+    assert rc == code and "Traceback" not in err, (rc, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cosim: error: "), err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+
+
+@pytest.fixture(scope="module")
+def run_log(tmp_path_factory, fmus):
+    path = tmp_path_factory.mktemp("robust") / "x.mcap"
+    assert _main("run", "x-move", "--duration", "0.35", "--out", path, "--quiet")[0] == 0
+    return path
+
+
+def test_report_figures_into_a_file_or_an_impossible_folder(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    _one_error(*_main("report-figures", "--out", a_file, "--only", "4.4.1"), "not a folder")
+    _one_error(*_main("report-figures", "--out", a_file / "sub", "--only", "4.4.1"), "cannot write into")
+    _one_error(*_main("report-figures", "--out", "/proc/no-such-dir/figs", "--only", "4.4.1"), "cannot write into")
+
+
+def test_plot_into_a_folder_or_an_impossible_path(run_log, tmp_path):
+    _one_error(*_main("plot", run_log, "--out", tmp_path), "is a folder")
+    assert not (tmp_path.parent / f"{tmp_path.name}.png").exists()
+    _one_error(*_main("plot", run_log, "--out", "/proc/no-such-dir/x.png"), "cannot write")
+
+
+@pytest.mark.parametrize("mode, fragment", [
+    ("short", "/plant/wheels slip is not arrays of 3 numbers"),
+    ("ragged", "/plant/wheels slip is not arrays of 3 numbers"),
+    ("strings", "/planner ax is not one number"),
+])
+def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_path, mode, fragment):
+    bad = tmp_path / f"{mode}.mcap"
+    with McapLog(bad, {}) as log:   # no validation: a log another version (or a bug) could write
+        for topic, t, payload in read_messages(run_log):
+            if topic == "/plant/wheels" and (mode == "short" or (mode == "ragged" and t % 3_000_000 == 0)):
+                payload["slip"] = payload["slip"][:2]
+            if topic == "/planner" and mode == "strings":
+                payload["ax"] = "fast"
+            log.write(topic, t, payload)
+    _one_error(*_main("plot", bad, "--out", tmp_path / "p.png"), fragment)
+    if mode != "strings":
+        _one_error(*_main("compare", bad), fragment)
+
+
+def test_event_at_1e300_and_after_the_end_through_the_cli(tmp_path):
+    for t, fragment in (("1e300", "events[0].t: must be in"), ("2.0", "after the end of the run")):
+        p = tmp_path / "ev.toml"
+        p.write_text(f"duration = 1.0\n[[events]]\nt = {t}\nforce = {{ Fx = 1.0 }}\n")
+        _one_error(*_main("run", p, "--out", tmp_path / "never.mcap"), fragment)
+    assert not (tmp_path / "never.mcap").exists()
+
+
+def test_a_real_sigint_in_a_scripted_run_stops_it_between_ticks(tmp_path, fmus):
+    # A script's run (no CLI): the signal only sets a flag; the loop stops before the next tick, the
+    # log keeps ticks 0..100, and Interrupted (a KeyboardInterrupt with the summary) is raised; the
+    # caller's handler is back afterwards.
+    from cosim import scenario
+    from cosim.master import Simulation
+    from cosim.signals import Interrupted
+
+    before = signal.getsignal(signal.SIGINT)
+    path = tmp_path / "scripted.mcap"
+    sim = Simulation(scenario.apply_overrides(scenario.load("x-move"), ["duration=1.0"]), path, fmu_paths=fmus)
+
+    def on_tick(s):
+        if s.k == 100:
+            signal.raise_signal(signal.SIGINT)
+
+    with pytest.raises(Interrupted) as e:
+        sim.run(on_tick=on_tick)
+    assert isinstance(e.value, KeyboardInterrupt) and e.value.exit_code == 130
+    assert e.value.summary.sim_time_s == pytest.approx(0.101) and not e.value.summary.completed
+    truth = read_topics_arrays(path, ["/plant/truth"])["/plant/truth"]
+    assert np.array_equal(truth["t_ns"], np.arange(101) * 1_000_000)
+    assert signal.getsignal(signal.SIGINT) is before
