@@ -99,16 +99,20 @@ def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Ran
     _, err = proc.communicate(timeout=120)
     row = {"case": label, "moment": moment, "rc": proc.returncode, "stderr": err.strip(),
            "log": out.exists(), "kept": None, "run": None, "lost": False}
+    MATRIX.append(row)
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1 and err.startswith("cosim: interrupted by "), err
-    assert proc.returncode == 128 + int(first), (proc.returncode, err)
+    # The first signal names the exit code; two that land before Python next looks at its signals
+    # are handled in signal-number order (SIGINT before SIGTERM), so then either may be "first".
+    codes = {128 + int(first)} | ({128 + int(second)} if second is not None else set())
+    assert proc.returncode in codes, (proc.returncode, err)
+    assert f"interrupted by {signal.Signals(proc.returncode - 128).name}" in err, err
     if out.exists():
         try:
             s = log_summary(out)
             kept, end = _log_kept(out)
         except Exception as exc:  # noqa: BLE001 - recorded, then the test fails on it
             row["lost"] = True
-            MATRIX.append(row)
             raise AssertionError(f"{label}: unreadable log: {exc}") from None
         row["kept"], row["run"] = kept, None if end is None else round(end * 1000)
         # every tick up to the stop: ticks 0..k-1 logged, the end event says k ms
@@ -118,7 +122,6 @@ def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Ran
         assert m and round(float(m.group(1)) * 1000) == kept, err
     else:
         assert moment == "start-up", f"{label}: the run had started but left no log"
-    MATRIX.append(row)
     return row
 
 
