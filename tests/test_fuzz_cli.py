@@ -252,19 +252,20 @@ def _cli_args(workdir: Path, good_log: Path):
                         st.builds(lambda p: ["--out", p], paths),
                         st.just(["--quiet"]), st.just(["--allow-unphysical"]), st.just(["--bogus"])),
                         max_size=4).map(lambda groups: [a for g in groups for a in g]))
-    other = st.one_of(
-        st.builds(lambda p: ["info", p], paths),
-        st.builds(lambda p, o: ["plot", p, "--out", o], paths,
-                  st.sampled_from(["/proc/nope/x.png", str(workdir), "/dev/null/x.png"])),
-        st.builds(lambda p: ["compare", p], paths),
-        st.builds(lambda o, only: ["report-figures", "--out", o, "--only", only],
-                  st.sampled_from(["/proc/nope", str(workdir / "fuzz.toml"), "/dev/null/x"]),
-                  st.sampled_from(["4.4.1", "9.9", "", ",", "7.4.2,x"])),
-        st.just(["scenarios"]), st.just(["build-fmus"]), st.just(["--version"]),
-        st.lists(st.text(max_size=6), max_size=3),
-    )
+    info = st.builds(lambda p: ["info", p], paths)
+    plot = st.builds(lambda p, o: ["plot", p, "--out", o], paths,
+                     st.sampled_from(["/proc/nope/x.png", str(workdir), "/dev/null/x.png"]))
+    compare = st.builds(lambda p: ["compare", p], paths)
+    figures = st.builds(lambda o, only: ["report-figures", "--out", o, "--only", only],
+                        st.sampled_from(["/proc/nope", str(workdir / "fuzz.toml"), "/dev/null/x"]),
+                        st.sampled_from(["4.4.1", "9.9", "", ",", "7.4.2,x"]))
+    misc = st.one_of(st.just(["scenarios"]), st.just(["build-fmus"]), st.just(["--version"]),
+                     st.lists(st.text(max_size=6), max_size=3))
     # "--duration" is forced short on every run: added unless given, so a run costs a few ms
-    return st.one_of(run.map(lambda a: a if "--duration" in a else a + ["--duration", "0.002"]), other)
+    run = run.map(lambda a: a if "--duration" in a else a + ["--duration", "0.002"])
+    return st.sampled_from(["run", "info", "plot", "compare", "report-figures", "misc"]).flatmap(
+        lambda kind: {"run": run, "info": info, "plot": plot, "compare": compare, "report-figures": figures,
+                      "misc": misc}[kind])
 
 
 @pytest.fixture(scope="module")
