@@ -232,7 +232,10 @@ def load(name_or_path: str | Path) -> Scenario:
         raise CosimError(f"scenario {p.name}: tables or arrays nested too deeply") from None
     except OSError as exc:
         raise CosimError(f"scenario {p.name}: cannot read: {exc.strerror or exc}") from None
-    d.setdefault("name", p.stem)
+    # a file name that is not valid UTF-8 (surrogate-escaped by Python) gets U+FFFD in the name
+    # and source: both go into the log's metadata and onto the terminal
+    source = source.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    d.setdefault("name", p.stem.encode("utf-8", "surrogateescape").decode("utf-8", "replace"))
     return from_dict(d, source)
 
 

@@ -100,3 +100,19 @@ def test_a_real_sigint_in_a_scripted_run_stops_it_between_ticks(tmp_path, fmus):
     truth = read_topics_arrays(path, ["/plant/truth"])["/plant/truth"]
     assert np.array_equal(truth["t_ns"], np.arange(101) * 1_000_000)
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_a_scenario_file_name_that_is_not_utf8(tmp_path, fmus):
+    # found by hand after the fuzz: the name (from the file name) went into the log's metadata as a
+    # lone surrogate and the MCAP writer's UTF-8 encoding raised a traceback
+    import os
+
+    from cosim.logging.reader import log_summary
+
+    p = os.fsdecode(os.fsencode(str(tmp_path)) + b"/n\xff.toml")
+    with open(p, "w") as f:
+        f.write("duration = 0.01\n")
+    out = tmp_path / "u.mcap"
+    rc, err = _main("run", p, "--out", out, "--quiet")
+    assert rc == 0 and "Traceback" not in err, err
+    assert log_summary(out).metadata["scenario"]["name"] == "n\ufffd"

@@ -65,6 +65,11 @@ def _check_metadata(metadata: dict) -> dict[str, dict[str, str]]:
             if not isinstance(key, str) or not isinstance(value, str):
                 raise CosimError(f"metadata[{name!r}][{key!r}]: keys and values must be strings, "
                                  f"got {value!r}")
+            try:
+                key.encode("utf-8")
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise CosimError(f"metadata[{name!r}][{key!r}]: not valid UTF-8 text: {value!r}") from None
     return metadata
 
 
