@@ -125,9 +125,21 @@ def _main(argv: list[str] | None) -> int:
     except MemoryError:
         _say("cosim: error: out of memory")
         return 1
-    except OSError as exc:      # a file we could not read or write that no command caught itself
-        where = exc.filename if getattr(exc, "filename", None) else "cannot write the output"
-        _say(f"cosim: error: {where}: {exc.strerror or exc}")
+    except BaseException as exc:  # noqa: BLE001 - the last line of defence: one line, never a traceback
+        signum = _signals.received()
+        if signum is not None:
+            # a stop signal that library code turned into another exception (numpy's import, say,
+            # re-raises an interrupted extension import as an ImportError)
+            _say(f"cosim: interrupted by {_signals.NAMES.get(signum, f'signal {signum}')}")
+            return 128 + int(signum)
+        if isinstance(exc, OSError):  # a file we could not read or write that no command caught
+            where = exc.filename if getattr(exc, "filename", None) else "cannot write the output"
+            _say(f"cosim: error: {where}: {exc.strerror or exc}")
+            return 1
+        if os.environ.get("COSIM_DEBUG"):
+            raise
+        _say(_error(f"internal error (a bug in cosim, please report it): {type(exc).__name__}: {exc}; "
+                    "COSIM_DEBUG=1 shows the traceback"))
         return 1
 
 

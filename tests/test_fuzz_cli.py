@@ -149,9 +149,9 @@ def run_cli(argv: list[str], category: str) -> tuple[int, str]:
         COUNTS[category]["tracebacks"] += 1
         raise AssertionError(f"{argv!r}: {type(exc).__name__}: {exc} escaped cosim.cli.main") from exc
     text = err.getvalue()
-    if "Traceback" in text:
+    if "Traceback" in text or "internal error" in text:   # the CLI's last line of defence counts too
         COUNTS[category]["tracebacks"] += 1
-    assert "Traceback" not in text, (argv, text)
+    assert "Traceback" not in text and "internal error" not in text, (argv, text)
     assert rc in (0, 1, 2), (argv, rc, text)
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if rc:
