@@ -275,8 +275,11 @@ def check_columns(path: str | Path, topic: str, columns: dict[str, np.ndarray]) 
         if col is None or f.type == "string":
             continue
         want = (n,) if f.size is None else (n, f.size)
-        if col.dtype == object or col.shape != want:
-            shape = "one number" if f.size is None else f"arrays of {f.size} numbers"
+        # booleans: arrays of them come back as objects (True/False per element); the shape counts
+        numeric_ok = f.type == "boolean" or col.dtype != object
+        if not numeric_ok or col.shape != want:
+            kind = "boolean" if f.type == "boolean" else "number"
+            shape = f"one {kind}" if f.size is None else f"arrays of {f.size} {kind}s"
             raise CosimError(f"log: {path}: {topic} {f.name} is not {shape} per message "
                              f"(got shape {col.shape}, {col.dtype}); not a log this version can read")
     return columns
