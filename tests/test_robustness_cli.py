@@ -116,3 +116,24 @@ def test_a_scenario_file_name_that_is_not_utf8(tmp_path, fmus):
     rc, err = _main("run", p, "--out", out, "--quiet")
     assert rc == 0 and "Traceback" not in err, err
     assert log_summary(out).metadata["scenario"]["name"] == "n\ufffd"
+
+
+def test_a_bug_is_one_line_and_cosim_debug_shows_it(monkeypatch):
+    # any command that raises an exception no one expected (here: a TypeError)
+    import argparse
+
+    def boom(args):
+        raise TypeError("unsupported operand")
+
+    real = argparse.ArgumentParser.parse_args
+
+    def parse(self, argv=None, namespace=None):
+        ns = real(self, argv, namespace)
+        ns.func = boom
+        return ns
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse)
+    _one_error(*_main("scenarios"), "internal error", "TypeError: unsupported operand", code=1)
+    monkeypatch.setenv("COSIM_DEBUG", "1")
+    with pytest.raises(TypeError):
+        _main("scenarios")
