@@ -15,7 +15,9 @@ import sys
 from cosim import signals as _signals
 
 if __name__ == "__main__" or sys.argv[0].rsplit("/", 1)[-1] == "cosim":  # the process's entry point
-    _signals.install()
+    # handlers in place at once, but only recording until main() is inside its try (a signal during
+    # the imports below would otherwise raise outside it, with a traceback)
+    _signals.install(defer=True)
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     """The command line (argv None: the process's own, and this is its entry point); returns the
     exit code. Called with an argv list (tests, scripts), the caller's signal handlers are kept."""
     entry = argv is None
-    previous = _signals.install()
+    previous = _signals.install(keep=entry)   # the entry point keeps what came during its imports
     try:
         return _main(argv)
     finally:
@@ -96,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     try:
+        _signals.go()   # from here a stop signal raises (once); one that came already raises now
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)

@@ -51,22 +51,54 @@ def received() -> int | None:
     return _state.received
 
 
-def _handler(signum, frame):  # noqa: ARG001 - signal handler signature
+def _in_import(frame) -> bool:
+    """Whether the interrupted code runs inside an import (any module's top-level code, importlib's
+    own callbacks). An exception raised there can leave a C extension half-initialized (measured: a
+    SIGSEGV at exit after numpy's import was cut) or be printed as "Exception ignored" with a
+    traceback by importlib."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver(signum: int) -> None:
+    """Send the signal to this process again in 20 ms, to land outside the import."""
+    import os
+    import time
+
+    def again():
+        time.sleep(0.02)
+        try:
+            os.kill(os.getpid(), signum)
+        except OSError:
+            pass
+
+    threading.Thread(target=again, name="cosim-signal-redeliver", daemon=True).start()
+
+
+def _handler(signum, frame):
     if _state.received is None:
         _state.received = signum
     if _state.depth == 0 and not _state.raised:
+        if _in_import(frame):
+            _redeliver(_state.received)
+            return
         _state.raised = True
-        raise Interrupted(signum)
+        raise Interrupted(_state.received)
     # deferred (a run or a finalization is going) or already raised once: recorded, nothing else
 
 
-def install() -> dict:
+def install(defer: bool = False, keep: bool = False) -> dict:
     """The CLI's handlers for SIGINT, SIGTERM and SIGHUP (main thread only; else a no-op); a fresh
-    state. Returns the previous handlers, for `restore`."""
+    state (keep: the signals received so far are kept). defer: only record signals until `go()`.
+    Returns the previous handlers, for `restore`."""
     if threading.current_thread() is not threading.main_thread():
         return {}
-    reset()
-    _state.depth = 0
+    if not keep:
+        reset()
+        _state.depth = 1 if defer else 0
     extra = (signal.SIGXFSZ,) if hasattr(signal, "SIGXFSZ") else ()
     previous = {sig: signal.getsignal(sig) for sig in (*STOP_SIGNALS, *extra)}
     for sig in STOP_SIGNALS:
@@ -85,6 +117,15 @@ def restore(previous: dict) -> None:
     for sig, h in previous.items():
         signal.signal(sig, h if h is not None else signal.SIG_DFL)
     reset()
+
+
+def go() -> None:
+    """End the deferral of `install(defer=True)`: from now on the first stop signal raises
+    `Interrupted`; one that came during the deferral raises it now."""
+    _state.depth = 0
+    if _state.received is not None and not _state.raised and _state.depth == 0:
+        _state.raised = True
+        raise Interrupted(_state.received)
 
 
 def quiet() -> None:

@@ -16,6 +16,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -155,7 +156,7 @@ def run_cli(argv: list[str], category: str) -> tuple[int, str]:
     assert rc in (0, 1, 2), (argv, rc, text)
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if rc:
-        errors = [ln for ln in lines if ln.startswith("cosim: error: ")]
+        errors = [ln for ln in lines if re.match(r"cosim( [a-z-]+)?: error: ", ln)]   # argparse: "cosim run: error:"
         # one line of ours; argparse adds its usage lines before its own "cosim: error:" line
         assert len(errors) == 1 and (len(lines) == 1 or lines[0].startswith("usage:")), (argv, text)
         COUNTS[category]["clean errors"] += 1
