@@ -64,11 +64,11 @@ static double value_for(const VarInfo *v, double sane) {
     }
 }
 
-/* A step size: mostly 1 ms, else hostile, but never a valid long step (0.05 s to 1e4 s is a legal
- * request that costs up to 1e9 internal steps: slow, not wrong). */
+/* A step size: mostly 1 ms, else hostile, but never a valid long step: up to 1e9 internal steps are
+ * a legal request (at 20 per ms, a step of up to 5e4 s), slow but not wrong. */
 static double step_size(const VarInfo *v) {
     double h = value_for(v, 1e-3);
-    return (h > 0.05 && h < 1e4) ? 1e-3 : h;
+    return (h > 0.05 && h < 1e7) ? 1e-3 : h;
 }
 
 #define CALL(expr, what)                                                                     \
