@@ -264,7 +264,7 @@ def _calibrated_accel(f, obs, g, r_nominal):
 def compare_log(log: str | Path) -> Comparison:
     """Read a log and compute every figure of `cosim compare` (see the module docstring)."""
     from cosim.logging.columns import read_columns
-    from cosim.logging.reader import log_summary
+    from cosim.logging.reader import check_columns, log_summary
     from observers.noise_models import SensorModel
     from observers.odometry import double_difference
 
@@ -284,7 +284,8 @@ def compare_log(log: str | Path) -> Comparison:
         wanted["/sensors/vision"] = ["x", "y", "t_taken"]
     if "/fused" in present:
         wanted["/fused"] = ["phi", "ax", "ay"]
-    d = read_columns(log, wanted)
+    # a log of another shape (arrays of other lengths): one line naming topic and field
+    d = {t: check_columns(log, t, cols) for t, cols in read_columns(log, wanted).items()}
     tr, wh, enc, acc, obs = (d[t] for t in NEEDED)
     t_ns = tr["t_ns"]
     for name, cols in (("/plant/wheels", wh), ("/sensors/encoders", enc),

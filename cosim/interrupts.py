@@ -39,6 +39,8 @@ class DeferredInterrupts:
 
     def restore(self) -> None:
         previous, self._previous = self._previous, {}
+        if previous:
+            self._restored = previous   # what a signal still pending after the restore acts like
         for s, handler in previous.items():
             signal.signal(s, handler)
 
@@ -52,7 +54,7 @@ class DeferredInterrupts:
     def _act(self, signum, frame) -> None:
         """What the previous handler does; a KeyboardInterrupt carries the signal's name."""
         name = signal.Signals(signum).name
-        prev = self._previous.get(signum)
+        prev = self._previous.get(signum, getattr(self, "_restored", {}).get(signum))
         if callable(prev):
             try:
                 prev(signum, frame)

@@ -467,8 +467,10 @@ class Simulation:
         try:
             intr.check()
         except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
-            self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
-            raise
+            from cosim.signals import Interrupted
+
+            summary = self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
+            raise Interrupted(_signum(exc), summary) from None
 
     def _start(self) -> None:
         F = self._FmuInstance
@@ -834,7 +836,12 @@ class Simulation:
             summary = self._finish(error)
         finally:
             intr.restore()
-        intr.check()
+        try:
+            intr.check()
+        except KeyboardInterrupt as exc:   # a signal during the finalization acts now, with the summary
+            from cosim.signals import Interrupted
+
+            raise Interrupted(_signum(exc), summary) from None
         return summary
 
     def _finish(self, error: str | None) -> Summary:

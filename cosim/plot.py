@@ -17,7 +17,7 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     from cosim.logging.columns import envelope, read_columns
-    from cosim.logging.reader import log_summary
+    from cosim.logging.reader import check_columns, log_summary
 
     summary = log_summary(log)
     present = {t.topic for t in summary.topics if t.count > 0}
@@ -34,7 +34,8 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
               "/plant/wheels": ["slip"]}
     if "/control" in present:
         wanted["/control"] = ["ref_vx", "ref_vy"]
-    d = read_columns(log, wanted)
+    # a log of another shape (arrays of other lengths): one line naming topic and field
+    d = {t: check_columns(log, t, cols) for t, cols in read_columns(log, wanted).items()}
     truth, plan, pb, tr, wh = (d[t] for t in needed)
     ctl = d.get("/control")
     for topic, cols in d.items():
@@ -107,7 +108,10 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
 
 
 def cmd_plot(args) -> int:
-    out = plot_log(args.log, args.out)
+    try:
+        out = plot_log(args.log, args.out)
+    except (IndexError, TypeError, ValueError, KeyError) as exc:   # a log of a shape not foreseen
+        raise CosimError(f"log: {args.log}: cannot draw its figures: {type(exc).__name__}: {exc}") from None
     print(f"cosim plot: wrote {out}")
     return 0
 

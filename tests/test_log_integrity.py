@@ -163,10 +163,9 @@ def test_random_interrupts_leave_consistent_logs(tmp_path, fmus, capsys):
     for out, _, err in results:
         rc = [p for n, p in procs.items() if runs[n][0] == out][0].returncode
         sig = [runs[n][1] for n in procs if runs[n][0] == out][0]
-        # exit 130 for Ctrl-C (SIGINT), 143 for SIGTERM (cosim.cli)
-        assert rc == (143 if sig == "SIGTERM" else 130) and "Traceback" not in err, (out.name, rc, err)
-        assert err.strip().splitlines()[-1] == (
-            "cosim: terminated (SIGTERM)" if sig == "SIGTERM" else "cosim: interrupted"), err
+        # exit 128 + signal (130 Ctrl-C, 143 SIGTERM), one line naming the signal (issue 12)
+        assert rc == 128 + int(getattr(signal, sig)) and "Traceback" not in err, (out.name, rc, err)
+        assert err.strip().splitlines()[-1].startswith(f"cosim: interrupted by {sig} at "), err
         assert out.exists(), f"{out.name}: the finalized log was not moved onto its target"
         assert not out.with_name(out.name + ".partial").exists()
         assert not out.with_name(out.name + ".lock").exists()

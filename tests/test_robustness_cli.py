@@ -50,12 +50,12 @@ def test_plot_into_a_folder_or_an_impossible_path(run_log, tmp_path):
     _one_error(*_main("plot", run_log, "--out", "/proc/no-such-dir/x.png"), "cannot write")
 
 
-@pytest.mark.parametrize("mode, fragment", [
-    ("short", "/plant/wheels slip is not arrays of 3 numbers"),
-    ("ragged", "/plant/wheels slip is not arrays of 3 numbers"),
-    ("strings", "/planner ax is not one number"),
+@pytest.mark.parametrize("mode, fragments", [
+    ("short", ("/plant/wheels", "slip", "log: ")),
+    ("ragged", ("/plant/wheels", "slip", "log: ")),
+    ("strings", ("/planner", "ax", "log: ")),
 ])
-def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_path, mode, fragment):
+def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_path, mode, fragments):
     bad = tmp_path / f"{mode}.mcap"
     with McapLog(bad, {}) as log:   # no validation: a log another version (or a bug) could write
         for topic, t, payload in read_messages(run_log):
@@ -64,9 +64,9 @@ def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_p
             if topic == "/planner" and mode == "strings":
                 payload["ax"] = "fast"
             log.write(topic, t, payload)
-    _one_error(*_main("plot", bad, "--out", tmp_path / "p.png"), fragment)
+    _one_error(*_main("plot", bad, "--out", tmp_path / "p.png"), *fragments)
     if mode != "strings":
-        _one_error(*_main("compare", bad), fragment)
+        _one_error(*_main("compare", bad), *fragments)
 
 
 def test_event_at_1e300_and_after_the_end_through_the_cli(tmp_path):

@@ -89,7 +89,8 @@ def _one(tmp_path: Path, label: str, first, second, moment: str, rng: random.Ran
             time.sleep(0.002)
         time.sleep(rng.uniform(0.0, 0.5))
     else:
-        while not out.exists() and time.monotonic() - t0 < 60:
+        partial = out.with_name(out.name + ".partial")   # the log is written there, renamed at the end
+        while not (partial.exists() or out.exists()) and time.monotonic() - t0 < 60:
             time.sleep(0.01)
         time.sleep(rng.uniform(0.02, 0.8))   # a random tick of the run
     proc.send_signal(first)
