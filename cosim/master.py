@@ -163,10 +163,8 @@ def _params_split(section: dict, known: set[str]) -> tuple[dict, dict]:
 
 class Simulation:
     """One run of a scenario. Build it, then `run()`; or drive it yourself with `start()`, `step()`
-    and `finish()` (what `run()` does), e.g. to change inputs from a script between ticks. `run()`
-    lets Ctrl-C, SIGTERM and SIGHUP stop the loop only between ticks; a loop of your own gets the
-    same with `with cosim.signals.deferred():` around it and `cosim.signals.received()` checked
-    between steps (a KeyboardInterrupt in the middle of a tick could cut a log record in half).
+    and `finish()` (what `run()` does), e.g. to change inputs from a script between ticks. Ctrl-C,
+    SIGTERM and SIGHUP act only between ticks (cosim.interrupts), also in a loop of your own.
     allow_unphysical: run values outside the physical ranges of cosim/plausibility.py."""
 
     def __init__(self, scenario: Scenario, log_path: str | Path | None = None,

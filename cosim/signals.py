@@ -1,16 +1,15 @@
-"""Stopping signals (Ctrl-C = SIGINT, SIGTERM, SIGHUP) without a lost log or a traceback.
+"""Stop signals (Ctrl-C = SIGINT, SIGTERM, SIGHUP) at the level of the `cosim` program: one line and
+the exit code 128 + signal (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), never a traceback.
 
-A Python signal handler runs between two bytecodes of the main thread, wherever it happens to be: a
-KeyboardInterrupt raised there can cut a log record in half (a message header without its data) or
-stop the finalization of the file half-way. So while a run is going, and while its log is being
-finalized, a signal only sets a flag (`deferred()`); the loop looks at the flag once per tick and
-stops between two ticks, the log keeps every tick up to the stop, and the finalization runs to its
-end. Further signals during that time are recorded and ignored: pressing Ctrl-C twice cannot
-corrupt the file. (SIGKILL, or Ctrl-\\ = SIGQUIT, still end a process that hangs.)
-
-Outside `deferred()` (start-up, building FMUs, drawing figures) the CLI's handler raises
-`Interrupted`, a KeyboardInterrupt that knows its signal, once; `cosim.cli` turns it into one line and
-the exit code 128 + signal number (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP).
+Inside a run, `cosim.interrupts` holds a signal until the end of the tick (or of the start-up, or
+of the log's finalization) and the master then raises `Interrupted`, which carries the signal and
+the run's summary. This module is the handler underneath (`install()`, from the CLI's entry point
+on): the first stop signal raises `Interrupted` once; later ones are only recorded, so a second
+Ctrl-C cannot cut a finalization or the interpreter's exit short (SIGKILL, or Ctrl-\\, still ends a
+process that hangs). It never raises inside an import (module code or importlib's callbacks: an
+interrupted numpy import can crash the process at exit): there the signal is sent again 20 ms
+later. At the very end, `quiet()` ignores stop signals (CPython would put back their default action
+while it finalizes). `deferred()` records signals only, for a block of code of one's own.
 """
 
 from __future__ import annotations
