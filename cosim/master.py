@@ -869,6 +869,8 @@ class Simulation:
                         self._output.abandon()   # not finalized: the partial file stays for recovery
                 else:
                     self._output.commit()        # finalized, also with what fit on a full disk
+                    if error and self.log_path is not None:   # name the file the user will find
+                        error = error.replace(str(self._output.partial), str(self.log_path))
         except BaseException:
             # Not finalized or not moved (a full disk...): the partial file stays for recovery.
             if self._output is not None and self._output.locked:
