@@ -864,7 +864,7 @@ class Simulation:
                 except CosimError as exc:   # a full disk: salvage kept what fit, or nothing
                     if error is None or not error.startswith("log:"):
                         error = str(exc) if error is None else f"{error}; {exc}"
-                if self.log.error and "nothing readable" in self.log.error:
+                if "nothing readable" in (getattr(self.log, "error", None) or ""):
                     if self._output is not None and self._output.locked:
                         self._output.abandon()   # not finalized: the partial file stays for recovery
                 else:

@@ -68,7 +68,6 @@ RANGES: dict[str, Range] = {
     "plant.x0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
     "plant.y0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
     "plant.phi0": Range(-TWO_PI, TWO_PI, "rad", "start heading"),
-    "plant.n_substeps": Range(1, 10000, "", "integration steps per 1 ms"),
     # DCMotor (defaults: Maxon RE 40, 12:1 gearhead, 24 V, 15 A)
     "motor.R": Range(0.01, 100.0, "Ohm", "terminal resistance"),
     "motor.L": Range(1e-6, 1.0, "H", "terminal inductance"),

@@ -46,7 +46,10 @@ def harnesses(tmp_path_factory):
 
 
 def _cmd(model: str, exe: Path) -> list[str]:
-    return [CC, "-O1", "-g", "-std=c99", "-D_DEFAULT_SOURCE", "-fsanitize=address,undefined",
+    import fmpy
+
+    headers = Path(fmpy.__file__).parent / "c-code"   # the FMI 2.0 headers, as build-fmus uses them
+    return [CC, f"-I{headers}", "-O1", "-g", "-std=c99", "-D_DEFAULT_SOURCE", "-fsanitize=address,undefined",
            "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-Wall", f"-I{FMUS / model}",
            f"-I{FMUS / 'framework'}", str(FMUS / "fuzz" / "fmu_fuzz.c"), str(FMUS / "framework" / "fmu_framework.c"),
            str(FMUS / model / "model.c"), "-lm", "-o", str(exe)]

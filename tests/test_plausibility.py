@@ -50,6 +50,8 @@ def test_every_parameter_of_the_fmus_and_sensors_has_a_range_holding_its_default
 
     for section, model in (("plant", "TurtlePlant"), ("motor", "DCMotor")):
         for name, default in FmuInstance.default_parameters(fmus[model]).items():
+            if name == "n_substeps":   # numerical, not physical: the FMU checks it (1..10000)
+                continue
             rng = plausibility.RANGES[f"{section}.{name}"]
             assert rng.lo <= default <= rng.hi, (section, name, default)
     for prefix, cls in (("vision", VisionParams), ("accelerometer", AccelerometerParams)):

@@ -59,6 +59,8 @@ def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_p
     bad = tmp_path / f"{mode}.mcap"
     with McapLog(bad, {}) as log:   # no validation: a log another version (or a bug) could write
         for topic, t, payload in read_messages(run_log):
+            if topic in ("/events", "/tf", "/scene"):   # Foxglove's own topics: not needed here
+                continue
             if topic == "/plant/wheels" and (mode == "short" or (mode == "ragged" and t % 3_000_000 == 0)):
                 payload["slip"] = payload["slip"][:2]
             if topic == "/planner" and mode == "strings":

@@ -32,7 +32,7 @@ import numpy as np
 import orjson
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-from cosim.errors import CosimError, require_finite
+from cosim.errors import CosimError, RunError, require_finite
 from cosim.logging import foxglove
 from cosim.logging.topics import TOPICS, Topic, get_topic
 
@@ -106,9 +106,12 @@ class McapLog:
         self._last_target: tuple | None = None
         self._servers: list = []
         self._wrappers: list = []  # the SDK's Channel objects, released at close
-        for name, record in metadata.items():
-            if record:
-                self._writer.write_metadata(name, record)
+        try:
+            for name, record in metadata.items():
+                if record:
+                    self._writer.write_metadata(name, record)
+        except (OSError, RuntimeError) as exc:   # a full disk (/dev/full): the run failed, exit 1
+            raise RunError(f"log: cannot write {self.path}: {exc}") from None
 
     # ------------------------------------------------------------------ core
     def write(self, topic: str, t_ns: int, payload: dict) -> None:
@@ -126,7 +129,10 @@ class McapLog:
             data = orjson.dumps(payload, option=_DUMPS_OPTIONS)
         except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
             raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
-        channel.log(data, EPOCH_NS + t_ns)
+        try:
+            channel.log(data, EPOCH_NS + t_ns)
+        except (OSError, RuntimeError) as exc:   # a full disk: the run failed, exit 1
+            raise RunError(f"log: cannot write {self.path}: {exc}") from None
         self._last_ns = t_ns
 
     def _log_typed(self, topic: str, t_ns: int, message) -> None:
@@ -247,8 +253,8 @@ class McapLog:
         self._servers = []
         try:
             writer.close()
-        except (OSError, RuntimeError) as exc:
-            raise CosimError(f"log: cannot finalize {self.path}: {exc}") from None
+        except (OSError, RuntimeError) as exc:   # a full disk: the run failed, exit 1
+            raise RunError(f"log: cannot finalize {self.path}: {exc}") from None
         for channel in (*self._channels.values(), *self._typed.values()):
             channel.close()
         self._channels, self._typed = {}, {}
