@@ -74,14 +74,9 @@ class EpisodeCounter:
 def run_one(name: str, method: str, seed: int, extra: list[str]):
     sc = override(load_scenario(name), METHODS[method] + extra + [f"seed={seed}"])
     sim = Simulation(sc, None)
-    counter = EpisodeCounter(sim, _peak_slip(sc)) if method == "wheel" else None
+    counter = EpisodeCounter(sim, robot_from_scenario(sc).peak_slip) if method == "wheel" else None
     s = sim.run(on_tick=counter)
     return s, counter
-
-
-def _peak_slip(sc) -> float:
-    rb = robot_from_scenario(sc)
-    return math.log(rb.c1 * rb.c2 / rb.c3) / rb.c2
 
 
 def fmt(v, spec, none="-"):

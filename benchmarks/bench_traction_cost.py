@@ -36,7 +36,6 @@ def fused_us() -> float:
     """The fused observer alone on 3000 recorded ticks of a sprint."""
     sim = Simulation(override(load_scenario("sprint"), ["duration=3"]), None)
     rec = []
-    orig = sim.__class__.step
 
     def grab(state):
         rec.append((state.t_ns, list(sim.encoders.sample(sim._plant_out[9:12])),
@@ -49,7 +48,6 @@ def fused_us() -> float:
     t0 = time.perf_counter()
     for t_ns, counts, acc, mu in rec:
         obs.step(t_ns, counts, (), acc, mu, tau)
-    del orig
     return (time.perf_counter() - t0) / len(rec) * 1e6
 
 

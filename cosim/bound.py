@@ -50,12 +50,17 @@ class Robot:
     I_max: float = 15.0
 
     @property
-    def mu_peak(self) -> float:
-        """Peak of mu(l) = c1 (1 - exp(-c2 l)) - c3 l on l in [0, 1]."""
+    def peak_slip(self) -> float:
+        """Slip at the peak of mu(l) = c1 (1 - exp(-c2 l)) - c3 l on l in [0, 1]."""
         c1, c2, c3 = self.c1, self.c2, self.c3
         lam = math.log(c1 * c2 / c3) / c2 if c3 > 0 and c1 * c2 > c3 else 1.0
-        lam = min(max(lam, 0.0), 1.0)
-        return c1 * (1.0 - math.exp(-c2 * lam)) - c3 * lam
+        return min(max(lam, 0.0), 1.0)
+
+    @property
+    def mu_peak(self) -> float:
+        """Peak of mu(l) = c1 (1 - exp(-c2 l)) - c3 l on l in [0, 1]."""
+        lam = self.peak_slip
+        return self.c1 * (1.0 - math.exp(-self.c2 * lam)) - self.c3 * lam
 
 
 class _Limits:
@@ -175,9 +180,8 @@ def robot_from_scenario(sc) -> Robot:
     plant = dict(sc.section("plant"))
     motor = dict(sc.section("motor"))
     kw = {}
-    names = {f: f for f in ("m", "J_z", "r_wheel", "J_wheel", "h_cog", "g")}
     for k, v in plant.items():
-        if k in names:
+        if k in ("m", "J_z", "r_wheel", "J_wheel", "h_cog", "g"):
             kw[k] = float(v)
         elif k in ("mu.c1", "mu.c2", "mu.c3"):
             kw[k[3:]] = float(v)
@@ -208,17 +212,12 @@ def physical_bound(sc) -> float:
     return t_ev + min_time(robot_from_scenario(sc), L, u, v_max, sc.events, t_ev)
 
 
-def peak_slip(rb: Robot) -> float:
-    """Slip at the Burckhardt peak."""
-    return min(1.0, math.log(rb.c1 * rb.c2 / rb.c3) / rb.c2) if rb.c3 > 0 and rb.c1 * rb.c2 > rb.c3 else 1.0
-
-
 def oracle_overrides(sc) -> list[str]:
     """The oracle: the wheel method on ground truth (estimator.kind = "truth"), its slip target just
     under the tyre peak, the true peak friction as its prior, and no planning margin."""
     rb = robot_from_scenario(sc)
     return ['estimator.kind="truth"', "traction.enabled=true", 'traction.method="wheel"',
-            f"traction.slip_target={0.9 * peak_slip(rb):.4f}", f"traction.slip_flag={min(1.0, 1.5 * peak_slip(rb)):.4f}",
+            f"traction.slip_target={0.9 * rb.peak_slip:.4f}", f"traction.slip_flag={min(1.0, 1.5 * rb.peak_slip):.4f}",
             f"traction.mu_prior={0.97 * rb.mu_peak:.4f}", "traction.plan_margin=0.95"]
 
 

@@ -143,7 +143,7 @@ class FusedObserver:
         self._r_meas = 2.0 * (self._q / p.dt) ** 2 / 12.0           # two quantized counts per speed
         qa = (p.acc_noise_std ** 2 + p.acc_model_std ** 2) * p.dt * p.dt
         self._Qv = qa
-        self._Qw = (p.phiddot_std * p.dt) ** 2 * p.dt / p.dt        # (rad/s)^2 per tick
+        self._Qw = (p.phiddot_std * p.dt) ** 2                      # (rad/s)^2 per tick
         self._X = [0.0, 0.0, 0.0]
         self._P = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-3]]
         self._dr = list(p.initial_pose)     # dead-reckoned pose
