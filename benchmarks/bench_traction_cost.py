@@ -38,8 +38,9 @@ def fused_us() -> float:
     rec = []
 
     def grab(state):
-        rec.append((state.t_ns, list(sim.encoders.sample(sim._plant_out[9:12])),
-                    (sim._fe.ax, sim._fe.ay), tuple(sim.wheel_tc.mu_used)))
+        b = sim.blocks
+        rec.append((state.t_ns, list(b["encoders"].counts), tuple(b["fused"].a_acc[:2]),
+                    tuple(sim.wheel_tc.mu_used)))
     sim.run(on_tick=grab)
     from observers.fused import FusedObserver, FusedParams
 

@@ -4,7 +4,7 @@ The archive holds SystemStructure.ssd (three DCMotor components and the TurtlePl
 connectors and connections), resources/DCMotor.fmu and resources/TurtlePlant.fmu (one FMU file for the
 three motors), and resources/parameters.ssv (the scenario's parameters of every component: the FMUs'
 start values with the scenario's overrides, named "instance.parameter"). The connections are the
-master's own table, `cosim.master.CONNECTIONS` (the same list its Gauss-Seidel exchange is derived
+master's own table, `cosim.system.fmu_blocks.CONNECTIONS` (the same list its Gauss-Seidel exchange is derived
 from); the motor voltages, which the master's controller computes, are the system's inputs
 `U_cmd[1..3]`, and the plant's pose x, y, phi its outputs. Any SSP importer (e.g. fmpy.ssp) can
 simulate the open-loop system with it.
@@ -108,7 +108,7 @@ def scenario_parameters(sc, fmu_paths: dict[str, Path]) -> dict[str, tuple[str, 
                        **sc.section("plant")},
              "motor": dict(sc.section("motor"))}
     out: dict[str, tuple[str, float]] = {}
-    from cosim.master import INSTANCES
+    from cosim.system.fmu_blocks import INSTANCES
 
     for inst in INSTANCES:
         model = _model(inst)
@@ -132,7 +132,7 @@ def scenario_parameters(sc, fmu_paths: dict[str, Path]) -> dict[str, tuple[str, 
 
 def export_ssp(out: str | Path, sc, fmu_paths: dict[str, Path]) -> Path:
     """Write the SSP archive of scenario `sc`'s FMU system to `out`."""
-    from cosim.master import CONNECTIONS, INSTANCES
+    from cosim.system.fmu_blocks import CONNECTIONS, INSTANCES
 
     out = Path(out)
     params = scenario_parameters(sc, fmu_paths)

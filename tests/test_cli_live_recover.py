@@ -168,20 +168,20 @@ def test_live_view_serves_the_run_to_a_websocket_client(tmp_path, fmus):
 def test_exit_codes_version_and_json(tmp_path, fmus, monkeypatch, capsys):
     from cosim import cli
     from cosim.errors import CosimError
-    from cosim.master import Simulation as Sim
+    from cosim.system.fmu_blocks import Plant
 
     assert cosim("-V").stdout.strip().startswith("turtle-cosim ")
     assert cosim("run").returncode == 2              # argparse: missing SCENARIO
     assert cosim("run", "x-move", "--speed", "2").returncode == 2  # --speed without --live
     # a run that starts and then fails (an FMU error mid-run): exit 1, summary and finalized log
-    real = Sim._step_fmus
+    real = Plant.step
 
-    def failing(self, t_ns, U):
-        if self.k == 100:
+    def failing(self, t_ns, mu_scale, force):
+        if t_ns == 100 * 1_000_000:
             raise CosimError("plant (TurtlePlant): fmi2DoStep returned fmi2Error: simulated failure")
-        return real(self, t_ns, U)
+        return real(self, t_ns, mu_scale, force)
 
-    monkeypatch.setattr(Sim, "_step_fmus", failing)
+    monkeypatch.setattr(Plant, "step", failing)
     out = tmp_path / "failed.mcap"
     assert cli.main(["run", "x-move", "--duration", "0.5", "--out", str(out), "--json"]) == 1
     captured = capsys.readouterr()

@@ -10,7 +10,7 @@ import pytest
 
 from cosim import cli
 from cosim.fmu import FmuInstance
-from cosim.master import CONNECTIONS, INSTANCES, MOTOR_INPUTS
+from cosim.system.fmu_blocks import CONNECTIONS, INSTANCES, MOTOR_INPUTS
 
 VOLTS = {"U_cmd[1]": -4.0, "U_cmd[2]": 8.0, "U_cmd[3]": -3.0}  # a curve: x, y and phi all move
 

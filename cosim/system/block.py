@@ -1,0 +1,149 @@
+"""A block of the loop (report figure 3.1): declared ports, a validated configuration, a `step`.
+
+    class Encoders(Block):
+        inputs = (Port("angle", "rad", "wheel angles, wheels 1..3"),)
+        outputs = (Port("counts", "", "encoder counts, wheels 1..3"),)
+        topics = {"/sensors/encoders": {}}
+        def step(self, t_ns, angle): self.counts = self.sensor.sample(angle)
+
+- `inputs` are the parameters of `step` after `t_ns`, in order (a test checks the signatures). An
+  input's value comes from the connection table (cosim/system/table.py); an input left unconnected
+  takes its `default` (an input without a default must be connected).
+- `outputs` are attributes of the block, set by `step` (or properties). A connection reads them; an
+  output of a block that runs later in the tick is read as its value of the last tick (z^-1), and the
+  table must say so.
+- `topics` maps each catalogue topic (cosim/logging/topics.py) the block fills to the sources of its
+  fields: a field is the block's attribute of the same name unless the map gives a path, either
+  "attr.sub[i]" on the block or "other_block:attr.sub[i]" on another block of the system (a signal a
+  topic shows beside the block's own, e.g. the accelerometer's compensated value). The MCAP message
+  is built from these sources, the catalogue declares the schema, and the layout's paths are checked
+  against the catalogue: the three cannot disagree.
+
+The configuration is a dataclass per block, read from the scenario's section by `Config.from_section`,
+which checks types and ranges and names the field in its one-line error (cosim.errors.CosimError).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from cosim.errors import CosimError, require_finite
+
+
+@dataclass(frozen=True)
+class Port:
+    """One input or output of a block: name, SI unit ("" if none or an object), description, and
+    for an input the value it takes when unconnected (`REQUIRED`: it must be connected)."""
+
+    name: str
+    unit: str = ""
+    description: str = ""
+    default: Any = None
+    required: bool = True
+
+    @staticmethod
+    def optional(name: str, default: Any, unit: str = "", description: str = "") -> "Port":
+        return Port(name, unit, description, default, required=False)
+
+
+class Block:
+    """Base of every block; see the module text. `name` is the block's name in the system table."""
+
+    inputs: ClassVar[tuple[Port, ...]] = ()
+    outputs: ClassVar[tuple[Port, ...]] = ()
+    topics: ClassVar[dict[str, dict[str, str]]] = {}
+    name: str = ""
+
+    def step(self, t_ns: int, *inputs) -> None:  # pragma: no cover - every block has its own
+        raise NotImplementedError
+
+    def messages(self, t_ns: int) -> list[tuple[str, dict]] | None:
+        """Messages beyond the per-tick ones of `topics` (e.g. one per vision frame), or None."""
+        return None
+
+    @classmethod
+    def output_names(cls) -> tuple[str, ...]:
+        return tuple(p.name for p in cls.outputs)
+
+    @classmethod
+    def input_names(cls) -> tuple[str, ...]:
+        return tuple(p.name for p in cls.inputs)
+
+
+# ---------------------------------------------------------------------------------------- sources
+_PATH = re.compile(r"^(?:(?P<block>[A-Za-z_][\w]*):)?(?P<path>[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\[\d+\])*)$")
+
+
+def getter(path: str):
+    """A fast reader of "attr.sub[i]" on an object: operator.attrgetter for plain dotted paths, a
+    small closure where an index is involved."""
+    from operator import attrgetter
+
+    if "[" not in path:
+        return attrgetter(path)
+    steps = re.findall(r"\.?([A-Za-z_]\w*)|\[(\d+)\]", path)
+
+    def read(obj, steps=tuple((a, int(i) if i else None) for a, i in steps)):
+        for attr, idx in steps:
+            obj = obj[idx] if idx is not None else getattr(obj, attr)
+        return obj
+
+    return read
+
+
+def split_source(owner: str, source: str) -> tuple[str, str]:
+    """("block", "path") of a topic field's source written in the owner block's `topics` map."""
+    m = _PATH.match(source)
+    if m is None:
+        raise ValueError(f"{owner}: bad source path {source!r}")
+    return (m.group("block") or owner), m.group("path")
+
+
+# ---------------------------------------------------------------------------------------- configs
+def number(field: str, value) -> float:
+    """A finite number from a scenario value, or a CosimError naming the field."""
+    if isinstance(value, bool):
+        raise CosimError(f"{field}: expected a number, got {value!r}")
+    return require_finite(field, value)
+
+
+def flag(field: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise CosimError(f"{field}: expected true or false, got {value!r}")
+    return value
+
+
+def choice(field: str, value, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        quoted = ", ".join(repr(a) for a in allowed[:-1]) + f" or {allowed[-1]!r}"
+        raise CosimError(f"{field}: expected {quoted}, got {value!r}")
+    return value
+
+
+def in_range(field: str, value: float, lo: float, hi: float, rule: str, open_low: bool = False) -> float:
+    if not (lo < value if open_low else lo <= value) or not value <= hi:
+        raise CosimError(f"{field}: must be {rule}, got {value!r}")
+    return value
+
+
+def take(section: dict, section_name: str, known: tuple[str, ...] | set[str]) -> dict:
+    """The keys of `section` a block owns (popped from it): a block reads its own keys, and the
+    section left over at the end names the unknown ones (`reject_unknown`)."""
+    return {k: section.pop(k) for k in list(section) if k in known}
+
+
+def reject_unknown(section: dict, section_name: str, hint: str = "") -> None:
+    if section:
+        raise CosimError(f"{section_name}: unknown field(s) {sorted(section)}" + (f"; {hint}" if hint else ""))
+
+
+def inf_default() -> float:
+    return math.inf
+
+
+def fields_of(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))

@@ -1,0 +1,323 @@
+"""Building a run's system from a scenario: each section read by the configuration that owns it, the
+blocks made by their factories in table order, the connections wired and checked (`System`).
+
+Sections and their owners: [robot] `RobotConfig`; [planner] + [traction] `MotionConfig` (planner,
+phimaker, parking brake; the wheel method's options) and `SlipTestConfig`; [plant] / [motor] the FMUs'
+own parameters (`fmu_parameters`); [sensors] the sensor blocks; [control] `DriftConfig` and
+`ControllerConfig`; [estimator] `EstimatorConfig`. Each names the field in its one-line error.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.errors import CosimError
+from cosim.system import control_blocks as cb, estimator_blocks as eb, fmu_blocks as fb, motion_blocks as mb
+from cosim.system import sensor_blocks as sb
+from cosim.system.block import Block, getter, number, reject_unknown, split_source, take
+from cosim.system.table import Row, system_table
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """[robot]: robot_id (1 = keeper: the planner does not synchronise its axes) and the start pose,
+    the one source of the plant's and the estimators' initial state."""
+
+    robot_id: int = 2
+    pose0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_section(cls, robot: dict) -> "RobotConfig":
+        robot = dict(robot)
+        rid = robot.pop("robot_id", 2)
+        if type(rid) is not int or rid not in (1, 2, 3, 4, 5, 6):
+            raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {rid!r}")
+        pose0 = tuple(number(f"robot.{k}", robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0"))
+        if robot:
+            raise CosimError(f"robot: unknown field(s) {sorted(robot)}; allowed: robot_id, x0, y0, phi0")
+        return cls(rid, pose0)
+
+
+def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
+    """FMU parameters: the FMUs' own start values as defaults, the scenario's overrides by name.
+    Returns (plant overrides, motor overrides, plant defaults, motor defaults)."""
+    from cosim.fmu import FmuInstance
+
+    # One source of truth for the start pose: [robot] x0, y0, phi0 sets the plant's initial state and
+    # the estimator's, so the plant's own x0/y0/phi0 parameters are not settable.
+    for name in ("x0", "y0", "phi0"):
+        if name in plant:
+            raise CosimError(f"plant.{name}: the start pose is set once, as robot.{name} (it sets both "
+                             f"the plant and the estimator); remove plant.{name}")
+    plant_params = {"x0": pose0[0], "y0": pose0[1], "phi0": pose0[2], **plant}
+    motor_params = dict(motor)
+    plant_defaults = FmuInstance.default_parameters(fmu_paths["TurtlePlant"])
+    motor_defaults = FmuInstance.default_parameters(fmu_paths["DCMotor"])
+    for where, given, known in (("plant", plant_params, plant_defaults), ("motor", motor_params, motor_defaults)):
+        for name, value in given.items():
+            if name not in known:
+                raise CosimError(f"{where}.{name}: not a {'TurtlePlant' if where == 'plant' else 'DCMotor'} "
+                                 f"parameter (known: {', '.join(sorted(known))})")
+            given[name] = number(f"{where}.{name}", value)
+    return plant_params, motor_params, plant_defaults, motor_defaults
+
+
+class Context:
+    """What the factories share while a system is built: configurations, the FMU parameters in force
+    (`pp`, `mp`), the run's generator, the blocks built so far."""
+
+    def __init__(self, scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool):
+        from cosim.control.allocation import Allocation, AllocationParams
+        from cosim.control.design import design as design_controller
+
+        self.scenario, self.fmu_paths, self.run_inputs, self.rng, self.dt = scenario, fmu_paths, run_inputs, rng, dt
+        sc = scenario
+        self.robot = RobotConfig.from_section(sc.section("robot"))
+        planner, traction = dict(sc.section("planner")), dict(sc.section("traction"))
+        self.motion = mb.MotionConfig.from_sections(planner, traction)
+        self.slip_test = eb.SlipTestConfig.from_section(traction, self.motion.options.mode == "fixed")
+        self.wheel_params = None
+        if self.method == "wheel":
+            from cosim.control.wheel_traction import WheelTractionParams
+
+            self.wheel_params = WheelTractionParams.from_section(self.motion.wheel_opts)
+        (self.plant_params, self.motor_params, self.plant_defaults,
+         self.motor_defaults) = fmu_parameters(sc.section("plant"), sc.section("motor"), self.robot.pose0, fmu_paths)
+        pp = self.pp = {**self.plant_defaults, **self.plant_params}
+        mp = self.mp = {**self.motor_defaults, **self.motor_params}
+        self.R = (pp["R[1]"], pp["R[2]"], pp["R[3]"])
+        self.r_wheel = pp["r_wheel"]
+        self.sensors = dict(sc.section("sensors"))
+        self.vision_params = sb.sensor_params(self.sensors, "vision.", sb.VisionParams)
+        self.acc_params = sb.sensor_params(self.sensors, "accelerometer.", sb.AccelerometerParams)
+        reject_unknown(self.sensors, "sensors", "use vision.* or accelerometer.*")
+        ctl = dict(sc.section("control"))
+        self.controller_cfg = cb.ControllerConfig.from_section(ctl)
+        self.drift = cb.DriftConfig.from_section(ctl)
+        reject_unknown(ctl, "control")
+        cb.check_model_parameters(pp, mp)
+        self.design = design_controller(self.controller_cfg.natural_frequency_hz, self.controller_cfg.zeta,
+                                        tau_e=mp["L"] / mp["R"])
+        self.alloc = Allocation(AllocationParams(
+            m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
+            R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
+            gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"],
+            b_visc=mp["b_visc"], tau_coul=mp["tau_coul"], w_coul=mp["w_coul"]))
+        self.estimator = eb.EstimatorConfig.from_section(sc.section("estimator"))
+        if self.slip_test.slip_source == "observer" and self.estimator.kind != "observer":
+            raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
+        self.traction_enabled = self.slip_test.enabled
+        self.logged = logged
+        self.blocks: dict[str, Block] = {}
+        self.network = None
+
+    @property
+    def method(self) -> str:
+        return self.motion.method
+
+    @property
+    def wheel_method(self) -> bool:
+        """Per-wheel slip control drives: traction.method = "wheel" and traction.enabled."""
+        return self.motion.method == "wheel" and self.slip_test.enabled
+
+
+# ------------------------------------------------------------------------------------ factories
+def _kalman(ctx: Context) -> Block:
+    from observers.noise_models import SensorModel
+
+    v, a, mount = ctx.vision_params, ctx.acc_params, ctx.blocks["accelerometer"].mount
+    model = SensorModel(
+        counts_per_rev=ctx.blocks["encoders"].counts_per_rev, r_wheel=ctx.r_wheel, R=ctx.R,
+        vision_std_xy=v.sigma_xy, vision_std_phi=v.sigma_phi, vision_latency=v.latency_s, vision_rate=v.rate_hz,
+        acc_noise_std=a.noise_std, acc_bias_std=a.bias_std, acc_r=mount.r, acc_rpy=mount.rpy, g=ctx.pp["g"])
+    return eb.KalmanEstimator(model, ctx.robot.pose0)
+
+
+def _slip_test(ctx: Context) -> Block:
+    detector = None
+    est = ctx.blocks.get("estimator")
+    if isinstance(est, eb.KalmanEstimator):
+        from observers.slip_detection import SlipDetector
+
+        detector = SlipDetector(est.model, mount=ctx.blocks["accelerometer"].mount)
+    return eb.SlipTest(ctx.slip_test, ctx.motion.options.traction.eps_slip,
+                       ctx.blocks["accelerometer"].compensator, detector, ctx.dt)
+
+
+def _fused(ctx: Context) -> Block:
+    pp = ctx.pp
+    params = eb.Fused.params(
+        ctx.estimator.fused, r_wheel=ctx.r_wheel, R=ctx.R, counts_per_rev=ctx.blocks["encoders"].counts_per_rev,
+        acc_noise_std=ctx.acc_params.noise_std, vision_std_xy=ctx.vision_params.sigma_xy, J_wheel=pp["J_wheel"],
+        J_z=pp["J_z"], initial_pose=tuple(ctx.robot.pose0))
+    return eb.Fused(params, ctx.blocks["accelerometer"].compensator, ctx.alloc)
+
+
+def _controller(ctx: Context) -> Block:
+    from cosim.control.local_controller import LocalController
+
+    ctl = LocalController(ctx.design.gains, ctx.alloc, accel_limit=ctx.controller_cfg.accel_limit)
+    wt = ctx.blocks.get("wheel_traction")
+    if wt is not None:
+        ctl.limiter = wt.tc.limit   # the allocation keeps to the wheels' force limits
+    n_static = ctx.pp["m"] * ctx.pp["g"] / 3.0
+    return cb.Controller(ctl, 1.0 / (ctx.r_wheel * n_static))
+
+
+def _network(ctx: Context) -> fb.FmuNetwork:
+    if ctx.network is None:
+        ctx.network = fb.FmuNetwork(ctx.fmu_paths, ctx.plant_params, ctx.motor_params)
+    return ctx.network
+
+
+FACTORIES = {
+    "inputs": lambda ctx: mb.Inputs(ctx.run_inputs),
+    "encoders": lambda ctx: sb.Encoders(),
+    "vision": lambda ctx: sb.Vision(ctx.rng, ctx.vision_params),
+    "accelerometer": lambda ctx: sb.Accelerometer(ctx.rng, ctx.acc_params, ctx.pp),
+    "kalman": _kalman,
+    "odometry": lambda ctx: eb.OdometryEstimatorBlock(
+        ctx.r_wheel, ctx.R, ctx.blocks["encoders"].counts_per_rev, ctx.robot.pose0, ctx.design.gains.velocity_window),
+    "truth": lambda ctx: eb.TruthEstimator(ctx.r_wheel),
+    "fused": _fused,
+    "wheel_traction": lambda ctx: cb.WheelTractionBlock(ctx.wheel_params, ctx.alloc, ctx.pp["g"], ctx.dt),
+    "slip_test": _slip_test,
+    "preprocessor": lambda ctx: mb.Preprocessor(ctx.motion.limits, ctx.motion.dribbling),
+    "planner": lambda ctx: mb.Planner(ctx.motion.options, ctx.robot.robot_id),
+    "parking_brake": lambda ctx: mb.ParkingBrake(ctx.motion.options.planner.parking_gain),
+    "phimaker": lambda ctx: mb.Phimaker(ctx.motion.options),
+    "drift": lambda ctx: cb.Drift(ctx.drift, ctx.robot.pose0, ctx.dt),
+    "controller": _controller,
+    "motors": lambda ctx: fb.Motors(_network(ctx), ctx.dt),
+    "plant": lambda ctx: fb.Plant(_network(ctx), ctx.dt, ctx.r_wheel),
+}
+
+
+# ------------------------------------------------------------------------------------ the system
+class _Const:
+    """The source of an unconnected input: its default."""
+
+    def __init__(self, value):
+        self.value = value
+
+
+_CONST_GET = getter("value")
+
+
+class System:
+    """The blocks of a run, wired along the table. `tick(t_ns)` steps the software blocks,
+    `communicate(t_ns)` the FMU blocks; `messages()` gives this tick's log messages."""
+
+    def __init__(self, rows: list[Row], blocks: dict[str, Block], logged: bool = True):
+        self.rows, self.blocks = rows, blocks
+        order = {r.name: i for i, r in enumerate(rows)}
+        self.connections: list[tuple[str, str, str, str, bool]] = []   # src, output, dst, input, delayed
+        wired = []
+        for i, row in enumerate(rows):
+            blk = blocks[row.name]
+            blk.name = row.name
+            cls = type(blk)
+            params = list(inspect.signature(blk.step).parameters)[1:]
+            if params != list(cls.input_names()):
+                raise ValueError(f"{row.name}: step parameters {params} differ from the declared inputs "
+                                 f"{list(cls.input_names())}")
+            unknown = set(row.connections) - set(cls.input_names())
+            if unknown:
+                raise ValueError(f"{row.name}: no input(s) {sorted(unknown)}")
+            sources = []
+            for port in cls.inputs:
+                text = row.connections.get(port.name)
+                if text is None:
+                    if port.required:
+                        raise ValueError(f"{row.name}.{port.name}: not connected")
+                    sources.append((_Const(port.default), _CONST_GET))
+                    continue
+                delayed = text.startswith("prev:")
+                src, _, out = text.removeprefix("prev:").partition(".")
+                if src not in blocks or out not in type(blocks[src]).output_names():
+                    raise ValueError(f"{row.name}.{port.name}: no output {text!r} in the system")
+                if not delayed and order[src] >= i:
+                    raise ValueError(f"{row.name}.{port.name}: {src} runs later; write 'prev:{src}.{out}'")
+                self.connections.append((src, out, row.name, port.name, delayed))
+                sources.append((blocks[src], getter(out)))
+            wired.append((row, blk.step, tuple(sources)))
+        self._software = [(step, src) for row, step, src in wired if not row.fmu]
+        self._fmus = [(step, src) for row, step, src in wired if row.fmu]
+        # the log's readers: only for a logged run (some sources, e.g. the slip test, run only then)
+        self._topics = self._topic_readers() if logged else []
+        self._extra = [b for b in blocks.values() if type(b).messages is not Block.messages]
+
+    def tick(self, t_ns: int) -> None:
+        for step, sources in self._software:
+            step(t_ns, *[g(s) for s, g in sources])
+
+    def communicate(self, t_ns: int) -> None:
+        for step, sources in self._fmus:
+            step(t_ns, *[g(s) for s, g in sources])
+
+    # ------------------------------------------------------------------ the log
+    def topic_sources(self) -> dict[str, dict[str, tuple[str, str]]]:
+        """Per topic of the run, each field's source (block, path) from the blocks' declarations."""
+        from cosim.logging.topics import get_topic
+
+        out: dict[str, dict[str, tuple[str, str]]] = {}
+        for name, blk in self.blocks.items():
+            for topic, explicit in type(blk).topics.items():
+                entry = get_topic(topic)
+                unknown = set(explicit) - set(entry.field_names())
+                if unknown:
+                    raise ValueError(f"{name}: {topic} has no field(s) {sorted(unknown)}")
+                out[topic] = {f: split_source(name, explicit.get(f, f)) for f in entry.field_names()}
+        return out
+
+    def _topic_readers(self):
+        from operator import attrgetter
+
+        readers = []
+        for topic, fields in self.topic_sources().items():
+            groups: list[tuple[tuple[str, ...], object, object]] = []
+            for fname, (bname, path) in fields.items():
+                if bname not in self.blocks:
+                    raise ValueError(f"{topic}.{fname}: its source block {bname!r} is not in this run")
+                obj = self.blocks[bname]
+                plain = "[" not in path
+                last = groups[-1] if groups else None
+                if plain and last is not None and last[1] is obj and last[3]:
+                    groups[-1] = (last[0] + (fname,), obj, last[2] + (path,), True)
+                else:
+                    groups.append(((fname,), obj, (path,), plain))
+            compiled = []
+            for names, obj, paths, plain in groups:
+                if plain and len(paths) > 1:
+                    compiled.append((names, obj, attrgetter(*paths), True))
+                else:
+                    compiled.append((names[0], obj, getter(paths[0]), False))
+            readers.append((topic, tuple(compiled)))
+        return readers
+
+    def messages(self, t_ns: int):
+        """(topic, message) of every block's topics at this tick."""
+        out = []
+        for topic, groups in self._topics:
+            msg = {}
+            for names, obj, g, many in groups:
+                if many:
+                    msg.update(zip(names, g(obj)))
+                else:
+                    msg[names] = g(obj)
+            out.append((topic, msg))
+        for blk in self._extra:
+            out.extend(blk.messages(t_ns))
+        return out
+
+
+def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) -> tuple[Context, System]:
+    """The context (configurations, parameters) and the wired system of a scenario's run. The FMUs
+    are instantiated later, by the master's start (`ctx.network.instantiate()`)."""
+    ctx = Context(scenario, fmu_paths, run_inputs, rng, dt, logged)
+    rows = system_table(ctx.method if ctx.wheel_method else "report", ctx.estimator.kind, logged)
+    for row in rows:
+        ctx.blocks[row.name] = FACTORIES[row.implementation](ctx)
+    return ctx, System(rows, ctx.blocks, logged)

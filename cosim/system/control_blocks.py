@@ -1,0 +1,178 @@
+"""The control side of figure 3.1 as blocks: per-wheel traction control (traction.method = "wheel"),
+drift control with the reference integration, and the local controller C with its allocation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.errors import CosimError
+from cosim.system.block import Block, Port, in_range, number, take
+
+#: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
+OFFSET_NOISE = (0.01, 0.01, 0.02)
+
+
+class WheelTractionBlock(Block):
+    """Per-wheel slip control (cosim/control/wheel_traction.py): each wheel's friction estimate from
+    its slip, the force limits the allocation keeps to (its limiter, set at build), and the
+    friction-aware a_max along the way to go, driving and braking, for the planner and the parking
+    brake."""
+
+    inputs = (Port("slip", "", "per-wheel slip"), Port("a_local", "m/s^2", "body acceleration, local"),
+              Port("force", "N", "contact forces"), Port("target", "m", "goal"),
+              Port("ref_p", "m", "reference pose (last tick)"), Port("ref_v", "m/s", "reference velocity (last tick)"),
+              Port("a_ref", "m/s^2", "reference acceleration (last tick)"), Port("estimate", "", "the estimate driving control"))
+    outputs = (Port("a_floor", "m/s^2", "what the wheels can transmit along the way"),
+               Port("mu_used", "", "friction the delivered forces use"))
+    topics = {"/traction/wheels": {"slip": "tc.slip_e", "mu": "tc.mu", "N": "tc.N", "flag": "tc.flags",
+                                   "f_lim": "controller:controller.last_limit.f_lim",
+                                   "f": "controller:controller.last_limit.f",
+                                   "scale": "controller:controller.last_limit.scale", "a_max": "planner:a_max"}}
+
+    def __init__(self, params, alloc, g: float, dt: float):
+        from cosim.control.wheel_traction import WheelTraction
+
+        self.tc = WheelTraction(params, alloc, g=g, dt=dt)
+        self.a_floor = math.inf
+
+    mu_used = property(lambda self: self.tc.mu_used)
+
+    def step(self, t_ns: int, slip, a_local, force, target, ref_p, ref_v, a_ref, estimate) -> None:
+        tc = self.tc
+        tc.update(slip, a_local, force)
+        # braking: the reference's acceleration opposes its velocity (last tick's plan)
+        braking = a_ref[0] * ref_v[0] + a_ref[1] * ref_v[1] < 0.0
+        self.a_floor = tc.planner_a_max(math.inf, (target[0] - ref_p[0], target[1] - ref_p[1]), estimate.phi, braking)
+
+
+@dataclass(frozen=True)
+class DriftConfig:
+    deadband_m: float = 0.02
+    tau_s: float = 0.05
+    offset_tau_s: float = 1.0
+
+    @classmethod
+    def from_section(cls, ctl: dict) -> "DriftConfig":
+        c = take(ctl, "control", ("drift_deadband_m", "drift_tau_s", "offset_tau_s"))
+        cfg = cls(number("control.drift_deadband_m", c.get("drift_deadband_m", 0.02)),
+                  number("control.drift_tau_s", c.get("drift_tau_s", 0.05)),
+                  number("control.offset_tau_s", c.get("offset_tau_s", 1.0)))
+        if cfg.deadband_m < 0 or cfg.tau_s <= 0 or cfg.offset_tau_s <= 0:
+            raise CosimError("control: drift_deadband_m must be >= 0, drift_tau_s and offset_tau_s > 0")
+        return cfg
+
+
+class Drift(Block):
+    """Drift control and the reference integration (report ch. 5, 7.3.2).
+
+    Part 1, the odometry offset that vision reveals, low-passed, so that the controller works on the
+    smooth odometry pose (no 30 Hz steps reach the motors): slowly (offset_tau_s) while the difference
+    is at the vision-noise level, 5x faster beyond it, so that the offset a slip episode leaves behind
+    is made good within ~0.5 s.
+
+    Part 2, the reference follows the planner exactly while the robot tracks it; beyond the dead band
+    it is pulled back toward the estimate (position directly, velocity through an added acceleration),
+    so that a robot that slips or is pushed does not leave its reference running away. a_in, the
+    acceleration after drift control, is the controller's feedforward and what the report's slip test
+    compares with. The pose the controller works on is the smooth odometry pose (estimate + offset)
+    shifted back by the filtered offset: it meets the estimate wherever the offset is steady, without
+    the estimate's vision steps, so drift control and controller see one and the same error."""
+
+    inputs = (Port("estimate", "", "the estimate driving control"), Port("ax", "m/s^2", "parking brake ax"),
+              Port("ay", "m/s^2", "parking brake ay"), Port("phi_plan", "", "phimaker output (phiddot)"))
+    outputs = (Port("ref_p", "m | rad", "reference pose, integrated this tick"), Port("ref_v", "m/s | rad/s"),
+               Port("a_in", "m/s^2 | rad/s^2", "acceleration after drift control (x, y, phi), global"),
+               Port("a_ref", "m/s^2 | rad/s^2", "planned acceleration (x, y, phi) before drift control"),
+               Port("est_p", "m | rad", "the pose the controller works on"), Port("est_v", "m/s | rad/s"))
+
+    def __init__(self, cfg: DriftConfig, pose0, dt: float):
+        self.cfg, self.dt = cfg, dt
+        self.ref_p, self.ref_v = list(pose0), [0.0, 0.0, 0.0]
+        self._offset_f = [0.0, 0.0, 0.0]
+        self.a_in = [0.0, 0.0, 0.0]
+        self.a_ref = (0.0, 0.0, 0.0)
+
+    def step(self, t_ns: int, estimate, ax, ay, phi_plan) -> None:
+        est, cfg, dt = estimate, self.cfg, self.dt
+        a_ref = self.a_ref = (ax, ay, phi_plan.phiddot)
+        off, boff = est.offset, self._offset_f
+        g_slow = dt / cfg.offset_tau_s
+        g_fast = min(1.0, 5.0 * g_slow)
+        for i in range(3):
+            d = off[i] - boff[i]
+            boff[i] += (g_fast if abs(d) > OFFSET_NOISE[i] else g_slow) * d
+        rp, rv = self.ref_p, self.ref_v
+        odo_p = (est.x + off[0], est.y + off[1], est.phi + off[2])
+        est_p = self.est_p = (odo_p[0] - boff[0], odo_p[1] - boff[1], odo_p[2] - boff[2])
+        self.est_v = (est.vx, est.vy, est.phidot)
+        err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
+        a_in = list(a_ref)
+        if err > cfg.deadband_m:
+            g = min(1.0, dt / cfg.tau_s) * (1.0 - cfg.deadband_m / err)
+            for i in range(2):
+                rp[i] += g * (est_p[i] - rp[i])
+                a_in[i] += g * (self.est_v[i] - rv[i]) / dt
+        for i in range(3):
+            rv[i] += a_in[i] * dt
+            rp[i] += rv[i] * dt
+        self.a_in = a_in
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    natural_frequency_hz: float = 5.0
+    zeta: float = 0.8
+    # Optional cap (m/s^2, 0 = off) on the acceleration the controller asks for, e.g. the traction
+    # limit 0.5 mu_peak g = 3.9 m/s^2. Off by default: measured, it helps the traction-controlled
+    # sprint and wet patch but ruins the sprint without traction control (the capped feedback can no
+    # longer hold the heading while a spinning wheel corrupts the odometry); see the README.
+    accel_limit: float = 0.0
+
+    @classmethod
+    def from_section(cls, ctl: dict) -> "ControllerConfig":
+        c = take(ctl, "control", ("natural_frequency_hz", "zeta", "accel_limit"))
+        cfg = cls(number("control.natural_frequency_hz", c.get("natural_frequency_hz", 5.0)),
+                  number("control.zeta", c.get("zeta", 0.8)), number("control.accel_limit", c.get("accel_limit", 0.0)))
+        if cfg.accel_limit < 0:
+            raise CosimError(f"control.accel_limit: must be >= 0 (0 = off), got {cfg.accel_limit!r}")
+        return cfg
+
+
+class Controller(Block):
+    """The local controller C (feedforward + PID in the local frame, gains designed with
+    python-control) and the allocation T_in -> wheel torques -> motor voltages (cosim.control)."""
+
+    inputs = (Port("ref_p", "m | rad"), Port("ref_v", "m/s | rad/s"), Port("a_in", "m/s^2 | rad/s^2"),
+              Port("est_p", "m | rad"), Port("est_v", "m/s | rad/s"),
+              Port.optional("w_meas", None, "m/s", "measured rim speeds for the back-EMF (wheel method)"))
+    outputs = (Port("out", "", "cosim.control.local_controller.ControlOutput"), Port("U", "V", "voltages"),
+               Port("mu_used", "", "friction the feed-forward torques use at the static load"))
+    topics = {"/control": {"ref_x": "drift:ref_p[0]", "ref_y": "drift:ref_p[1]", "ref_phi": "drift:ref_p[2]",
+                           "ref_vx": "drift:ref_v[0]", "ref_vy": "drift:ref_v[1]", "ref_phidot": "drift:ref_v[2]",
+                           "err_x": "out.err_local[0]", "err_y": "out.err_local[1]", "err_phi": "out.err_local[2]",
+                           "a_ff_local": "out.a_ff_local", "u_fb_local": "out.u_fb_local", "w_ref": "out.w_ref",
+                           "U": "out.U"}}
+
+    def __init__(self, controller, mu_per_torque: float):
+        self.controller = controller
+        self._k = mu_per_torque   # 1 / (r_wheel * static load)
+        self.out = None
+        self.U = [0.0, 0.0, 0.0]
+        self.mu_used = (0.0, 0.0, 0.0)
+
+    def step(self, t_ns: int, ref_p, ref_v, a_in, est_p, est_v, w_meas) -> None:
+        out = self.out = self.controller.step(ref_p, ref_v, a_in, est_p, est_v, w_meas)
+        self.U = out.U
+        tau, k = out.tau, self._k
+        self.mu_used = (abs(tau[0]) * k, abs(tau[1]) * k, abs(tau[2]) * k)
+
+
+def check_model_parameters(pp: dict, mp: dict) -> None:
+    """The controller's model uses these before the FMUs check them: name the scenario's field."""
+    for where, values, names in (("plant", pp, ("m", "J_z", "r_wheel", "J_wheel", "R[1]", "R[2]", "R[3]")),
+                                 ("motor", mp, ("R", "L", "k_t", "gear_ratio", "U_max", "I_max"))):
+        for name in names:
+            if not values[name] > 0:
+                raise CosimError(f"{where}.{name}: must be > 0, got {values[name]!r}")
+    in_range("motor.gear_efficiency", mp["gear_efficiency"], 0.0, 1.0, "in (0, 1]", open_low=True)

@@ -1,0 +1,227 @@
+"""The state estimate as blocks: the estimator picked by `estimator.kind` (the Kalman observer, encoder
+odometry + vision, or ground truth), the fused observer (accelerometer + gated encoders + vision),
+and the report's slip test (accelerometer against the command, listing 7.2)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from cosim.errors import CosimError
+from cosim.estimator import OdometryEstimator, StateEstimate
+from cosim.motion.traction import detect_slip
+from cosim.system.block import Block, Port, choice, flag, in_range, number, take
+
+ESTIMATOR_KINDS = ("observer", "odometry", "truth")
+_ESTIMATE = Port("estimate", "SI", "pose, velocity, acceleration (global), covariance, odometry offset")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """[estimator]: kind, and fused.<name> for the fused observer's tuning (observers.fused.FusedParams)."""
+
+    kind: str = "observer"
+    fused: tuple = ()   # ((name, value), ...)
+
+    @classmethod
+    def from_section(cls, est: dict) -> "EstimatorConfig":
+        est = dict(est)
+        kind = est.pop("kind", "observer")
+        fused = tuple((k[len("fused."):], est.pop(k)) for k in [k for k in est if k.startswith("fused.")])
+        if est:
+            raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
+        choice("estimator.kind", kind, ESTIMATOR_KINDS)
+        return cls(kind, fused)
+
+
+class KalmanEstimator(Block):
+    """estimator.kind = "observer": the Kalman observer on encoders and vision (observers.kalman)."""
+
+    inputs = (Port("counts", "", "encoder counts"), Port("frames", "", "vision frames of this tick"))
+    outputs = (_ESTIMATE,)
+    topics = {"/observer": {**{f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax",
+                                                                 "ay", "phiddot", "var", "a_local")},
+                            "slip_x": "slip_test:obs_slip[0]", "slip_y": "slip_test:obs_slip[1]"}}
+
+    def __init__(self, model, pose0):
+        from observers.kalman import KalmanObserver, ObserverParams
+
+        self.model = model
+        self.observer = KalmanObserver(ObserverParams(model=model, initial_pose=tuple(pose0)))
+        self.estimate = None
+
+    def step(self, t_ns: int, counts, frames) -> None:
+        self.estimate = self.observer.step(t_ns, counts, frames)
+
+
+class OdometryEstimatorBlock(Block):
+    """estimator.kind = "odometry": encoder odometry corrected by vision (cosim.estimator)."""
+
+    inputs = KalmanEstimator.inputs
+    outputs = (_ESTIMATE,)
+
+    def __init__(self, r_wheel, R, counts_per_rev, pose0, velocity_window: int):
+        self.estimator = OdometryEstimator(r_wheel, R, counts_per_rev, *pose0, velocity_window=velocity_window)
+        self.estimate = None
+
+    def step(self, t_ns: int, counts, frames) -> None:
+        self.estimate = self.estimator.step(t_ns, counts, frames)
+
+
+class TruthEstimator(Block):
+    """estimator.kind = "truth": ground truth in place of an estimate. Not a sensor: the oracle of
+    `cosim bound` (what a controller could do with perfect information). For the wheel method it also
+    gives the plant's own slips, local accelerations, contact forces and rim speeds."""
+
+    inputs = (Port("out", "", "the plant's outputs (PLANT_OUTPUTS order)"),)
+    outputs = (_ESTIMATE, Port("slip", "", "true slips"), Port("a_local", "m/s^2", "true acceleration, local"),
+               Port("force", "N", "true contact forces"), Port("rim", "m/s", "true rim speeds"))
+
+    def __init__(self, r_wheel: float):
+        self.r_wheel = r_wheel
+        self.estimate = None
+
+    def step(self, t_ns: int, out) -> None:
+        self.estimate = StateEstimate(*out[0:9])
+        c, s = math.cos(out[2]), math.sin(out[2])
+        self.slip, self.force = out[15:18], out[18:21]
+        self.a_local = (c * out[6] + s * out[7], -s * out[6] + c * out[7])
+        self.rim = [w * self.r_wheel for w in out[12:15]]
+
+
+class Fused(Block):
+    """The fused observer (observers.fused), in every run, logged on /fused: the accelerometer
+    (compensated with the last tick's yaw rate and acceleration) drives the velocity; each wheel's rim
+    speed is a measurement gated by its own innovation; the yaw model takes the wheel torques from
+    the amplifiers' measured currents of the last step; late vision corrects through a pose offset."""
+
+    inputs = (Port("counts", "", "encoder counts"), Port("frames", "", "vision frames"),
+              Port("f", "m/s^2", "accelerometer sample"),
+              Port("mu_used", "", "friction the last command used per wheel (|f| / N)"),
+              Port("current", "A", "measured motor currents of the last step"))
+    outputs = (Port("estimate", "SI", "the fused estimate (observers.fused.FusedEstimate)"),
+               Port("a_acc", "m/s^2", "compensated accelerometer, local x, y"),
+               Port("slip", "", "estimated slips"), Port("a_local", "m/s^2", "= a_acc"),
+               Port("force", "N", "contact forces from the motor torques"), Port("rim", "m/s", "rim speeds"))
+    topics = {"/fused": {f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax", "ay",
+                                                      "rim", "ground", "slip", "gated", "innovation")}}
+
+    def __init__(self, params, compensator, alloc):
+        from observers.fused import FusedObserver
+
+        self.observer = FusedObserver(params)
+        self.comp, self.alloc = compensator, alloc
+        self.estimate = None
+
+    @staticmethod
+    def params(opts: tuple, **model) -> object:
+        """FusedParams from the model's values and the scenario's estimator.fused.<name> options."""
+        from observers.fused import FusedParams
+
+        known = {f.name for f in dataclasses.fields(FusedParams)} - {"r_wheel", "R", "counts_per_rev", "initial_pose"}
+        for k, _ in opts:
+            if k not in known:
+                raise CosimError(f"estimator.fused.{k}: not a fused-observer option (known: {', '.join(sorted(known))})")
+        return FusedParams(**{**model, **dict(opts)})
+
+    def step(self, t_ns: int, counts, frames, f, mu_used, current) -> None:
+        prev = self.estimate
+        a_acc = self.a_acc = self.a_local = (self.comp.compensate_one(f, prev.phidot, prev.phiddot)
+                                             if prev is not None else self.comp.compensate_one(f, 0.0, 0.0))
+        # the amplifiers' measured currents of the last step -> wheel torques (the yaw model)
+        tau_w = self.alloc.wheel_torques(current, self.observer._rim_f)
+        fe = self.estimate = self.observer.step(t_ns, counts, frames, a_acc, mu_used, tau_w)
+        self.slip, self.force, self.rim = fe.slip, fe.force, [fe.rim[i] for i in range(3)]
+
+
+@dataclass(frozen=True)
+class SlipTestConfig:
+    """[traction] keys of the report's slip test (listing 7.2). The test compares the measured
+    acceleration with a_in, the commanded one, sample by sample. Closed-loop, the robot follows a step
+    of a_in only within the controller's bandwidth and the accelerometer is noisy, so the raw test
+    raises false alarms at every planner switch. Named fixes ("fixed" mode defaults): low-pass both
+    signals with the same first-order filter `filter_s` (equal filters keep a lasting slip difference
+    intact and delay its detection by about filter_s), and `one_sided` (only a shortfall against the
+    command is slip, see detect_slip)."""
+
+    enabled: bool = False
+    slip_source: str = "report"
+    filter_s: float = 0.0
+    one_sided: bool = False
+
+    KEYS = ("enabled", "slip_source", "filter_s", "one_sided")
+
+    @classmethod
+    def from_section(cls, traction: dict, fixed: bool) -> "SlipTestConfig":
+        t = take(traction, "traction", cls.KEYS)
+        enabled = flag("traction.enabled", t.get("enabled", False))
+        source = choice("traction.slip_source", t.get("slip_source", "report"), ("report", "observer"))
+        one_sided = flag("traction.one_sided", t.get("one_sided", fixed))
+        filter_s = number("traction.filter_s", t.get("filter_s", 0.02 if fixed else 0.0))
+        in_range("traction.filter_s", filter_s, 0.0, 1.0, "0..1 s")
+        return cls(enabled, source, filter_s, one_sided)
+
+
+class SlipTest(Block):
+    """The report's slip test: the compensated accelerometer (global, times the imposed "error + 1")
+    against a_in, per global axis (`detect_slip`); with the Kalman observer also the observer-vs-
+    matched-accelerometer test (observers.slip_detection), the planner's flags when slip_source =
+    "observer". With the wheel method its flags drive nothing; it then runs only for the log."""
+
+    inputs = (_ESTIMATE, Port("f", "m/s^2", "accelerometer sample"),
+              Port("accel_error", "", 'the report\'s imposed "error + 1" (x, y)'),
+              Port("a_in", "m/s^2", "commanded acceleration after drift control (last tick), global x, y (, phi)"))
+    outputs = (Port("a_body_x", "m/s^2"), Port("a_body_y", "m/s^2"), Port("slip", "", "raw slip flags (x, y)"),
+               Port("obs_slip", "", "observer slip flags (x, y)"), Port("a_meas", "m/s^2"),
+               Port("a_in_cmp", "m/s^2"), Port("source", "", "slip detector"))
+
+    def __init__(self, cfg: SlipTestConfig, eps_slip: float, compensator, detector, dt: float):
+        from observers.slip_detection import Debounce
+
+        self.cfg, self.eps, self.comp, self.detector, self.dt = cfg, eps_slip, compensator, detector, dt
+        self.source = cfg.slip_source
+        # the master tests per global axis (with the imposed error); same debounce as the detector
+        self._debounce = Debounce(detector.min_ticks) if detector is not None else None
+        self._f_meas, self._f_in = [0.0, 0.0], [0.0, 0.0]
+        self.slip, self.obs_slip = (False, False), (False, False)
+        self.a_meas = self.a_in_cmp = (0.0, 0.0)
+
+    def step(self, t_ns: int, estimate, f, accel_error, a_in) -> None:
+        est, a_in = estimate, (a_in[0], a_in[1])
+        c, s = math.cos(est.phi), math.sin(est.phi)
+        ex, ey = accel_error
+        obs_slip = None
+        if self.detector is not None:
+            # Observer (the wheels' story) vs the matched accelerometer (the body's), per global axis;
+            # the imposed error acts on the measured side, as it does in the report's test. The
+            # detector compensates the sample with the same mount: its a_acc_local is reused.
+            r = self.detector.step(est, f)
+            a_local = (float(r.a_acc_local[0]), float(r.a_acc_local[1]))
+            m0, m1 = float(r.a_acc_matched[0]), float(r.a_acc_matched[1])
+            rx = est.ax - (c * m0 - s * m1) * ex
+            ry = est.ay - (s * m0 + c * m1) * ey
+            obs_slip = self._debounce(bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
+        else:
+            ax, ay, _ = self.comp.compensate_one(f, est.phidot, est.phiddot)
+            a_local = (ax, ay)
+        self.a_body_x, self.a_body_y = a_local
+        self.obs_slip = obs_slip
+        a_meas = ((c * a_local[0] - s * a_local[1]) * ex, (s * a_local[0] + c * a_local[1]) * ey)
+        if self.cfg.filter_s > 0.0:
+            g = self.dt / (self.cfg.filter_s + self.dt)
+            fm, fi = self._f_meas, self._f_in
+            for i in range(2):
+                fm[i] += g * (a_meas[i] - fm[i])
+                fi[i] += g * (a_in[i] - fi[i])
+            a_cmp, a_ref = fm, fi
+        else:
+            a_cmp, a_ref = a_meas, a_in
+        self.a_meas, self.a_in_cmp = tuple(a_cmp), tuple(a_ref)
+        if not self.cfg.enabled:
+            self.slip = (False, False)
+        elif self.cfg.slip_source == "observer":
+            self.slip = obs_slip
+        else:
+            one, eps = self.cfg.one_sided, self.eps
+            self.slip = (detect_slip(a_cmp[0], a_ref[0], eps, one), detect_slip(a_cmp[1], a_ref[1], eps, one))

@@ -1,0 +1,182 @@
+"""The FMUs as blocks: the TurtlePlant and the three DCMotors (through cosim.fmu), stepped in the
+communication phase of a tick, Gauss-Seidel: the motors first (voltage, wheel speed at t_k), then the
+plant with the motors' torques, both to t_k+1.
+
+The FMU-to-FMU part of the system is `CONNECTIONS`, the same table the SSP export writes
+(cosim/ssp.py); the exchange between the FMUs is derived from it (`FmuNetwork`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from cosim.system.block import Block, Port
+
+PLANT_OUTPUTS = (
+    ["x", "y", "phi", "vx", "vy", "phidot", "ax", "ay", "phiddot"]
+    + [f"wheel[{i}].{v}" for v in ("angle", "w", "slip", "F", "N") for i in (1, 2, 3)]
+    + ["acc.f[1]", "acc.f[2]", "acc.f[3]"]
+)
+PLANT_INPUTS = ([f"wheel[{i}].tau" for i in (1, 2, 3)] + [f"wheel[{i}].mu_scale" for i in (1, 2, 3)]
+                + ["F_ext[1]", "F_ext[2]", "M_ext"])
+MOTOR_INPUTS = ["U_cmd", "w_wheel"]
+MOTOR_OUTPUTS = ["tau_wheel", "i", "w_motor", "P_elec"]
+
+#: The declared connections between FMUs (source instance, output) -> (target instance, input).
+CONNECTIONS = (
+    [((f"motor{i}", "tau_wheel"), ("plant", f"wheel[{i}].tau")) for i in (1, 2, 3)]
+    + [(("plant", f"wheel[{i}].w"), (f"motor{i}", "w_wheel")) for i in (1, 2, 3)]
+)
+INSTANCES = ("plant", "motor1", "motor2", "motor3")
+MOTOR_NAMES = INSTANCES[1:]
+_OUTPUTS = {"plant": PLANT_OUTPUTS, "motor": MOTOR_OUTPUTS}
+_INPUTS = {"plant": PLANT_INPUTS, "motor": MOTOR_INPUTS}
+
+
+def connection_indices() -> dict[str, list[tuple[int, str, int]]]:
+    """For each target instance: (input index, source instance, output index) per connection, as
+    positions in the batched input/output vectors. Raises if a connection names an unknown variable."""
+    table: dict[str, list[tuple[int, str, int]]] = {name: [] for name in INSTANCES}
+    for (src, out), (dst, inp) in CONNECTIONS:
+        kind_src, kind_dst = src.rstrip("123"), dst.rstrip("123")
+        table[dst].append((_INPUTS[kind_dst].index(inp), src, _OUTPUTS[kind_src].index(out)))
+    return table
+
+
+class FmuNetwork:
+    """The four FMU instances and the exchange between them along `CONNECTIONS`."""
+
+    def __init__(self, fmu_paths: dict[str, Path], plant_params: dict, motor_params: dict):
+        self.fmu_paths, self.plant_params, self.motor_params = fmu_paths, plant_params, motor_params
+        self.plant, self.motors = None, []
+        self.plant_in = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]  # torques, mu_scale, F_ext, M_ext
+        self.motor_in = [[0.0, 0.0] for _ in range(3)]
+        self.plant_out: list[float] = []
+        self.motor_out: list = [None, None, None]
+        self.conn = connection_indices()
+
+    def instantiate(self) -> None:
+        """Instantiate the four FMUs (on failure, those made are freed) and resolve the variables."""
+        from cosim.fmu import FmuInstance
+
+        try:
+            self.plant = FmuInstance(self.fmu_paths["TurtlePlant"], "plant", self.plant_params)
+            for i in (1, 2, 3):
+                self.motors.append(FmuInstance(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params))
+        except BaseException:
+            self.free()
+            raise
+        self.vr_plant_out = self.plant.vrs(PLANT_OUTPUTS)
+        self.vr_plant_in = self.plant.vrs(PLANT_INPUTS)
+        self.vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
+        self.vr_motor_out = [m.vrs(MOTOR_OUTPUTS) for m in self.motors]
+
+    def initialize(self) -> None:
+        """Start values propagated through the connections before the first step (plant outputs ->
+        motor inputs, then motor outputs -> plant inputs), in initialization mode."""
+        for f in self.instances():
+            f.enter_initialization()
+        self.plant.set(self.vr_plant_in, self.plant_in)
+        self.plant_out = self.plant.get(self.vr_plant_out)
+        for i, m in enumerate(self.motors):
+            self.exchange(f"motor{i + 1}", self.motor_in[i])
+            m.set(self.vr_motor_in[i], self.motor_in[i])
+            self.motor_out[i] = m.get(self.vr_motor_out[i])
+        self.exchange("plant", self.plant_in)
+        self.plant.set(self.vr_plant_in, self.plant_in)
+        for f in self.instances():
+            f.exit_initialization()
+
+    def instances(self) -> list:
+        return [f for f in (self.plant, *self.motors) if f is not None]
+
+    def exchange(self, target: str, inputs: list[float]) -> None:
+        """Fill `inputs` of `target` from its sources' latest outputs, per the connection list."""
+        for j, src, k in self.conn[target]:
+            inputs[j] = (self.plant_out if src == "plant" else self.motor_out[int(src[-1]) - 1])[k]
+
+    def free(self) -> None:
+        for f in self.instances():
+            try:
+                f.free()
+            except Exception:  # noqa: BLE001 - freeing after an FMU error must not hide the error
+                pass
+
+
+class Motors(Block):
+    """The three DCMotor FMUs (one per wheel), stepped t_k -> t_k+1 with this tick's voltages."""
+
+    inputs = (Port("U", "V", "motor voltage commands, wheels 1..3"),)
+    outputs = (Port("tau_wheel", "N*m", "torque at the wheel axle"), Port("i", "A", "armature current"),
+               Port("w_motor", "rad/s", "motor shaft speed"), Port("P_elec", "W", "electrical power"),
+               Port("U_cmd", "V", "voltage held over the step that ended at this tick"))
+    topics = {"/motors": {}}
+
+    def __init__(self, network: FmuNetwork, dt: float):
+        self.net, self.dt = network, dt
+        self.U_cmd = [0.0, 0.0, 0.0]
+
+    def step(self, t_ns: int, U) -> None:
+        net, t = self.net, t_ns * 1e-9
+        for i, m in enumerate(net.motors):
+            u = net.motor_in[i]
+            u[0] = U[i]
+            net.exchange(MOTOR_NAMES[i], u)
+            m.set(net.vr_motor_in[i], u)
+            m.do_step(t, self.dt)
+            net.motor_out[i] = m.get(net.vr_motor_out[i])
+        self.U_cmd = U
+
+    tau_wheel = property(lambda self: [m[0] for m in self.net.motor_out])
+    i = property(lambda self: [m[1] for m in self.net.motor_out])
+    w_motor = property(lambda self: [m[2] for m in self.net.motor_out])
+    P_elec = property(lambda self: [m[3] for m in self.net.motor_out])
+
+
+class Plant(Block):
+    """The TurtlePlant FMU: rigid body, three omniwheels with tyre slip, the accelerometer's specific
+    force. Its outputs are those at the start of the tick (t_k); `step` takes it to t_k+1."""
+
+    inputs = (Port("mu_scale", "", "surface friction factor under each wheel"),
+              Port("force", "N | N*m", "external force Fx, Fy (global) and moment M"))
+    outputs = (Port("out", "", "every output of the plant, in PLANT_OUTPUTS order"),
+               *(Port(n, "SI", f"{n} of the rigid body, global") for n in PLANT_OUTPUTS[:9]),
+               Port("angle", "rad", "wheel angles"), Port("w", "rad/s", "wheel speeds"),
+               Port("slip", "", "unified slip"), Port("F", "N", "drive-direction contact forces"),
+               Port("N", "N", "normal loads"), Port("acc_f", "m/s^2", "accelerometer specific force"),
+               Port("rim_speed", "m/s", "rim speeds r_wheel w"))
+    topics = {
+        "/plant/truth": {},
+        "/plant/wheels": {"mu_scale": "inputs:mu_scale"},
+    }
+
+    def __init__(self, network: FmuNetwork, dt: float, r_wheel: float):
+        self.net, self.dt, self.r_wheel = network, dt, r_wheel
+
+    def read(self) -> None:
+        """The plant's outputs at the start of the tick."""
+        out = self.out = self.net.plant_out = self.net.plant.get(self.net.vr_plant_out)
+        (self.x, self.y, self.phi, self.vx, self.vy, self.phidot, self.ax, self.ay, self.phiddot) = out[0:9]
+        self.angle, self.w, self.slip, self.F, self.N, self.acc_f = (
+            out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27])
+
+    def step(self, t_ns: int, mu_scale, force) -> None:
+        net = self.net
+        p_in = net.plant_in
+        p_in[3:6] = mu_scale   # manipulated inputs
+        p_in[6:9] = force
+        net.exchange("plant", p_in)
+        net.plant.set(net.vr_plant_in, p_in)
+        net.plant.do_step(t_ns * 1e-9, self.dt)
+
+    # the local-frame views of /plant/truth, computed only when logged
+    def _local(self, gx: float, gy: float) -> tuple[float, float]:
+        c, s = math.cos(self.phi), math.sin(self.phi)
+        return c * gx + s * gy, -s * gx + c * gy
+
+    vx_local = property(lambda self: self._local(self.vx, self.vy)[0])
+    vy_local = property(lambda self: self._local(self.vx, self.vy)[1])
+    ax_local = property(lambda self: self._local(self.ax, self.ay)[0])
+    ay_local = property(lambda self: self._local(self.ax, self.ay)[1])
+    rim_speed = property(lambda self: [wi * self.r_wheel for wi in self.w])

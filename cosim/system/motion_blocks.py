@@ -1,0 +1,168 @@
+"""The motion software of figure 3.1 as blocks: the run's inputs (what the scenario's events change),
+trajectory preprocessor, planner with the report's traction controller, parking brake, phimaker."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.errors import CosimError
+from cosim.motion.options import MODES, MotionOptions, apply_overrides
+from cosim.motion.parking_brake import parking_brake
+from cosim.motion.phimaker import PhiMaker
+from cosim.motion.planner import TrajectoryPlanner
+from cosim.motion.preprocessor import DRIBBLING, DRIVING, MotionLimits, TrajectoryPreprocessor
+from cosim.system.block import Block, Port, flag, number, take
+
+TRACTION_METHODS = ("report", "fixed", "wheel")
+
+
+class Inputs(Block):
+    """The inputs of a run that the scenario's events change (through cosim.manipulators): the
+    planner's goal, the surface under each wheel, the external force, the imposed "error + 1"."""
+
+    outputs = (Port("target", "m | rad | m/s", "goal x, y, phi, vx, vy (global)"),
+               Port("mu_scale", "", "surface friction factor under each wheel"),
+               Port("force", "N | N*m", "external Fx, Fy (global), M"),
+               Port("accel_error", "", 'imposed "error + 1" on the measured acceleration (x, y)'))
+
+    def __init__(self, run_inputs):
+        self.run_inputs = run_inputs
+
+    def step(self, t_ns: int) -> None:
+        pass
+
+    target = property(lambda self: self.run_inputs.target)
+    mu_scale = property(lambda self: self.run_inputs.mu_scale)
+    force = property(lambda self: self.run_inputs.force)
+    accel_error = property(lambda self: self.run_inputs.accel_error)
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """[planner] and [traction] as the motion stack reads them: the planner's mode, a_max, v_max and
+    dribbling; traction.method; the rest are the named options of cosim.motion.options (for the
+    "wheel" method, the [traction] rest are its own: cosim.control.wheel_traction)."""
+
+    mode: str
+    method: str
+    limits: MotionLimits
+    dribbling: bool
+    options: MotionOptions
+    wheel_opts: dict
+
+    @classmethod
+    def from_sections(cls, planner: dict, traction: dict) -> "MotionConfig":
+        p = take(planner, "planner", ("a_max", "v_max", "mode", "dribbling"))
+        t = take(traction, "traction", ("method",))
+        mode = p.get("mode", "report")
+        # traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in the
+        # planner's mode, unchanged; "wheel" = per-wheel slip control (cosim/control/wheel_traction.py)
+        method = t.get("method", mode if mode in MODES else "report")
+        if method not in TRACTION_METHODS:
+            raise CosimError(f"traction.method: expected 'report', 'fixed' or 'wheel', got {method!r}")
+        overrides = {"mode": mode, **{f"planner.{k}": v for k, v in planner.items()}}
+        wheel_opts = {}
+        rest = {k: v for k, v in traction.items() if k not in ("enabled", "slip_source", "filter_s", "one_sided")}
+        if method == "wheel":
+            wheel_opts = rest
+        else:
+            overrides.update({f"traction.{k}": v for k, v in rest.items()})
+        for k in rest:
+            traction.pop(k)
+        planner.clear()
+        options = apply_overrides(MotionOptions(), overrides)
+        # The scenario's a_max / v_max replace the driving limits of the preprocessor.
+        v_max = number("planner.v_max", p.get("v_max", DRIVING.v_max))
+        a_max = number("planner.a_max", p.get("a_max", DRIVING.a_max))
+        for name, value in (("planner.v_max", v_max), ("planner.a_max", a_max)):
+            if not 0 < value <= 100:
+                raise CosimError(f"{name}: must be in (0, 100], got {value!r}")
+        return cls(mode, method, MotionLimits(v_max, a_max, DRIVING.w_max, DRIVING.dw_max),
+                   flag("planner.dribbling", p.get("dribbling", False)), options, wheel_opts)
+
+
+class Preprocessor(Block):
+    """Trajectory preprocessor: the limits of the mode (driving or dribbling)."""
+
+    outputs = (Port("limits", "m/s | m/s^2 | rad/s | rad/s^2", "v_max, a_max, w_max, dw_max"),)
+
+    def __init__(self, driving: MotionLimits, dribbling: bool):
+        self.pre = TrajectoryPreprocessor(driving, DRIBBLING)
+        self.dribbling = dribbling
+        self.limits = self.pre.limits(dribbling)
+
+    def step(self, t_ns: int) -> None:
+        self.limits = self.pre.limits(self.dribbling)
+
+
+class Planner(Block):
+    """The appendix C planner with the report's traction controller (safety factor on a_max): the
+    acceleration toward the goal from the reference's state of the last tick."""
+
+    inputs = (Port("target", "m | m/s", "goal"), Port("ref_p", "m", "reference pose (last tick)"),
+              Port("ref_v", "m/s", "reference velocity (last tick)"), Port("limits", "", "preprocessor limits"),
+              Port.optional("a_limit", math.inf, "m/s^2", "friction-aware limit on a_max (wheel method)"),
+              Port.optional("slip", (False, False), "", "raw slip flags (x, y) for the traction controller"))
+    outputs = (Port("out", "", "cosim.motion.planner.PlannerOutput"), Port("a_max", "m/s^2", "limit in use"),
+               Port("v_max", "m/s", "limit in use"))
+    topics = {
+        "/planner": {"target_x": "inputs:target[0]", "target_y": "inputs:target[1]",
+                     "target_vx": "inputs:target[3]", "target_vy": "inputs:target[4]",
+                     **{f: f"out.{f}" for f in ("ax", "ay", "eta", "alpha", "case_x", "case_y", "overshoot_x",
+                                                "overshoot_y")}},
+        "/traction": {**{f: f"out.{f}" for f in ("slip_x", "slip_y", "safety_factor", "d_safety_factor", "a_max",
+                                                 "roundmax_x", "roundmax_y")},
+                      "source": "slip_test:source", "a_meas": "slip_test:a_meas", "a_in": "slip_test:a_in_cmp"},
+    }
+
+    def __init__(self, options: MotionOptions, robot_id: int):
+        self.planner = TrajectoryPlanner(options.planner, options.traction)
+        self.robot_id = robot_id
+        self.out = None
+
+    def step(self, t_ns: int, target, ref_p, ref_v, limits, a_limit, slip) -> None:
+        tx, ty, _, tvx, tvy = target
+        a_max = self.a_max = min(limits.a_max, a_limit)
+        v_max = self.v_max = limits.v_max
+        self.out = self.planner.step(tx, ty, tvx, tvy, ref_p[0], ref_p[1], ref_v[0], ref_v[1], v_max, a_max,
+                                     self.robot_id, slip)
+
+
+class ParkingBrake(Block):
+    """The parking brake: an axis with overshootflag 3 gets its acceleration amplified (x gain); the
+    result is capped at a_limit where a limit is connected (the floor gives no more, wheel method)."""
+
+    inputs = (Port("plan", "", "planner output"),
+              Port.optional("a_limit", math.inf, "m/s^2", "what the floor can give"))
+    outputs = (Port("ax", "m/s^2"), Port("ay", "m/s^2"))
+    topics = {"/parking_brake": {}}
+
+    def __init__(self, gain: float):
+        self.gain = gain
+        self.ax = self.ay = 0.0
+
+    def step(self, t_ns: int, plan, a_limit) -> None:
+        ax, ay = parking_brake(plan.ax, plan.ay, plan.overshoot_x, plan.overshoot_y, self.gain)
+        n = math.hypot(ax, ay)
+        if n > a_limit:
+            ax, ay = ax * a_limit / n, ay * a_limit / n
+        self.ax, self.ay = ax, ay
+
+
+class Phimaker(Block):
+    """The rotation planner: yaw acceleration toward the goal heading from the reference's heading and
+    rate of the last tick."""
+
+    inputs = (Port("target", "rad", "goal (phi = target[2])"), Port("ref_p", "rad"), Port("ref_v", "rad/s"),
+              Port("limits", "", "preprocessor limits"))
+    outputs = (Port("out", "", "cosim.motion.phimaker.PhiOutput"),)
+    topics = {"/phimaker": {"target_phi": "inputs:target[2]", "phi_ref": "drift:ref_p[2]",
+                            "phidot_ref": "drift:ref_v[2]", "phiddot": "out.phiddot", "case": "out.case"}}
+
+    def __init__(self, options: MotionOptions):
+        self.phimaker = PhiMaker(options.planner)
+        self.out = None
+
+    def step(self, t_ns: int, target, ref_p, ref_v, limits) -> None:
+        self.out = self.phimaker.step(target[2], ref_p[2], ref_v[2], limits.w_max, limits.dw_max)
