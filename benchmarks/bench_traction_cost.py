@@ -39,7 +39,7 @@ def fused_us() -> float:
 
     def grab(state):
         b = sim.blocks
-        rec.append((state.t_ns, list(b["encoders"].counts), tuple(b["fused"].a_acc[:2]),
+        rec.append((state.t_ns, list(b["encoders"].counts), tuple(b["fused"].a_local[:2]),
                     tuple(sim.wheel_tc.mu_used)))
     sim.run(on_tick=grab)
     from observers.fused import FusedObserver, FusedParams

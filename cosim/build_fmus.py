@@ -230,19 +230,3 @@ def _ensure(force: bool, models) -> tuple[dict[str, Path], list[str]]:
         raise CosimError(f"build-fmus: {where}: {exc.strerror or exc} (while building the FMUs, "
                          "whose sources changed or which are missing)") from None
     return {model: fmu_path(model) for model in models}, built
-
-
-def _main(args) -> int:
-    paths, built = _ensure(args.force, MODELS)
-    hashes = fmu_hashes()
-    for model, path in paths.items():
-        what = "built" if model in built else "up to date"
-        print(f"{model:12s} {what:10s} {path.relative_to(ROOT)}  sha256 {hashes[model][:12]}")
-    return 0
-
-
-def register(subparsers) -> None:
-    """Add the `build-fmus` subcommand."""
-    p = subparsers.add_parser("build-fmus", help="build fmus/build/*.fmu from the C sources (only if changed)")
-    p.add_argument("--force", action="store_true", help="rebuild even if the sources did not change")
-    p.set_defaults(func=_main)

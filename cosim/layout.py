@@ -23,13 +23,31 @@ from pathlib import Path
 
 import foxglove.layouts as fl
 
+from cosim.logging.topics import TOPICS
+
 LAYOUT_FILE = Path(__file__).resolve().parent.parent / "foxglove" / "turtle-layout.json"
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
 #: panelType of the SDK -> the panel type name of the configById format
 _CLASSIC_TYPE = {"Plot": "Plot", "ThreeDee": "3D", "Log": "RosOut"}
 
 
+def _checked(path: str) -> str:
+    """A message path "/topic.field[i]", checked against the topic catalogue (cosim/logging/topics.py,
+    the declaration the blocks fill and the schemas come from): a layout cannot plot a field no block
+    writes."""
+    topic, _, rest = path.rpartition(".")
+    name = rest.split("[", 1)[0]
+    entry = TOPICS.get(topic)
+    if entry is None or name not in entry.field_names():
+        raise ValueError(f"layout: {path!r} is not a field of the topic catalogue")
+    f = next(f for f in entry.fields if f.name == name)
+    if "[" in rest and (f.size is None or not 0 <= int(rest.split("[", 1)[1].rstrip("]")) < f.size):
+        raise ValueError(f"layout: {path!r}: index out of the field's size")
+    return path
+
+
 def _plot(title: str, series: list[tuple[str, str]]) -> fl.PlotPanel:
+    series = [(_checked(value), label) for value, label in series]
     paths = [fl.PlotSeries(value=value, label=label, enabled=True, timestamp_method="receiveTime",
                            color=COLORS[i % len(COLORS)]) for i, (value, label) in enumerate(series)]
     return fl.PlotPanel(title=title, config=fl.PlotConfig(

@@ -148,27 +148,3 @@ def export_ssp(out: str | Path, sc, fmu_paths: dict[str, Path]) -> Path:
     except OSError as exc:
         raise CosimError(f"export-ssp: cannot write {out}: {exc.strerror or exc}") from None
     return out
-
-
-def cmd_export_ssp(args) -> int:
-    from cosim import scenario as scn
-    from cosim.build_fmus import ensure_fmus
-
-    if not str(args.out).endswith(".ssp"):
-        raise CosimError(f"export-ssp: the output file must end in .ssp, got {args.out!r}")
-    sc = scn.load(args.scenario)
-    if args.set:
-        sc = scn.apply_overrides(sc, list(args.set))
-    path = export_ssp(args.out, sc, ensure_fmus())
-    print(f"cosim export-ssp: wrote {path} (SSP 1.0: 3 DCMotor + TurtlePlant, scenario {sc.name})")
-    return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("export-ssp", help="write the FMU system and a scenario's parameters as SSP 1.0",
-                       description="Write the FMU system (3 DCMotor + TurtlePlant, the master's connections, "
-                                   "the scenario's parameters) as an SSP 1.0 archive.")
-    p.add_argument("out", help="the .ssp file to write")
-    p.add_argument("--scenario", default="wet-patch", help="whose parameters (default wet-patch)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
-    p.set_defaults(func=cmd_export_ssp)

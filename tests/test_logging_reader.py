@@ -9,7 +9,7 @@ import pytest
 
 from cosim import cli
 from cosim.errors import CosimError
-from cosim.info import format_summary
+from cosim.cli.info import format_summary
 from cosim.logging import McapLog, log_summary, read_messages, read_topic_arrays, read_topics_arrays
 from cosim.logging.topics import example_payload
 

@@ -25,8 +25,6 @@ which checks types and ranges and names the field in its one-line error (cosim.e
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import re
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -79,8 +77,8 @@ _PATH = re.compile(r"^(?:(?P<block>[A-Za-z_][\w]*):)?(?P<path>[A-Za-z_]\w*(?:\.[
 
 
 def getter(path: str):
-    """A fast reader of "attr.sub[i]" on an object: operator.attrgetter for plain dotted paths, a
-    small closure where an index is involved."""
+    """A reader of "attr.sub[i]" on an object (the reference the generated code of `System` is
+    tested against): operator.attrgetter for plain dotted paths, a small closure with an index."""
     from operator import attrgetter
 
     if "[" not in path:
@@ -130,7 +128,7 @@ def in_range(field: str, value: float, lo: float, hi: float, rule: str, open_low
     return value
 
 
-def take(section: dict, section_name: str, known: tuple[str, ...] | set[str]) -> dict:
+def take(section: dict, known: tuple[str, ...] | set[str]) -> dict:
     """The keys of `section` a block owns (popped from it): a block reads its own keys, and the
     section left over at the end names the unknown ones (`reject_unknown`)."""
     return {k: section.pop(k) for k in list(section) if k in known}
@@ -140,10 +138,3 @@ def reject_unknown(section: dict, section_name: str, hint: str = "") -> None:
     if section:
         raise CosimError(f"{section_name}: unknown field(s) {sorted(section)}" + (f"; {hint}" if hint else ""))
 
-
-def inf_default() -> float:
-    return math.inf
-
-
-def fields_of(cls) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))

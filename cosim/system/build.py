@@ -16,7 +16,7 @@ from pathlib import Path
 from cosim.errors import CosimError
 from cosim.system import control_blocks as cb, estimator_blocks as eb, fmu_blocks as fb, motion_blocks as mb
 from cosim.system import sensor_blocks as sb
-from cosim.system.block import Block, getter, number, reject_unknown, split_source, take
+from cosim.system.block import Block, number, reject_unknown, split_source, take
 from cosim.system.table import Row, system_table
 
 
@@ -76,8 +76,9 @@ class Context:
         sc = scenario
         self.robot = RobotConfig.from_section(sc.section("robot"))
         planner, traction = dict(sc.section("planner")), dict(sc.section("traction"))
+        slip_keys = take(traction, eb.SlipTestConfig.KEYS)
         self.motion = mb.MotionConfig.from_sections(planner, traction)
-        self.slip_test = eb.SlipTestConfig.from_section(traction, self.motion.options.mode == "fixed")
+        self.slip_test = eb.SlipTestConfig.from_section(slip_keys, self.motion.options.mode == "fixed")
         self.wheel_params = None
         if self.method == "wheel":
             from cosim.control.wheel_traction import WheelTractionParams
@@ -196,25 +197,20 @@ FACTORIES = {
 
 
 # ------------------------------------------------------------------------------------ the system
-class _Const:
-    """The source of an unconnected input: its default."""
-
-    def __init__(self, value):
-        self.value = value
-
-
-_CONST_GET = getter("value")
-
-
 class System:
-    """The blocks of a run, wired along the table. `tick(t_ns)` steps the software blocks,
-    `communicate(t_ns)` the FMU blocks; `messages()` gives this tick's log messages."""
+    """The blocks of a run, wired along the table and checked: every step's parameters are the
+    block's declared inputs, every connection names an existing output, and one from a block that
+    runs later is marked "prev:". The schedule is compiled into two functions, `tick(t_ns)` (the
+    software blocks) and `communicate(t_ns)` (the FMU blocks), and the log into `messages(t_ns)`:
+    generated from the table and the blocks' topic declarations (`source` shows their text), they
+    cost what the same calls written out by hand cost."""
 
     def __init__(self, rows: list[Row], blocks: dict[str, Block], logged: bool = True):
         self.rows, self.blocks = rows, blocks
         order = {r.name: i for i, r in enumerate(rows)}
         self.connections: list[tuple[str, str, str, str, bool]] = []   # src, output, dst, input, delayed
-        wired = []
+        self._env: dict[str, object] = {}
+        calls = {False: [], True: []}
         for i, row in enumerate(rows):
             blk = blocks[row.name]
             blk.name = row.name
@@ -226,13 +222,13 @@ class System:
             unknown = set(row.connections) - set(cls.input_names())
             if unknown:
                 raise ValueError(f"{row.name}: no input(s) {sorted(unknown)}")
-            sources = []
+            args = ["t_ns"]
             for port in cls.inputs:
                 text = row.connections.get(port.name)
                 if text is None:
                     if port.required:
                         raise ValueError(f"{row.name}.{port.name}: not connected")
-                    sources.append((_Const(port.default), _CONST_GET))
+                    args.append(self._bind(f"C_{row.name}_{port.name}", port.default))
                     continue
                 delayed = text.startswith("prev:")
                 src, _, out = text.removeprefix("prev:").partition(".")
@@ -241,21 +237,24 @@ class System:
                 if not delayed and order[src] >= i:
                     raise ValueError(f"{row.name}.{port.name}: {src} runs later; write 'prev:{src}.{out}'")
                 self.connections.append((src, out, row.name, port.name, delayed))
-                sources.append((blocks[src], getter(out)))
-            wired.append((row, blk.step, tuple(sources)))
-        self._software = [(step, src) for row, step, src in wired if not row.fmu]
-        self._fmus = [(step, src) for row, step, src in wired if row.fmu]
-        # the log's readers: only for a logged run (some sources, e.g. the slip test, run only then)
-        self._topics = self._topic_readers() if logged else []
-        self._extra = [b for b in blocks.values() if type(b).messages is not Block.messages]
+                args.append(f"{self._block(src)}.{out}")
+            calls[row.fmu].append(f"    {self._bind(f'S_{row.name}', blk.step)}({', '.join(args)})")
+        self.source = {"tick": "def tick(t_ns):\n" + "\n".join(calls[False] or ["    pass"]),
+                       "communicate": "def communicate(t_ns):\n" + "\n".join(calls[True] or ["    pass"])}
+        # the log: only for a logged run (some sources, e.g. the slip test, run only then)
+        self.source["messages"] = self._messages_source() if logged else "def messages(t_ns):\n    return []"
+        for name, text in self.source.items():
+            exec(compile(text, f"<system {name}>", "exec"), self._env)   # noqa: S102 - our own table
+        self.tick = self._env["tick"]
+        self.communicate = self._env["communicate"]
+        self.messages = self._env["messages"]
 
-    def tick(self, t_ns: int) -> None:
-        for step, sources in self._software:
-            step(t_ns, *[g(s) for s, g in sources])
+    def _bind(self, name: str, value) -> str:
+        self._env[name] = value
+        return name
 
-    def communicate(self, t_ns: int) -> None:
-        for step, sources in self._fmus:
-            step(t_ns, *[g(s) for s, g in sources])
+    def _block(self, name: str) -> str:
+        return self._bind(f"B_{name}", self.blocks[name])
 
     # ------------------------------------------------------------------ the log
     def topic_sources(self) -> dict[str, dict[str, tuple[str, str]]]:
@@ -272,45 +271,18 @@ class System:
                 out[topic] = {f: split_source(name, explicit.get(f, f)) for f in entry.field_names()}
         return out
 
-    def _topic_readers(self):
-        from operator import attrgetter
-
-        readers = []
+    def _messages_source(self) -> str:
+        items = []
         for topic, fields in self.topic_sources().items():
-            groups: list[tuple[tuple[str, ...], object, object]] = []
+            parts = []
             for fname, (bname, path) in fields.items():
                 if bname not in self.blocks:
                     raise ValueError(f"{topic}.{fname}: its source block {bname!r} is not in this run")
-                obj = self.blocks[bname]
-                plain = "[" not in path
-                last = groups[-1] if groups else None
-                if plain and last is not None and last[1] is obj and last[3]:
-                    groups[-1] = (last[0] + (fname,), obj, last[2] + (path,), True)
-                else:
-                    groups.append(((fname,), obj, (path,), plain))
-            compiled = []
-            for names, obj, paths, plain in groups:
-                if plain and len(paths) > 1:
-                    compiled.append((names, obj, attrgetter(*paths), True))
-                else:
-                    compiled.append((names[0], obj, getter(paths[0]), False))
-            readers.append((topic, tuple(compiled)))
-        return readers
-
-    def messages(self, t_ns: int):
-        """(topic, message) of every block's topics at this tick."""
-        out = []
-        for topic, groups in self._topics:
-            msg = {}
-            for names, obj, g, many in groups:
-                if many:
-                    msg.update(zip(names, g(obj)))
-                else:
-                    msg[names] = g(obj)
-            out.append((topic, msg))
-        for blk in self._extra:
-            out.extend(blk.messages(t_ns))
-        return out
+                parts.append(f"{fname!r}: {self._block(bname)}.{path}")
+            items.append(f"        ({topic!r}, {{{', '.join(parts)}}}),")
+        extra = [f"        *{self._block(n)}.messages(t_ns)," for n, b in self.blocks.items()
+                 if type(b).messages is not Block.messages]
+        return "def messages(t_ns):\n    return [\n" + "\n".join(items + extra) + "\n    ]"
 
 
 def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) -> tuple[Context, System]:

@@ -54,7 +54,7 @@ class DriftConfig:
 
     @classmethod
     def from_section(cls, ctl: dict) -> "DriftConfig":
-        c = take(ctl, "control", ("drift_deadband_m", "drift_tau_s", "offset_tau_s"))
+        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s"))
         cfg = cls(number("control.drift_deadband_m", c.get("drift_deadband_m", 0.02)),
                   number("control.drift_tau_s", c.get("drift_tau_s", 0.05)),
                   number("control.offset_tau_s", c.get("offset_tau_s", 1.0)))
@@ -131,7 +131,7 @@ class ControllerConfig:
 
     @classmethod
     def from_section(cls, ctl: dict) -> "ControllerConfig":
-        c = take(ctl, "control", ("natural_frequency_hz", "zeta", "accel_limit"))
+        c = take(ctl, ("natural_frequency_hz", "zeta", "accel_limit"))
         cfg = cls(number("control.natural_frequency_hz", c.get("natural_frequency_hz", 5.0)),
                   number("control.zeta", c.get("zeta", 0.8)), number("control.accel_limit", c.get("accel_limit", 0.0)))
         if cfg.accel_limit < 0:

@@ -101,8 +101,8 @@ class Fused(Block):
               Port("mu_used", "", "friction the last command used per wheel (|f| / N)"),
               Port("current", "A", "measured motor currents of the last step"))
     outputs = (Port("estimate", "SI", "the fused estimate (observers.fused.FusedEstimate)"),
-               Port("a_acc", "m/s^2", "compensated accelerometer, local x, y"),
-               Port("slip", "", "estimated slips"), Port("a_local", "m/s^2", "= a_acc"),
+               Port("a_local", "m/s^2", "compensated accelerometer, local x, y (, phi)"),
+               Port("slip", "", "estimated slips"),
                Port("force", "N", "contact forces from the motor torques"), Port("rim", "m/s", "rim speeds"))
     topics = {"/fused": {f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax", "ay",
                                                       "rim", "ground", "slip", "gated", "innovation")}}
@@ -127,8 +127,8 @@ class Fused(Block):
 
     def step(self, t_ns: int, counts, frames, f, mu_used, current) -> None:
         prev = self.estimate
-        a_acc = self.a_acc = self.a_local = (self.comp.compensate_one(f, prev.phidot, prev.phiddot)
-                                             if prev is not None else self.comp.compensate_one(f, 0.0, 0.0))
+        a_acc = self.a_local = (self.comp.compensate_one(f, prev.phidot, prev.phiddot)
+                                if prev is not None else self.comp.compensate_one(f, 0.0, 0.0))
         # the amplifiers' measured currents of the last step -> wheel torques (the yaw model)
         tau_w = self.alloc.wheel_torques(current, self.observer._rim_f)
         fe = self.estimate = self.observer.step(t_ns, counts, frames, a_acc, mu_used, tau_w)
@@ -154,7 +154,7 @@ class SlipTestConfig:
 
     @classmethod
     def from_section(cls, traction: dict, fixed: bool) -> "SlipTestConfig":
-        t = take(traction, "traction", cls.KEYS)
+        t = take(traction, cls.KEYS)
         enabled = flag("traction.enabled", t.get("enabled", False))
         source = choice("traction.slip_source", t.get("slip_source", "report"), ("report", "observer"))
         one_sided = flag("traction.one_sided", t.get("one_sided", fixed))

@@ -53,8 +53,8 @@ class MotionConfig:
 
     @classmethod
     def from_sections(cls, planner: dict, traction: dict) -> "MotionConfig":
-        p = take(planner, "planner", ("a_max", "v_max", "mode", "dribbling"))
-        t = take(traction, "traction", ("method",))
+        p = take(planner, ("a_max", "v_max", "mode", "dribbling"))
+        t = take(traction, ("method",))
         mode = p.get("mode", "report")
         # traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in the
         # planner's mode, unchanged; "wheel" = per-wheel slip control (cosim/control/wheel_traction.py)
@@ -63,13 +63,12 @@ class MotionConfig:
             raise CosimError(f"traction.method: expected 'report', 'fixed' or 'wheel', got {method!r}")
         overrides = {"mode": mode, **{f"planner.{k}": v for k, v in planner.items()}}
         wheel_opts = {}
-        rest = {k: v for k, v in traction.items() if k not in ("enabled", "slip_source", "filter_s", "one_sided")}
+        rest = dict(traction)   # (the slip test's keys are taken already: SlipTestConfig)
         if method == "wheel":
             wheel_opts = rest
         else:
             overrides.update({f"traction.{k}": v for k, v in rest.items()})
-        for k in rest:
-            traction.pop(k)
+        traction.clear()
         planner.clear()
         options = apply_overrides(MotionOptions(), overrides)
         # The scenario's a_max / v_max replace the driving limits of the preprocessor.

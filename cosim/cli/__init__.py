@@ -1,4 +1,5 @@
-"""The `cosim` command. Each subcommand lives in its own module, which provides
+"""The `cosim` command (the package of the command-line modules; the core imports nothing from it).
+Each subcommand lives in its own module here, which provides
 `register(subparsers)` adding a parser whose `func(args) -> int` does the work.
 
 Exit codes: 0 done; 2 bad input (a CosimError: one line `cosim: error: ...` naming the field);
@@ -14,7 +15,9 @@ import sys
 
 from cosim import signals as _signals
 
-if __name__ == "__main__" or sys.argv[0].rsplit("/", 1)[-1] == "cosim":  # the process's entry point
+# the process's entry point: the `cosim` script, or `python -m cosim.cli` (argv[0] is "-m" while the
+# package is located and imported)
+if sys.argv[0] in ("-m",) or sys.argv[0].rsplit("/", 1)[-1] == "cosim":
     # handlers in place at once, but only recording until main() is inside its try (a signal during
     # the imports below would otherwise raise outside it, with a traceback)
     _signals.install(defer=True)
@@ -28,16 +31,16 @@ from cosim.errors import CosimError, RunError  # noqa: E402
 
 # Modules that register a subcommand, in the order --help lists them.
 COMMAND_MODULES = [
-    "cosim.build_fmus",
-    "cosim.info",
-    "cosim.recover_cli",
-    "cosim.run_cli",
-    "cosim.plot",
-    "cosim.report_figures",
-    "cosim.compare",
-    "cosim.bound_cli",
-    "cosim.sweep_cli",
-    "cosim.ssp",
+    "cosim.cli.build_fmus",
+    "cosim.cli.info",
+    "cosim.cli.recover",
+    "cosim.cli.run",
+    "cosim.cli.plot",
+    "cosim.cli.report_figures",
+    "cosim.cli.compare",
+    "cosim.cli.bound",
+    "cosim.cli.sweep",
+    "cosim.cli.export_ssp",
 ]
 
 
@@ -145,6 +148,3 @@ def _main(argv: list[str] | None) -> int:
                     "COSIM_DEBUG=1 shows the traceback"))
         return 1
 
-
-if __name__ == "__main__":
-    sys.exit(main())
