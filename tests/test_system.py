@@ -99,7 +99,8 @@ def test_the_variants_log_every_catalogue_topic_and_use_every_declared_output(fm
             topics.add(topic)
             for b, path in fields.values():
                 used.add((type(sim.blocks[b]).__name__, path.split(".")[0].split("[")[0]))
-        topics.update(m for m in ("/sensors/vision",) if "vision" in sim.blocks)
+        for blk in sim.blocks.values():
+            topics.update(type(blk).extra_topics)
     assert topics == {t for t, e in TOPICS.items() if e.is_custom}
     assert declared - used == set(), "declared outputs nothing reads nor logs"
 
@@ -182,3 +183,18 @@ def test_imports_flow_one_way():
             bad = {m for m in imported if m.split(".")[0] == "fmpy" or m in ("cosim.master", "cosim.fmu")
                    or m.startswith("cosim.system")}
             assert not bad, (rel, bad)
+
+
+def test_cosim_system_prints_the_table(capsys, fmus):
+    from cosim.cli import main
+
+    assert main(["system", "wet-patch"]) == 0
+    out = capsys.readouterr().out
+    assert "16 blocks" in out and "angle <- z^-1 plant.angle" in out and "-> /sensors/vision" in out
+    assert "U <- controller.U" in out and "(FMU, steps t_k -> t_k+1" in out
+    assert main(["system", "x-move", "--no-log"]) == 0
+    assert "wheel_traction" not in capsys.readouterr().out   # the report method
+    assert main(["system", "wet-patch", "--code"]) == 0
+    assert "def tick(t_ns):" in capsys.readouterr().out
+    assert main(["system", "no-such-scenario"]) == 2
+    assert "cosim: error:" in capsys.readouterr().err

@@ -41,6 +41,7 @@ COMMAND_MODULES = [
     "cosim.cli.bound",
     "cosim.cli.sweep",
     "cosim.cli.export_ssp",
+    "cosim.cli.system",
 ]
 
 

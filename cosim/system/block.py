@@ -54,6 +54,7 @@ class Block:
     inputs: ClassVar[tuple[Port, ...]] = ()
     outputs: ClassVar[tuple[Port, ...]] = ()
     topics: ClassVar[dict[str, dict[str, str]]] = {}
+    extra_topics: ClassVar[tuple[str, ...]] = ()   # topics written by `messages` (not once a tick)
     name: str = ""
 
     def step(self, t_ns: int, *inputs) -> None:  # pragma: no cover - every block has its own

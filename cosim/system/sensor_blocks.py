@@ -56,7 +56,7 @@ class Vision(Block):
 
     inputs = (Port("x", "m"), Port("y", "m"), Port("phi", "rad"))
     outputs = (Port("frames", "", "vision frames arriving at this tick (cosim.sensors.VisionSample)"),)
-    topics = {}   # /sensors/vision: one message per frame (`messages`)
+    extra_topics = ("/sensors/vision",)   # one message per frame (`messages`)
 
     def __init__(self, rng, params: VisionParams):
         self.params = params
