@@ -23,7 +23,7 @@ from cosim import __version__
 from cosim.errors import CosimError
 from cosim.interrupts import DeferredInterrupts
 from cosim.manipulators import Manipulators, RunInputs
-from cosim.output import OutputFile
+from cosim.run_log import RunLog
 from cosim.scenario import Scenario, scenario_file
 from cosim.summary import Summary, SummaryObserver
 from cosim.system.fmu_blocks import PLANT_OUTPUTS
@@ -47,27 +47,6 @@ class TickState:
     log: dict[str, dict] = field(default_factory=dict)
 
 
-class LogObserver:
-    """Writes every tick to the MCAP log: each block's topics as its declaration says
-    (`System.messages`), the frames world->robot (truth) and world->robot_estimate, and the scene."""
-
-    def __init__(self, log, system):
-        self.log, self.system = log, system
-        b = system.blocks
-        self.plant, self.inputs = b["plant"], b["inputs"]
-        self.estimator = b.get("estimator") or b["fused"]
-
-    def observe(self, t_ns: int) -> None:
-        L = self.log
-        for topic, msg in self.system.messages(t_ns):
-            L.write(topic, t_ns, msg)
-        p, est = self.plant, self.estimator.estimate
-        L.write_tf(t_ns, "world", "robot", p.x, p.y, p.phi)
-        L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
-        tx, ty, tphi, _, _ = self.inputs.target
-        L.write_scene(t_ns, (tx, ty, tphi))
-
-
 class Simulation:
     """One run of a scenario. Build it, then `run()`; or drive it yourself with `start()`, `step()`
     and `finish()` (what `run()` does), e.g. to change `inputs` from a script between ticks. Ctrl-C,
@@ -89,11 +68,9 @@ class Simulation:
         self.log_path = Path(log_path) if log_path else None
         self.validate_log = validate_log
         self.fmu_paths = fmu_paths or ensure_fmus()
-        # The log target: checked now (never an input file, never a directory), locked in start().
-        self._output = (OutputFile(self.log_path, [scenario_file(sc), *self.fmu_paths.values()])
-                        if self.log_path else None)
-        if self._output is not None:
-            self._output.probe()   # another run writing the target: refused before any work
+        # The log target: checked now (never an input file; another run writing it: refused before
+        # any work), locked and opened in start().
+        self.run_log = RunLog(self.log_path, [scenario_file(sc), *self.fmu_paths.values()]) if self.log_path else None
         self._interrupts = DeferredInterrupts()
         self.fmu_hashes = fmu_hashes()
         self.rng = np.random.default_rng(sc.seed)
@@ -116,29 +93,8 @@ class Simulation:
     wheel_tc = property(lambda self: getattr(self.blocks.get("wheel_traction"), "tc", None))
 
     def metadata(self) -> dict[str, dict[str, str]]:
-        import json
-
-        ctx, acc = self.context, self.blocks["accelerometer"]
-        return {
-            "scenario": {"name": self.scenario.name, "source": str(self.scenario.source),
-                         "toml": json.dumps(self.scenario.to_dict())},
-            "run": {"seed": str(self.scenario.seed), "duration_s": repr(self.scenario.duration_s),
-                    "version": __version__, "step_s": repr(TS),
-                    **({"allow_unphysical": "true"} if self.allow_unphysical else {})},
-            "parameters.plant": {k: repr(v) for k, v in ctx.pp.items()},
-            "parameters.motor": {k: repr(v) for k, v in ctx.mp.items()},
-            "parameters.motion": {k: str(v) for k, v in ctx.motion.options.as_dict().items()},
-            "parameters.control": {"design": ctx.design.summary(),
-                                   "drift_deadband_m": repr(ctx.drift.deadband_m),
-                                   "drift_tau_s": repr(ctx.drift.tau_s),
-                                   "offset_tau_s": repr(ctx.drift.offset_tau_s),
-                                   "accel_limit": repr(ctx.controller_cfg.accel_limit)},
-            "fmu_hashes": dict(self.fmu_hashes),
-            "accelerometer": {"bias_true": repr(list(map(float, acc.sensor.bias))),
-                              "bias_calibrated": repr(list(acc.mount.bias)),
-                              "bias_stderr": repr(acc.mount.bias_std),
-                              "calibration": "1 s standstill before the run, estimate_bias_at_rest"},
-        }
+        """The log's metadata records: scenario, run, parameters, FMU hashes, calibration."""
+        return self.context.metadata(__version__, TS, self.fmu_hashes, self.allow_unphysical)
 
     # ------------------------------------------------------------------ start
     def start(self) -> None:
@@ -157,11 +113,9 @@ class Simulation:
         except BaseException:
             self.context.network.free()
             try:
-                if self.log is not None:
-                    self.log.close()
+                if self.run_log is not None:
+                    self.run_log.abort()
             finally:
-                if self._output is not None:
-                    self._output.abort()
                 intr.restore()
             raise
         try:
@@ -180,13 +134,11 @@ class Simulation:
         self.summary_observer = SummaryObserver(self.blocks)
         self.observers = [self.summary_observer]
         self._wall0 = time.perf_counter()
-        if self._output is not None:
-            from cosim.logging.writer import McapLog
-
-            path = self._output.open()   # refuses a second writer on the same target
-            self.log = McapLog(path, self.metadata(), validate=self.validate_log, **_log_options())
-            self.log.write_event(0, "info", f"run start: {self.scenario.name}, seed {self.scenario.seed}")
-            self.observers.append(LogObserver(self.log, self.system))
+        if self.run_log is not None:
+            self.run_log.open(self.metadata(), self.system, self.validate_log,
+                              f"run start: {self.scenario.name}, seed {self.scenario.seed}")
+            self.log = self.run_log.log
+            self.observers.append(self.run_log)
 
     # ------------------------------------------------------------------ one tick
     def step(self, on_tick: Callable[[TickState], None] | None = None) -> TickState | None:
@@ -195,7 +147,7 @@ class Simulation:
         self._interrupts.critical = True
         for text in self.manipulators.apply_due(t_ns, self.inputs):
             if self.log:
-                self.log.write_event(t_ns, "info", text)
+                self.run_log.event(t_ns, text)
         plant = self.blocks["plant"]
         plant.read()
         self.system.tick(t_ns)
@@ -243,30 +195,8 @@ class Simulation:
             final_err = float("nan")
         try:
             if self.log:
-                try:
-                    if not self.log.closed:
-                        level = "info" if error is None else "error"
-                        self.log.write_event(self.log.last_time_ns, level,
-                                             f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else ""))
-                except CosimError:
-                    pass  # the log failed (its own error is raised by close() or was raised already)
-                try:
-                    self.log.close()
-                except CosimError as exc:   # a full disk: salvage kept what fit, or nothing
-                    if error is None or not error.startswith("log:"):
-                        error = str(exc) if error is None else f"{error}; {exc}"
-                if "nothing readable" in (getattr(self.log, "error", None) or ""):
-                    if self._output is not None and self._output.locked:
-                        self._output.abandon()   # not finalized: the partial file stays for recovery
-                else:
-                    self._output.commit()        # finalized, also with what fit on a full disk
-                    if error and self.log_path is not None:   # name the file the user will find
-                        error = error.replace(str(self._output.partial), str(self.log_path))
-        except BaseException:
-            # Not finalized or not moved (a full disk...): the partial file stays for recovery.
-            if self._output is not None and self._output.locked:
-                self._output.abandon()
-            raise
+                end = f"run end at {self.k * TS:.3f} s" + (f": {error}" if error else "")
+                error = self.run_log.close(end, error)
         finally:
             net.free()
         so = self.summary_observer
@@ -318,19 +248,6 @@ def _signum(exc: KeyboardInterrupt) -> int:
         return int(signal.Signals[str(exc)])
     except KeyError:
         return int(signal.SIGINT)
-
-
-def _log_options() -> dict:
-    """McapLog options from the environment: COSIM_MCAP_CHUNK_SIZE (bytes, uncompressed) makes chunks
-    smaller, e.g. for tests that must interrupt a run while a chunk is being written."""
-    import os
-
-    text = os.environ.get("COSIM_MCAP_CHUNK_SIZE")
-    if not text:
-        return {}
-    if not text.isascii() or not text.isdigit() or not 1024 <= int(text) <= 1 << 30:
-        raise CosimError(f"COSIM_MCAP_CHUNK_SIZE: expected a number of bytes in [1024, 2**30], got {text!r}")
-    return {"chunk_size": int(text)}
 
 
 def run_scenario(scenario: Scenario, log_path: str | Path | None = None, **kw) -> Summary:

@@ -114,6 +114,31 @@ class Context:
         self.blocks: dict[str, Block] = {}
         self.network = None
 
+    def metadata(self, version: str, step_s: float, fmu_hashes: dict, allow_unphysical: bool) -> dict:
+        """The log's metadata records: the scenario, the run, every parameter in force, the FMU
+        hashes, the accelerometer's calibration."""
+        import json
+
+        sc, acc = self.scenario, self.blocks["accelerometer"]
+        return {
+            "scenario": {"name": sc.name, "source": str(sc.source), "toml": json.dumps(sc.to_dict())},
+            "run": {"seed": str(sc.seed), "duration_s": repr(sc.duration_s), "version": version,
+                    "step_s": repr(step_s), **({"allow_unphysical": "true"} if allow_unphysical else {})},
+            "parameters.plant": {k: repr(v) for k, v in self.pp.items()},
+            "parameters.motor": {k: repr(v) for k, v in self.mp.items()},
+            "parameters.motion": {k: str(v) for k, v in self.motion.options.as_dict().items()},
+            "parameters.control": {"design": self.design.summary(),
+                                   "drift_deadband_m": repr(self.drift.deadband_m),
+                                   "drift_tau_s": repr(self.drift.tau_s),
+                                   "offset_tau_s": repr(self.drift.offset_tau_s),
+                                   "accel_limit": repr(self.controller_cfg.accel_limit)},
+            "fmu_hashes": dict(fmu_hashes),
+            "accelerometer": {"bias_true": repr(list(map(float, acc.sensor.bias))),
+                              "bias_calibrated": repr(list(acc.mount.bias)),
+                              "bias_stderr": repr(acc.mount.bias_std),
+                              "calibration": "1 s standstill before the run, estimate_bias_at_rest"},
+        }
+
     @property
     def method(self) -> str:
         return self.motion.method

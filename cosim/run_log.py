@@ -1,0 +1,97 @@
+"""The MCAP log of a run, as an observer of the master: the target file (`OutputFile`: one writer,
+atomic rename), the writer (`McapLog`), each tick's messages from the blocks' declarations
+(`System.messages`), the frames world->robot (truth) and world->robot_estimate, the scene, the
+events; and the end of the run: a last event saying why it ended, the finalization, the rename."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from cosim.errors import CosimError
+from cosim.output import OutputFile
+
+
+class RunLog:
+    """`probe()` at construction of the run (refused before any work if another run writes the
+    target), `open()` at its start, `observe()` every tick, `close()` at its end."""
+
+    def __init__(self, path: Path, inputs: list):
+        self.path = path
+        self.output = OutputFile(path, inputs)   # never an input file, never a directory
+        self.output.probe()
+        self.log = None
+
+    def open(self, metadata: dict, system, validate: bool, start_text: str) -> None:
+        from cosim.logging.writer import McapLog
+
+        path = self.output.open()   # refuses a second writer on the same target
+        self.log = McapLog(path, metadata, validate=validate, **_log_options())
+        self.log.write_event(0, "info", start_text)
+        b = system.blocks
+        self.messages = system.messages
+        self.plant, self.inputs = b["plant"], b["inputs"]
+        self.estimator = b.get("estimator") or b["fused"]
+
+    def event(self, t_ns: int, text: str) -> None:
+        self.log.write_event(t_ns, "info", text)
+
+    def observe(self, t_ns: int) -> None:
+        L = self.log
+        for topic, msg in self.messages(t_ns):
+            L.write(topic, t_ns, msg)
+        p, est = self.plant, self.estimator.estimate
+        L.write_tf(t_ns, "world", "robot", p.x, p.y, p.phi)
+        L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
+        tx, ty, tphi, _, _ = self.inputs.target
+        L.write_scene(t_ns, (tx, ty, tphi))
+
+    def abort(self) -> None:
+        """The run did not start: close what was opened, remove the partial file."""
+        try:
+            if self.log is not None:
+                self.log.close()
+        finally:
+            self.output.abort()
+
+    def close(self, end_text: str, error: str | None) -> str | None:
+        """The last event (`end_text`), finalize the log, move it onto its target; returns the run's
+        error, with the log's own added (a full disk). A log that could not be finalized stays as the
+        partial file, for `cosim recover`."""
+        out, log = self.output, self.log
+        try:
+            if log is not None:
+                try:
+                    if not log.closed:
+                        log.write_event(log.last_time_ns, "info" if error is None else "error", end_text)
+                except CosimError:
+                    pass  # the log failed (its own error is raised by close() or was raised already)
+                try:
+                    log.close()
+                except CosimError as exc:   # a full disk
+                    if error is None or not error.startswith("log:"):
+                        error = str(exc) if error is None else f"{error}; {exc}"
+                if "nothing readable" in (getattr(log, "error", None) or ""):
+                    if out.locked:
+                        out.abandon()   # not finalized: the partial file stays for recovery
+                else:
+                    out.commit()        # finalized, also with what fit on a full disk
+                    if error:           # name the file the user will find
+                        error = error.replace(str(out.partial), str(self.path))
+        except BaseException:
+            # Not finalized or not moved (a full disk...): the partial file stays for recovery.
+            if out.locked:
+                out.abandon()
+            raise
+        return error
+
+
+def _log_options() -> dict:
+    """McapLog options from the environment: COSIM_MCAP_CHUNK_SIZE (bytes, uncompressed) makes chunks
+    smaller, e.g. for tests that must interrupt a run while a chunk is being written."""
+    text = os.environ.get("COSIM_MCAP_CHUNK_SIZE")
+    if not text:
+        return {}
+    if not text.isascii() or not text.isdigit() or not 1024 <= int(text) <= 1 << 30:
+        raise CosimError(f"COSIM_MCAP_CHUNK_SIZE: expected a number of bytes in [1024, 2**30], got {text!r}")
+    return {"chunk_size": int(text)}
