@@ -1,6 +1,7 @@
 """Tick cost of two checkouts of this project side by side (e.g. before and after a refactor of the
 master): the same scenarios, with and without the log, interleaved A, B, A, B... so that load from
-other users of the machine hits both alike; prints the median us per tick of each and the difference.
+other users of the machine hits both alike; prints the median and the minimum us per tick of each
+and their differences (the minimum is the least disturbed by other load).
 
     .venv/bin/python benchmarks/bench_tick_cost.py OTHER_CHECKOUT [--repeat 5] [--duration 3]
 
@@ -54,7 +55,8 @@ def main() -> int:
     from cosim.build_fmus import ensure_fmus
 
     fmus = ensure_fmus()
-    print(f"us per tick, median of {args.repeat} (A = {args.other}, B = {ROOT})")
+    print(f"us per tick (CPU), median and minimum of {args.repeat} (A = {args.other}, B = {ROOT}); "
+          f"load average {os.getloadavg()[0]:.2f}")
     for name in args.scenarios:
         for log in (False, True):
             a, b = [], []
@@ -62,7 +64,8 @@ def main() -> int:
                 a.append(tick_us(args.other, fmus, name, args.duration, log))
                 b.append(tick_us(ROOT, fmus, name, args.duration, log))
             ma, mb = statistics.median(a), statistics.median(b)
-            print(f"  {name:10s} {'log' if log else 'no log':6s}  A {ma:6.1f}  B {mb:6.1f}  B-A {mb - ma:+6.1f} us")
+            print(f"  {name:10s} {'log' if log else 'no log':6s}  median A {ma:6.1f}  B {mb:6.1f}  B-A {mb - ma:+6.1f} us"
+                  f"   min A {min(a):6.1f}  B {min(b):6.1f}  B-A {min(b) - min(a):+6.1f} us")
     return 0
 
 

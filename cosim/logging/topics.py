@@ -4,8 +4,12 @@ This is the one place that lists what a log holds. The JSON Schemas written into
 generated from it, the optional payload validation checks against it, and the Foxglove layout test
 checks every plotted path against it.
 
-To add a signal, add one `Field` line to its topic below (and fill it in the master); nothing else
-needs to change. Conventions:
+The blocks of the loop (cosim/system) fill these topics: each block names the topics it fills and,
+field by field, where a value comes from (its own attribute of the same name unless it says
+otherwise); the log's messages are compiled from that declaration. To add a signal, add one `Field`
+line to its topic below and the attribute (or source path) to the block; nothing else needs to
+change. (The catalogue stays here, in the logging package, so that a log can be read without the
+control code.) Conventions:
 
 - Custom topics are flat JSON objects; array fields are JSON arrays of 3 indexed by wheel 1..3
   (element 0 is wheel 1), except where `size` says otherwise.
@@ -278,7 +282,7 @@ def get_topic(name: str) -> Topic:
 
 def example_payload(name: str, value: float = 0.0) -> dict:
     """A complete payload for a custom topic, every number set from `value` (tests, benchmarks,
-    and a template for the master: shows the exact keys and array sizes a topic expects)."""
+    and a template for a block: shows the exact keys and array sizes a topic expects)."""
     entry = get_topic(name)
     if not entry.is_custom:
         raise ValueError(f"{name} uses a Foxglove schema; build it with cosim.logging.foxglove")
