@@ -2,9 +2,10 @@
 distributed cluster (`--scheduler ADDRESS`). Both take the same task dicts and the same
 `worker.run_task`, and yield the result rows as they complete.
 
-Local pool: on Linux the workers are forked from this process once it has imported the master
-(so a worker starts in milliseconds, not the 2-4 s of importing numpy/scipy/python-control), all
-of them when the pool is made, before any other thread exists; elsewhere they are spawned. SIGINT
+Local pool: on Linux the workers are forked from this process once it has run two ticks of a
+scenario (so every block's module is loaded and a worker starts in milliseconds, not the 2-4 s of
+importing numpy/scipy/python-control), all of them when the pool is made, before any other thread
+exists; elsewhere they are spawned. SIGINT
 is ignored in the workers (Ctrl-C is the parent's to handle); the FMUs are those in fmus/build/.
 
 Dask: the client reads its built .fmu files (~110 kB) and scatters them once to every worker
@@ -33,17 +34,28 @@ def _worker_init() -> None:
     limit_blas_threads()
 
 
+def _warm_up(fmu_paths) -> None:
+    """Two ticks of a run without a log, here, before the workers are forked: every block's module
+    (python-control, filterpy, the compiled cores and their caches) is then loaded once and inherited,
+    instead of costing each worker its first seconds."""
+    from cosim.master import Simulation
+    from cosim.scenario import apply_overrides, load
+
+    for name in ("x-move", "wet-patch"):   # the report method and the wheel method
+        Simulation(apply_overrides(load(name), ["duration=0.002"]), fmu_paths=fmu_paths).run()
+
+
 class LocalPool:
     """A process pool on this machine; `workers` defaults to the number of cores."""
 
     def __init__(self, workers: int | None = None):
         from cosim.build_fmus import ensure_fmus
 
-        import cosim.master  # noqa: F401 - imported once here, inherited by the forked workers
-        import cosim.sweep.worker  # noqa: F401
+        import cosim.sweep.worker  # noqa: F401 - imported once here, inherited by the forked workers
 
         self.workers = workers or os.cpu_count() or 1
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
+        _warm_up(ensure_fmus())
         self._pool = self._make()
         self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
 
