@@ -29,6 +29,7 @@ VARIANTS = [("wet-patch", []), ("x-move", []), ("sprint", ["estimator.kind=\"tru
 def test_every_block_steps_on_its_declared_inputs():
     assert len(BLOCK_CLASSES) >= 17
     for cls in BLOCK_CLASSES:
+        assert "from_context" in vars(cls), cls   # every block builds itself from the run's context
         params = list(inspect.signature(cls.step).parameters)
         assert params[:2] == ["self", "t_ns"], cls
         assert params[2:] == list(cls.input_names()), cls
@@ -127,25 +128,25 @@ def test_the_wiring_refuses_a_bad_table():
     def system(rows, blocks):
         return System(rows, blocks, logged=False)
 
-    ok = system([Row("a", "x"), Row("b", "x", {"u": "a.y"})], {"a": _Src(), "b": _Dst()})
+    ok = system([Row("a", _Src), Row("b", _Dst, {"u": "a.y"})], {"a": _Src(), "b": _Dst()})
     ok.tick(0)
     assert ok.blocks["b"].z == 3.0   # the unconnected input took its default
     with pytest.raises(ValueError, match="b.u: not connected"):
-        system([Row("a", "x"), Row("b", "x")], {"a": _Src(), "b": _Dst()})
+        system([Row("a", _Src), Row("b", _Dst)], {"a": _Src(), "b": _Dst()})
     with pytest.raises(ValueError, match="runs later; write 'prev:a.y'"):
-        system([Row("b", "x", {"u": "a.y"}), Row("a", "x")], {"a": _Src(), "b": _Dst()})
-    later = system([Row("b", "x", {"u": "prev:a.y"}), Row("a", "x")], {"a": _Src(), "b": _Dst()})
+        system([Row("b", _Dst, {"u": "a.y"}), Row("a", _Src)], {"a": _Src(), "b": _Dst()})
+    later = system([Row("b", _Dst, {"u": "prev:a.y"}), Row("a", _Src)], {"a": _Src(), "b": _Dst()})
     assert later.connections == [("a", "y", "b", "u", True)]
     with pytest.raises(ValueError, match="no output 'a.w'"):
-        system([Row("a", "x"), Row("b", "x", {"u": "a.w"})], {"a": _Src(), "b": _Dst()})
+        system([Row("a", _Src), Row("b", _Dst, {"u": "a.w"})], {"a": _Src(), "b": _Dst()})
     with pytest.raises(ValueError, match=r"no input\(s\) \['q'\]"):
-        system([Row("a", "x"), Row("b", "x", {"u": "a.y", "q": "a.y"})], {"a": _Src(), "b": _Dst()})
+        system([Row("a", _Src), Row("b", _Dst, {"u": "a.y", "q": "a.y"})], {"a": _Src(), "b": _Dst()})
 
     class Wrong(_Dst):
         def step(self, t_ns, v, u):
             pass
     with pytest.raises(ValueError, match="differ from the declared inputs"):
-        system([Row("a", "x"), Row("b", "x", {"u": "a.y"})], {"a": _Src(), "b": Wrong()})
+        system([Row("a", _Src), Row("b", _Dst, {"u": "a.y"})], {"a": _Src(), "b": Wrong()})
 
 
 def test_the_fmu_part_is_the_table_the_ssp_export_writes():

@@ -1,5 +1,5 @@
 """Building a run's system from a scenario: each section read by the configuration that owns it, the
-blocks made by their factories in table order, the connections wired and checked (`System`).
+blocks made in table order (each block class's `from_context`), the connections wired and checked (`System`).
 
 Sections and their owners: [robot] `RobotConfig`; [planner] + [traction] `MotionConfig` (planner,
 phimaker, parking brake; the wheel method's options) and `SlipTestConfig`; [plant] / [motor] the FMUs'
@@ -65,7 +65,7 @@ def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
 
 
 class Context:
-    """What the factories share while a system is built: configurations, the FMU parameters in force
+    """What the blocks build themselves from (`from_context`): configurations, the FMU parameters in force
     (`pp`, `mp`), the run's generator, the blocks built so far."""
 
     def __init__(self, scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool):
@@ -139,6 +139,12 @@ class Context:
                               "calibration": "1 s standstill before the run, estimate_bias_at_rest"},
         }
 
+    def fmu_network(self) -> fb.FmuNetwork:
+        """The four FMUs, made by the first FMU block that asks (instantiated at the run's start)."""
+        if self.network is None:
+            self.network = fb.FmuNetwork(self.fmu_paths, self.plant_params, self.motor_params)
+        return self.network
+
     @property
     def method(self) -> str:
         return self.motion.method
@@ -147,78 +153,6 @@ class Context:
     def wheel_method(self) -> bool:
         """Per-wheel slip control drives: traction.method = "wheel" and traction.enabled."""
         return self.motion.method == "wheel" and self.slip_test.enabled
-
-
-# ------------------------------------------------------------------------------------ factories
-def _kalman(ctx: Context) -> Block:
-    from observers.noise_models import SensorModel
-
-    v, a, mount = ctx.vision_params, ctx.acc_params, ctx.blocks["accelerometer"].mount
-    model = SensorModel(
-        counts_per_rev=ctx.blocks["encoders"].counts_per_rev, r_wheel=ctx.r_wheel, R=ctx.R,
-        vision_std_xy=v.sigma_xy, vision_std_phi=v.sigma_phi, vision_latency=v.latency_s, vision_rate=v.rate_hz,
-        acc_noise_std=a.noise_std, acc_bias_std=a.bias_std, acc_r=mount.r, acc_rpy=mount.rpy, g=ctx.pp["g"])
-    return eb.KalmanEstimator(model, ctx.robot.pose0)
-
-
-def _slip_test(ctx: Context) -> Block:
-    detector = None
-    est = ctx.blocks.get("estimator")
-    if isinstance(est, eb.KalmanEstimator):
-        from observers.slip_detection import SlipDetector
-
-        detector = SlipDetector(est.model, mount=ctx.blocks["accelerometer"].mount)
-    return eb.SlipTest(ctx.slip_test, ctx.motion.options.traction.eps_slip,
-                       ctx.blocks["accelerometer"].compensator, detector, ctx.dt)
-
-
-def _fused(ctx: Context) -> Block:
-    pp = ctx.pp
-    params = eb.Fused.params(
-        ctx.estimator.fused, r_wheel=ctx.r_wheel, R=ctx.R, counts_per_rev=ctx.blocks["encoders"].counts_per_rev,
-        acc_noise_std=ctx.acc_params.noise_std, vision_std_xy=ctx.vision_params.sigma_xy, J_wheel=pp["J_wheel"],
-        J_z=pp["J_z"], initial_pose=tuple(ctx.robot.pose0))
-    return eb.Fused(params, ctx.blocks["accelerometer"].compensator, ctx.alloc)
-
-
-def _controller(ctx: Context) -> Block:
-    from cosim.control.local_controller import LocalController
-
-    ctl = LocalController(ctx.design.gains, ctx.alloc, accel_limit=ctx.controller_cfg.accel_limit)
-    wt = ctx.blocks.get("wheel_traction")
-    if wt is not None:
-        ctl.limiter = wt.tc.limit   # the allocation keeps to the wheels' force limits
-    n_static = ctx.pp["m"] * ctx.pp["g"] / 3.0
-    return cb.Controller(ctl, 1.0 / (ctx.r_wheel * n_static))
-
-
-def _network(ctx: Context) -> fb.FmuNetwork:
-    if ctx.network is None:
-        ctx.network = fb.FmuNetwork(ctx.fmu_paths, ctx.plant_params, ctx.motor_params)
-    return ctx.network
-
-
-FACTORIES = {
-    "inputs": lambda ctx: mb.Inputs(ctx.run_inputs),
-    "encoders": lambda ctx: sb.Encoders(),
-    "vision": lambda ctx: sb.Vision(ctx.rng, ctx.vision_params),
-    "accelerometer": lambda ctx: sb.Accelerometer(ctx.rng, ctx.acc_params, ctx.pp),
-    "kalman": _kalman,
-    "odometry": lambda ctx: eb.OdometryEstimatorBlock(
-        ctx.r_wheel, ctx.R, ctx.blocks["encoders"].counts_per_rev, ctx.robot.pose0, ctx.design.gains.velocity_window),
-    "truth": lambda ctx: eb.TruthEstimator(ctx.r_wheel),
-    "fused": _fused,
-    "wheel_traction": lambda ctx: cb.WheelTractionBlock(ctx.wheel_params, ctx.alloc, ctx.pp["g"], ctx.dt),
-    "slip_test": _slip_test,
-    "preprocessor": lambda ctx: mb.Preprocessor(ctx.motion.limits, ctx.motion.dribbling),
-    "planner": lambda ctx: mb.Planner(ctx.motion.options, ctx.robot.robot_id),
-    "parking_brake": lambda ctx: mb.ParkingBrake(ctx.motion.options.planner.parking_gain),
-    "phimaker": lambda ctx: mb.Phimaker(ctx.motion.options),
-    "drift": lambda ctx: cb.Drift(ctx.drift, ctx.robot.pose0, ctx.dt),
-    "controller": _controller,
-    "motors": lambda ctx: fb.Motors(_network(ctx), ctx.dt),
-    "plant": lambda ctx: fb.Plant(_network(ctx), ctx.dt, ctx.r_wheel),
-}
 
 
 # ------------------------------------------------------------------------------------ the system
@@ -316,5 +250,5 @@ def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) 
     ctx = Context(scenario, fmu_paths, run_inputs, rng, dt, logged)
     rows = system_table(ctx.method if ctx.wheel_method else "report", ctx.estimator.kind, logged)
     for row in rows:
-        ctx.blocks[row.name] = FACTORIES[row.implementation](ctx)
+        ctx.blocks[row.name] = row.implementation.from_context(ctx)
     return ctx, System(rows, ctx.blocks, logged)

@@ -30,6 +30,10 @@ class WheelTractionBlock(Block):
                                    "f": "controller:controller.last_limit.f",
                                    "scale": "controller:controller.last_limit.scale", "a_max": "planner:a_max"}}
 
+    @classmethod
+    def from_context(cls, ctx) -> "WheelTractionBlock":
+        return cls(ctx.wheel_params, ctx.alloc, ctx.pp["g"], ctx.dt)
+
     def __init__(self, params, alloc, g: float, dt: float):
         from cosim.control.wheel_traction import WheelTraction
 
@@ -85,6 +89,10 @@ class Drift(Block):
                Port("a_in", "m/s^2 | rad/s^2", "acceleration after drift control (x, y, phi), global"),
                Port("a_ref", "m/s^2 | rad/s^2", "planned acceleration (x, y, phi) before drift control"),
                Port("est_p", "m | rad", "the pose the controller works on"), Port("est_v", "m/s | rad/s"))
+
+    @classmethod
+    def from_context(cls, ctx) -> "Drift":
+        return cls(ctx.drift, ctx.robot.pose0, ctx.dt)
 
     def __init__(self, cfg: DriftConfig, pose0, dt: float):
         self.cfg, self.dt = cfg, dt
@@ -153,6 +161,17 @@ class Controller(Block):
                            "err_x": "out.err_local[0]", "err_y": "out.err_local[1]", "err_phi": "out.err_local[2]",
                            "a_ff_local": "out.a_ff_local", "u_fb_local": "out.u_fb_local", "w_ref": "out.w_ref",
                            "U": "out.U"}}
+
+    @classmethod
+    def from_context(cls, ctx) -> "Controller":
+        from cosim.control.local_controller import LocalController
+
+        ctl = LocalController(ctx.design.gains, ctx.alloc, accel_limit=ctx.controller_cfg.accel_limit)
+        wt = ctx.blocks.get("wheel_traction")
+        if wt is not None:
+            ctl.limiter = wt.tc.limit   # the allocation keeps to the wheels' force limits
+        n_static = ctx.pp["m"] * ctx.pp["g"] / 3.0
+        return cls(ctl, 1.0 / (ctx.r_wheel * n_static))
 
     def __init__(self, controller, mu_per_torque: float):
         self.controller = controller

@@ -44,6 +44,18 @@ class KalmanEstimator(Block):
                                                                  "ay", "phiddot", "var", "a_local")},
                             "slip_x": "slip_test:obs_slip[0]", "slip_y": "slip_test:obs_slip[1]"}}
 
+    @classmethod
+    def from_context(cls, ctx) -> "KalmanEstimator":
+        from observers.noise_models import SensorModel
+
+        v, a, mount = ctx.vision_params, ctx.acc_params, ctx.blocks["accelerometer"].mount
+        model = SensorModel(
+            counts_per_rev=ctx.blocks["encoders"].counts_per_rev, r_wheel=ctx.r_wheel, R=ctx.R,
+            vision_std_xy=v.sigma_xy, vision_std_phi=v.sigma_phi, vision_latency=v.latency_s,
+            vision_rate=v.rate_hz, acc_noise_std=a.noise_std, acc_bias_std=a.bias_std, acc_r=mount.r,
+            acc_rpy=mount.rpy, g=ctx.pp["g"])
+        return cls(model, ctx.robot.pose0)
+
     def __init__(self, model, pose0):
         from observers.kalman import KalmanObserver, ObserverParams
 
@@ -61,6 +73,11 @@ class OdometryEstimatorBlock(Block):
     inputs = KalmanEstimator.inputs
     outputs = (_ESTIMATE,)
 
+    @classmethod
+    def from_context(cls, ctx) -> "OdometryEstimatorBlock":
+        return cls(ctx.r_wheel, ctx.R, ctx.blocks["encoders"].counts_per_rev, ctx.robot.pose0,
+                   ctx.design.gains.velocity_window)
+
     def __init__(self, r_wheel, R, counts_per_rev, pose0, velocity_window: int):
         self.estimator = OdometryEstimator(r_wheel, R, counts_per_rev, *pose0, velocity_window=velocity_window)
         self.estimate = None
@@ -77,6 +94,10 @@ class TruthEstimator(Block):
     inputs = (Port("out", "", "the plant's outputs (PLANT_OUTPUTS order)"),)
     outputs = (_ESTIMATE, Port("slip", "", "true slips"), Port("a_local", "m/s^2", "true acceleration, local"),
                Port("force", "N", "true contact forces"), Port("rim", "m/s", "true rim speeds"))
+
+    @classmethod
+    def from_context(cls, ctx) -> "TruthEstimator":
+        return cls(ctx.r_wheel)
 
     def __init__(self, r_wheel: float):
         self.r_wheel = r_wheel
@@ -106,6 +127,15 @@ class Fused(Block):
                Port("force", "N", "contact forces from the motor torques"), Port("rim", "m/s", "rim speeds"))
     topics = {"/fused": {f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax", "ay",
                                                       "rim", "ground", "slip", "gated", "innovation")}}
+
+    @classmethod
+    def from_context(cls, ctx) -> "Fused":
+        pp = ctx.pp
+        params = cls.params(
+            ctx.estimator.fused, r_wheel=ctx.r_wheel, R=ctx.R, counts_per_rev=ctx.blocks["encoders"].counts_per_rev,
+            acc_noise_std=ctx.acc_params.noise_std, vision_std_xy=ctx.vision_params.sigma_xy,
+            J_wheel=pp["J_wheel"], J_z=pp["J_z"], initial_pose=tuple(ctx.robot.pose0))
+        return cls(params, ctx.blocks["accelerometer"].compensator, ctx.alloc)
 
     def __init__(self, params, compensator, alloc):
         from observers.fused import FusedObserver
@@ -175,6 +205,17 @@ class SlipTest(Block):
     outputs = (Port("a_body_x", "m/s^2"), Port("a_body_y", "m/s^2"), Port("slip", "", "raw slip flags (x, y)"),
                Port("obs_slip", "", "observer slip flags (x, y)"), Port("a_meas", "m/s^2"),
                Port("a_in_cmp", "m/s^2"), Port("source", "", "slip detector"))
+
+    @classmethod
+    def from_context(cls, ctx) -> "SlipTest":
+        detector = None
+        est = ctx.blocks.get("estimator")
+        if isinstance(est, KalmanEstimator):   # its model, and the observer-vs-accelerometer test
+            from observers.slip_detection import SlipDetector
+
+            detector = SlipDetector(est.model, mount=ctx.blocks["accelerometer"].mount)
+        return cls(ctx.slip_test, ctx.motion.options.traction.eps_slip, ctx.blocks["accelerometer"].compensator,
+                   detector, ctx.dt)
 
     def __init__(self, cfg: SlipTestConfig, eps_slip: float, compensator, detector, dt: float):
         from observers.slip_detection import Debounce

@@ -113,6 +113,10 @@ class Motors(Block):
                Port("U_cmd", "V", "voltage held over the step that ended at this tick"))
     topics = {"/motors": {}}
 
+    @classmethod
+    def from_context(cls, ctx) -> "Motors":
+        return cls(ctx.fmu_network(), ctx.dt)
+
     def __init__(self, network: FmuNetwork, dt: float):
         self.net, self.dt = network, dt
         self.U_cmd = [0.0, 0.0, 0.0]
@@ -150,6 +154,10 @@ class Plant(Block):
         "/plant/truth": {},
         "/plant/wheels": {"mu_scale": "inputs:mu_scale"},
     }
+
+    @classmethod
+    def from_context(cls, ctx) -> "Plant":
+        return cls(ctx.fmu_network(), ctx.dt, ctx.r_wheel)
 
     def __init__(self, network: FmuNetwork, dt: float, r_wheel: float):
         self.net, self.dt, self.r_wheel = network, dt, r_wheel

@@ -26,6 +26,10 @@ class Inputs(Block):
                Port("force", "N | N*m", "external Fx, Fy (global), M"),
                Port("accel_error", "", 'imposed "error + 1" on the measured acceleration (x, y)'))
 
+    @classmethod
+    def from_context(cls, ctx) -> "Inputs":
+        return cls(ctx.run_inputs)
+
     def __init__(self, run_inputs):
         self.run_inputs = run_inputs
 
@@ -86,6 +90,10 @@ class Preprocessor(Block):
 
     outputs = (Port("limits", "m/s | m/s^2 | rad/s | rad/s^2", "v_max, a_max, w_max, dw_max"),)
 
+    @classmethod
+    def from_context(cls, ctx) -> "Preprocessor":
+        return cls(ctx.motion.limits, ctx.motion.dribbling)
+
     def __init__(self, driving: MotionLimits, dribbling: bool):
         self.pre = TrajectoryPreprocessor(driving, DRIBBLING)
         self.dribbling = dribbling
@@ -115,6 +123,10 @@ class Planner(Block):
                       "source": "slip_test:source", "a_meas": "slip_test:a_meas", "a_in": "slip_test:a_in_cmp"},
     }
 
+    @classmethod
+    def from_context(cls, ctx) -> "Planner":
+        return cls(ctx.motion.options, ctx.robot.robot_id)
+
     def __init__(self, options: MotionOptions, robot_id: int):
         self.planner = TrajectoryPlanner(options.planner, options.traction)
         self.robot_id = robot_id
@@ -137,6 +149,10 @@ class ParkingBrake(Block):
     outputs = (Port("ax", "m/s^2"), Port("ay", "m/s^2"))
     topics = {"/parking_brake": {}}
 
+    @classmethod
+    def from_context(cls, ctx) -> "ParkingBrake":
+        return cls(ctx.motion.options.planner.parking_gain)
+
     def __init__(self, gain: float):
         self.gain = gain
         self.ax = self.ay = 0.0
@@ -158,6 +174,10 @@ class Phimaker(Block):
     outputs = (Port("out", "", "cosim.motion.phimaker.PhiOutput"),)
     topics = {"/phimaker": {"target_phi": "inputs:target[2]", "phi_ref": "drift:ref_p[2]",
                             "phidot_ref": "drift:ref_v[2]", "phiddot": "out.phiddot", "case": "out.case"}}
+
+    @classmethod
+    def from_context(cls, ctx) -> "Phimaker":
+        return cls(ctx.motion.options)
 
     def __init__(self, options: MotionOptions):
         self.phimaker = PhiMaker(options.planner)

@@ -42,6 +42,10 @@ class Encoders(Block):
     outputs = (Port("counts", "", "encoder counts, wheels 1..3"),)
     topics = {"/sensors/encoders": {}}
 
+    @classmethod
+    def from_context(cls, ctx) -> "Encoders":
+        return cls()
+
     def __init__(self):
         self.sensor = EncoderModel()
         self.counts_per_rev = self.sensor.params.counts_per_wheel_rev
@@ -57,6 +61,10 @@ class Vision(Block):
     inputs = (Port("x", "m"), Port("y", "m"), Port("phi", "rad"))
     outputs = (Port("frames", "", "vision frames arriving at this tick (cosim.sensors.VisionSample)"),)
     extra_topics = ("/sensors/vision",)   # one message per frame (`messages`)
+
+    @classmethod
+    def from_context(cls, ctx) -> "Vision":
+        return cls(ctx.rng, ctx.vision_params)
 
     def __init__(self, rng, params: VisionParams):
         self.params = params
@@ -80,6 +88,10 @@ class Accelerometer(Block):
     outputs = (Port("f", "m/s^2", "raw specific force, sensor frame, axes 1..3"),)
     # the compensated body acceleration shown beside the raw sample is the slip test's
     topics = {"/sensors/accelerometer": {"a_body_x": "slip_test:a_body_x", "a_body_y": "slip_test:a_body_y"}}
+
+    @classmethod
+    def from_context(cls, ctx) -> "Accelerometer":
+        return cls(ctx.rng, ctx.acc_params, ctx.pp)
 
     def __init__(self, rng, params: AccelerometerParams, pp: dict):
         from observers.accel_compensation import (AccelCompensator, AccelMount, estimate_bias_at_rest,
