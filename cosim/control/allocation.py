@@ -8,6 +8,7 @@ flows, so tau_motor = tau / (N eta) when motoring and tau eta / N when braking; 
 U = R i + k_t w_motor, using the *reference* wheel speed for the back-EMF term so that encoder noise
 does not reach the voltage (the motor's own back-EMF then adds a small velocity feedback, ~9 1/s).
 Current and voltage are clamped to the amplifier's limits I_max and U_max.
+The per-tick arithmetic is in compiled kernels (cosim.jit) on the parameter array `Allocation.k`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from cosim.jit import njit
 from cosim.motion.kinematics import t_in_matrix, t_out_matrix
 
 
@@ -38,6 +42,64 @@ class AllocationParams:
     w_coul: float = 1.0
 
 
+# Parameters of the compiled kernels, one float64 array (`Allocation.k`).
+(_M_, _JZ, _RW, _JW, _RM, _KT, _NG, _ETA, _UMAX, _IMAX, _BV, _TC, _WC, _MM, _MINVT, NK) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 22, 31)
+
+
+@njit
+def wheel_speeds_core(k, v0, v1, v2, out, o):
+    """T_in: rim speeds (m/s) of the local velocity (v0, v1, v2) into out[o:o+3]."""
+    for i in range(3):
+        m = _MM + 3 * i
+        out[o + i] = k[m] * v0 + k[m + 1] * v1 + k[m + 2] * v2
+
+
+@njit
+def voltages_core(k, a0, a1, a2, e0, e1, e2, out, o):
+    """`Allocation.voltages` with the back-EMF rim speeds (e0, e1, e2): U, tau, f into out[o:o+9]."""
+    F0, F1, F2 = k[_M_] * a0, k[_M_] * a1, k[_JZ] * a2
+    r, N, eta, kt, R = k[_RW], k[_NG], k[_ETA], k[_KT], k[_RM]
+    for i in range(3):
+        mi, mt = _MM + 3 * i, _MINVT + 3 * i
+        fi = k[mt] * F0 + k[mt + 1] * F1 + k[mt + 2] * F2
+        wdot = k[mi] * a0 + k[mi + 1] * a1 + k[mi + 2] * a2
+        ti = fi * r + k[_JW] * wdot / r
+        w_emf = e0 if i == 0 else (e1 if i == 1 else e2)
+        w_motor = N * w_emf / r
+        t_motor = ti / (N * eta) if ti * w_motor >= 0.0 else ti * eta / N
+        cur = max(-k[_IMAX], min(k[_IMAX], t_motor / kt))
+        out[o + i] = max(-k[_UMAX], min(k[_UMAX], R * cur + kt * w_motor))
+        out[o + 3 + i] = ti
+        out[o + 6 + i] = fi
+
+
+@njit
+def force_limits_core(k, w0, w1, w2, headroom, out, o):
+    """`Allocation.force_limits`: lo into out[o:o+3], hi into out[o+3:o+6]."""
+    r, N, eta, kt, R = k[_RW], k[_NG], k[_ETA], k[_KT], k[_RM]
+    for i in range(3):
+        w = w0 if i == 0 else (w1 if i == 1 else w2)
+        emf = kt * N * w / r
+        i_pos = max(0.0, min(k[_IMAX], (k[_UMAX] - emf) / R))    # current for a positive torque
+        i_neg = max(0.0, min(k[_IMAX], (k[_UMAX] + emf) / R))    # for a negative one
+        # motoring when the torque and the speed have the same sign
+        out[o + 3 + i] = headroom * kt * i_pos * N * (eta if w >= 0.0 else 1.0 / eta) / r
+        out[o + i] = headroom * kt * i_neg * N * (eta if w <= 0.0 else 1.0 / eta) / r
+
+
+@njit
+def wheel_torques_core(k, c0, c1, c2, w0, w1, w2, out):
+    """`Allocation.wheel_torques` into out[0:3]."""
+    N, eta, kt, r = k[_NG], k[_ETA], k[_KT], k[_RW]
+    for i in range(3):
+        cur = c0 if i == 0 else (c1 if i == 1 else c2)
+        w = w0 if i == 0 else (w1 if i == 1 else w2)
+        w_m = N * w / r
+        t_motor = kt * cur - k[_TC] * math.tanh(w_m / k[_WC]) - k[_BV] * w_m
+        out[i] = t_motor * N * (eta if t_motor * w >= 0.0 else 1.0 / eta)
+
+
 class Allocation:
     def __init__(self, p: AllocationParams):
         for name in ("m", "J_z", "r_wheel", "J_wheel", "R_motor", "k_t", "gear_ratio", "U_max", "I_max"):
@@ -49,11 +111,18 @@ class Allocation:
         self.p = p
         self.M = [list(map(float, row)) for row in t_in_matrix(p.R)]
         self.MinvT = [list(map(float, row)) for row in t_out_matrix(p.R).T]
+        #: Everything the compiled kernels need, as one array (layout: the _M_ ... constants above).
+        self.k = np.array([p.m, p.J_z, p.r_wheel, p.J_wheel, p.R_motor, p.k_t, p.gear_ratio,
+                           p.gear_efficiency, p.U_max, p.I_max, p.b_visc, p.tau_coul, p.w_coul]
+                          + [v for row in self.M for v in row] + [v for row in self.MinvT for v in row],
+                          dtype=float)
+        self._out = np.zeros(9)
 
     def wheel_speeds(self, v_local) -> list[float]:
-        """Rim speeds (m/s) for a local velocity (vx, vy, phidot): T_in on plain floats."""
-        M = self.M
-        return [M[i][0] * v_local[0] + M[i][1] * v_local[1] + M[i][2] * v_local[2] for i in range(3)]
+        """Rim speeds (m/s) for a local velocity (vx, vy, phidot): T_in."""
+        out = self._out
+        wheel_speeds_core(self.k, float(v_local[0]), float(v_local[1]), float(v_local[2]), out, 0)
+        return out[0:3].tolist()
 
     def voltages(self, a_local, w_rim_ref, w_rim_emf=None) -> tuple[list[float], list[float], list[float]]:
         """a_local = (ax, ay, phiddot) local; w_rim_ref = reference rim speeds (m/s).
@@ -62,50 +131,30 @@ class Allocation:
         k_t^2 N (w - w_ref) / (R r) (3.6 A at 6 % slip and 2.5 m/s): the wheel method passes the
         measured (encoder) rim speeds, so the torque it limits is the torque the wheel gets.
         Returns (U, tau_wheel, f_wheel): voltages (V), wheel torques (N m), drive forces (N)."""
-        p = self.p
-        w_emf = w_rim_ref if w_rim_emf is None else w_rim_emf
-        F = (p.m * a_local[0], p.m * a_local[1], p.J_z * a_local[2])
-        MinvT, M = self.MinvT, self.M
-        r, N, eta, kt, R = p.r_wheel, p.gear_ratio, p.gear_efficiency, p.k_t, p.R_motor
-        U, tau, f = [0.0] * 3, [0.0] * 3, [0.0] * 3
-        for i in range(3):
-            fi = MinvT[i][0] * F[0] + MinvT[i][1] * F[1] + MinvT[i][2] * F[2]
-            wdot = M[i][0] * a_local[0] + M[i][1] * a_local[1] + M[i][2] * a_local[2]
-            ti = fi * r + p.J_wheel * wdot / r
-            w_motor = N * w_emf[i] / r
-            t_motor = ti / (N * eta) if ti * w_motor >= 0.0 else ti * eta / N
-            cur = max(-p.I_max, min(p.I_max, t_motor / kt))
-            U[i] = max(-p.U_max, min(p.U_max, R * cur + kt * w_motor))
-            tau[i], f[i] = ti, fi
-        return U, tau, f
+        w = w_rim_ref if w_rim_emf is None else w_rim_emf
+        out = self._out
+        voltages_core(self.k, float(a_local[0]), float(a_local[1]), float(a_local[2]),
+                      float(w[0]), float(w[1]), float(w[2]), out, 0)
+        v = out.tolist()
+        return v[0:3], v[3:6], v[6:9]
 
     def force_limits(self, w_rim_ref, headroom: float = 0.95) -> tuple[list[float], list[float]]:
         """The contact forces (N) each motor can give at the reference rim speeds (m/s), for a
         negative and a positive force: (lo, hi), both >= 0. Motoring, the current is limited by
         I_max and by the voltage left over the back-EMF, (U_max - k_t w_motor) / R; braking by I_max
         (the back-EMF helps). `headroom` keeps a margin for the wheel's own inertia and the feedback."""
-        p = self.p
-        r, N, eta, kt, R = p.r_wheel, p.gear_ratio, p.gear_efficiency, p.k_t, p.R_motor
-        lo, hi = [0.0] * 3, [0.0] * 3
-        for i in range(3):
-            emf = kt * N * w_rim_ref[i] / r
-            i_pos = max(0.0, min(p.I_max, (p.U_max - emf) / R))    # current for a positive torque
-            i_neg = max(0.0, min(p.I_max, (p.U_max + emf) / R))    # for a negative one
-            # motoring when the torque and the speed have the same sign
-            hi[i] = headroom * kt * i_pos * N * (eta if w_rim_ref[i] >= 0.0 else 1.0 / eta) / r
-            lo[i] = headroom * kt * i_neg * N * (eta if w_rim_ref[i] <= 0.0 else 1.0 / eta) / r
-        return lo, hi
+        out = self._out
+        force_limits_core(self.k, float(w_rim_ref[0]), float(w_rim_ref[1]), float(w_rim_ref[2]),
+                          float(headroom), out, 0)
+        v = out.tolist()
+        return v[0:3], v[3:6]
 
     def wheel_torques(self, current, w_rim) -> list[float]:
         """Wheel torques (N m) from the amplifiers' measured currents (A) and the rim speeds (m/s):
         the DC motor model (k_t i less the motor's Coulomb and viscous friction, the gearhead's loss
         by the direction of power flow). The friction matters: ~0.5 N at the rim per wheel, and
         the yaw model sums three such forces."""
-        p = self.p
-        N, eta, kt, r = p.gear_ratio, p.gear_efficiency, p.k_t, p.r_wheel
-        out = [0.0] * 3
-        for i in range(3):
-            w_m = N * w_rim[i] / r
-            t_motor = kt * current[i] - p.tau_coul * math.tanh(w_m / p.w_coul) - p.b_visc * w_m
-            out[i] = t_motor * N * (eta if t_motor * w_rim[i] >= 0.0 else 1.0 / eta)
-        return out
+        out = self._out
+        wheel_torques_core(self.k, float(current[0]), float(current[1]), float(current[2]),
+                           float(w_rim[0]), float(w_rim[1]), float(w_rim[2]), out)
+        return out[0:3].tolist()

@@ -6,9 +6,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.control.allocation import Allocation
+import numpy as np
+
+from cosim.control.allocation import Allocation, voltages_core, wheel_speeds_core
 from cosim.control.design import ControllerGains
-from cosim.motion.kinematics import wrap_angle
+from cosim.control.wheel_traction import WheelTraction, _limit_output, limit_core
+from cosim.jit import njit
+from cosim.motion.kinematics import wrap_angle_jit
 
 
 @dataclass
@@ -21,8 +25,67 @@ class ControlOutput:
     tau: list[float]           # feedforward wheel torques (N m)
 
 
+# Output layout of `_control_core` (float64): err_local, a_ff_local, u_fb_local, w_ref, U, tau (3 each),
+# then the limiter's a_cmd (3), scale, bounds (3), forces (3).
+_O_E, _O_FF, _O_FB, _O_W, _O_U, _O_TAU, _O_LIM, _NO = 0, 3, 6, 9, 12, 15, 18, 28
+
+
+@njit
+def _control_core(ka, intg, kp, kd, ki, ts, ilim, amax, rp0, rp1, rp2, rv0, rv1, rv2, ra0, ra1, ra2,
+                  ep0, ep1, ep2, ev0, ev1, ev2, has_w, wm0, wm1, wm2, part, ws, wn, wk, out):
+    """`LocalController.step` on floats: part 0 = all of it (ws, wn, wk: the wheel method's limiter
+    state, `cosim.control.wheel_traction.limit_core`, or empty arrays for none); part 1 = up to the
+    limiter only (for a limiter in Python; `_control_finish` does the rest). intg: the integral;
+    has_w: (wm0, wm1, wm2) are the measured rim speeds for the back-EMF, else the reference's."""
+    c, s = math.cos(ep2), math.sin(ep2)
+    ex, ey = rp0 - ep0, rp1 - ep1
+    evx, evy = rv0 - ev0, rv1 - ev1
+    e0, e1, e2 = c * ex + s * ey, -s * ex + c * ey, wrap_angle_jit(rp2 - ep2)
+    v0, v1, v2 = c * evx + s * evy, -s * evx + c * evy, rv2 - ev2
+    f0, f1, f2 = c * ra0 + s * ra1, -s * ra0 + c * ra1, ra2
+    h0, h1, h2 = intg[0], intg[1], intg[2]   # held: the integral before this tick
+    for k in range(3):
+        e = e0 if k == 0 else (e1 if k == 1 else e2)
+        ev = v0 if k == 0 else (v1 if k == 1 else v2)
+        # Integral clamped in acceleration units: no windup while the wheels slip or saturate.
+        i_new = max(-ilim, min(ilim, intg[k] + ki * ts * e))
+        out[_O_FB + k] = kp * e + kd * ev + i_new
+        intg[k] = i_new
+    a0, a1, a2 = f0 + out[_O_FB], f1 + out[_O_FB + 1], f2 + out[_O_FB + 2]
+    if amax > 0.0:
+        norm = math.hypot(a0, a1)
+        if norm > amax:   # scale the translation, keep its direction; hold the integral
+            scale = amax / norm
+            intg[0], intg[1] = h0, h1
+            a0 *= scale
+            a1 *= scale
+            out[_O_FB] = a0 - f0
+            out[_O_FB + 1] = a1 - f1
+    out[_O_E], out[_O_E + 1], out[_O_E + 2] = e0, e1, e2
+    out[_O_FF], out[_O_FF + 1], out[_O_FF + 2] = f0, f1, f2
+    wheel_speeds_core(ka, c * rv0 + s * rv1, -s * rv0 + c * rv1, rv2, out, _O_W)
+    # the command before the limiter, and the integral before this tick (for a limiter in Python)
+    out[_O_LIM], out[_O_LIM + 1], out[_O_LIM + 2] = a0, a1, a2
+    out[_O_LIM + 4], out[_O_LIM + 5], out[_O_LIM + 6] = h0, h1, h2
+    if part == 1:
+        return
+    if ws.shape[0] > 0:
+        limit_core(ws, wn, wk, ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], out, _O_LIM)
+        l0, l1, l2 = out[_O_LIM], out[_O_LIM + 1], out[_O_LIM + 2]
+        if out[_O_LIM + 3] < 1.0 or l2 != a2:
+            intg[0], intg[1], intg[2] = h0, h1, h2   # the wheels give what they can: no windup meanwhile
+            out[_O_FB], out[_O_FB + 1], out[_O_FB + 2] = l0 - f0, l1 - f1, l2 - f2
+        a0, a1, a2 = l0, l1, l2
+    if has_w:
+        voltages_core(ka, a0, a1, a2, wm0, wm1, wm2, out, _O_U)
+    else:
+        voltages_core(ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], out, _O_U)
+
+
 class LocalController:
-    """Call `step` once per tick with the reference and the estimate (global frame)."""
+    """Call `step` once per tick with the reference and the estimate (global frame). The arithmetic
+    is one compiled core (`_control_core`, cosim.jit); with the wheel method's limiter
+    (`WheelTraction.limit`) the limiter runs inside it too."""
 
     def __init__(self, gains: ControllerGains, allocation: Allocation, integral_limit: float = 3.0,
                  accel_limit: float = 0.0):
@@ -38,46 +101,48 @@ class LocalController:
         #: an output with .a_cmd and .scale; the integral is held while it scales the command down.
         self.limiter = None
         self.last_limit = None
-        self._int = [0.0, 0.0, 0.0]
+        self._intg = np.zeros(3)
+        self._out = np.zeros(_NO)
+
+    @property
+    def _int(self) -> list:
+        return self._intg.tolist()
 
     def reset(self) -> None:
-        self._int = [0.0, 0.0, 0.0]
+        self._intg[:] = 0.0
 
     def step(self, ref_p, ref_v, ref_a, est_p, est_v, w_meas=None) -> ControlOutput:
         """ref_p/est_p = (x, y, phi), ref_v/est_v = (vx, vy, phidot), ref_a = (ax, ay, phiddot), global."""
-        g = self.g
-        phi = est_p[2]
-        c, s = math.cos(phi), math.sin(phi)
-        ex, ey = ref_p[0] - est_p[0], ref_p[1] - est_p[1]
-        evx, evy = ref_v[0] - est_v[0], ref_v[1] - est_v[1]
-        e = [c * ex + s * ey, -s * ex + c * ey, wrap_angle(ref_p[2] - est_p[2])]
-        ev = [c * evx + s * evy, -s * evx + c * evy, ref_v[2] - est_v[2]]
-        a_ff = [c * ref_a[0] + s * ref_a[1], -s * ref_a[0] + c * ref_a[1], ref_a[2]]
-        v_ref_local = [c * ref_v[0] + s * ref_v[1], -s * ref_v[0] + c * ref_v[1], ref_v[2]]
-        lim = self.integral_limit
-        u_fb = [0.0] * 3
-        held = list(self._int)
-        for k in range(3):
-            # Integral clamped in acceleration units: no windup while the wheels slip or saturate.
-            i_new = max(-lim, min(lim, self._int[k] + g.ki * g.ts * e[k]))
-            u_fb[k] = g.kp * e[k] + g.kd * ev[k] + i_new
-            self._int[k] = i_new
-        a_cmd = [a_ff[k] + u_fb[k] for k in range(3)]
-        amax = self.accel_limit
-        if amax > 0.0:
-            norm = math.hypot(a_cmd[0], a_cmd[1])
-            if norm > amax:   # scale the translation, keep its direction; hold the integral
-                scale = amax / norm
-                for k in range(2):
-                    self._int[k] = held[k]
-                    a_cmd[k] *= scale
-                    u_fb[k] = a_cmd[k] - a_ff[k]
-        w_ref = self.alloc.wheel_speeds(v_ref_local)
-        if self.limiter is not None:
-            lim = self.last_limit = self.limiter(a_cmd, w_ref)
-            if lim.scale < 1.0 or lim.a_cmd[2] != a_cmd[2]:
-                self._int = held   # the wheels give what they can: no windup meanwhile
-                u_fb = [lim.a_cmd[k] - a_ff[k] for k in range(3)]
-            a_cmd = lim.a_cmd
-        U, tau, _f = self.alloc.voltages(a_cmd, w_ref, w_meas)
-        return ControlOutput(e, a_ff, u_fb, w_ref, U, tau)
+        g, out, lim = self.g, self._out, self.limiter
+        wt = getattr(lim, "__self__", None)
+        native = lim is None or (type(wt) is WheelTraction and getattr(lim, "__func__", None) is WheelTraction.limit)
+        ws, wn, wk = (wt._s, wt._n, wt._k) if lim is not None and native else (_NONE, _NONE_I, _NONE)
+        has_w = w_meas is not None
+        wm = w_meas if has_w else (0.0, 0.0, 0.0)
+        _control_core(self.alloc.k, self._intg, g.kp, g.kd, g.ki, g.ts, float(self.integral_limit),
+                      float(self.accel_limit), float(ref_p[0]), float(ref_p[1]), float(ref_p[2]),
+                      float(ref_v[0]), float(ref_v[1]), float(ref_v[2]), float(ref_a[0]), float(ref_a[1]),
+                      float(ref_a[2]), float(est_p[0]), float(est_p[1]), float(est_p[2]), float(est_v[0]),
+                      float(est_v[1]), float(est_v[2]), has_w, float(wm[0]), float(wm[1]), float(wm[2]),
+                      0 if native else 1, ws, wn, wk, out)
+        v = out.tolist()
+        if native:
+            if lim is not None:
+                self.last_limit = _limit_output(v, _O_LIM)
+        else:   # a limiter of the caller's own, in Python, between the two parts of the core
+            a_cmd = v[_O_LIM:_O_LIM + 3]
+            res = self.last_limit = lim(a_cmd, v[_O_W:_O_W + 3])
+            if res.scale < 1.0 or res.a_cmd[2] != a_cmd[2]:
+                self._intg[:] = v[_O_LIM + 4:_O_LIM + 7]   # the wheels give what they can: no windup
+                v[_O_FB:_O_FB + 3] = [res.a_cmd[k] - v[_O_FF + k] for k in range(3)]
+            a_cmd = res.a_cmd
+            e = wm if has_w else v[_O_W:_O_W + 3]
+            voltages_core(self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
+                          float(e[0]), float(e[1]), float(e[2]), out, _O_U)
+            v[_O_U:_O_TAU + 3] = out[_O_U:_O_TAU + 3].tolist()
+        return ControlOutput(v[_O_E:_O_E + 3], v[_O_FF:_O_FF + 3], v[_O_FB:_O_FB + 3], v[_O_W:_O_W + 3],
+                             v[_O_U:_O_U + 3], v[_O_TAU:_O_TAU + 3])
+
+
+_NONE = np.zeros(0)
+_NONE_I = np.zeros(0, dtype=np.int64)

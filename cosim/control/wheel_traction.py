@@ -24,7 +24,7 @@ the limit acts where the slip is, on each wheel's contact force, every tick:
 
 slip_i here is the slip in the direction of the wheel's force (positive: spinning while driving or
 locking while braking), from the fused observer (`observers.fused`), never from ground truth.
-Plain floats per tick.
+Per tick: compiled kernels (cosim.jit) on the state arrays.
 """
 
 from __future__ import annotations
@@ -32,8 +32,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from cosim.control.allocation import Allocation
+import numpy as np
+
+from cosim.control.allocation import Allocation, force_limits_core
 from cosim.errors import CosimError, require_finite
+from cosim.jit import njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS
 
 
@@ -101,26 +104,160 @@ class WheelTractionOutput:
     f: list              # N, per wheel contact force commanded after the limit
 
 
+# State of the compiled kernels: floats s, ints n, parameters k (one array each).
+_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _NS = 0, 3, 6, 9, 12, 15, 18, 21, 24, 25
+_ENG, _ATL, _ETK, _FLG, _FRUN, _NN = 0, 3, 6, 9, 12, 15
+(_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR, _NK) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32)
+
+
+@njit
+def _loads(s, k, ax_l, ay_l):
+    h, m = k[_H], k[_MASS]
+    b0, b1, b2 = m * k[_G], -h * m * ax_l, -h * m * ay_l
+    for i in range(3):
+        a = _AINV + 3 * i
+        s[_LOAD + i] = max(0.0, k[a] * b0 + k[a + 1] * b1 + k[a + 2] * b2)
+
+
+@njit
+def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2):
+    """`WheelTraction.update` on the state arrays."""
+    dt = k[_DT]
+    _loads(s, k, ax_l, ay_l)
+    lt = k[_ST]
+    for i in range(3):
+        slip = sl0 if i == 0 else (sl1 if i == 1 else sl2)
+        force = f0 if i == 0 else (f1 if i == 1 else f2)
+        Ni = s[_LOAD + i]
+        s[_MUU + i] = abs(force) / Ni if Ni > 0.0 else 0.0
+        # at the friction limit: the force delivered reached last tick's friction bound
+        at = n[_ATL + i] != 0 and abs(force) >= 0.95 * s[_FLIM + i]
+        # evidence only from a force held in one direction (not a command that flips)
+        same = force * s[_FPREV + i] > 0.0
+        n[_ETK + i] = n[_ETK + i] + 1 if (at and same) else 0
+        s[_FPREV + i] = force
+        n[_ENG + i] = 1 if at else 0
+        sg = s[_SIGN + i]
+        lam = slip * sg if sg != 0.0 else abs(slip)
+        s[_SLE + i] = lam
+        mu = s[_MU + i]
+        if lam > lt:       # past the target: the floor gives less than this
+            mu += k[_KI] * (lt - lam) * dt
+        elif n[_ETK + i] >= EVIDENCE_TICKS and lam < 0.5 * lt:
+            # held at its limit for a while and clearly below the target: the floor gives more;
+            # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
+            # Near the target is no evidence: a motor that cannot quite deliver looks the same.
+            mu += min(k[_KI] * (0.5 * lt - lam), k[_REC]) * dt
+        elif mu < k[_MUPR] and s[_MUU + i] >= PROBE_USAGE * mu and lam < 0.5 * lt:
+            # pushing hard and still below the slip target: probe back up toward the prior
+            # (after a wet patch the grip is found again); above the prior only with evidence
+            mu = min(k[_MUPR], mu + k[_REC] * dt)
+        # else: no evidence (cruising, standing): the estimate is kept, not forgotten
+        mu = min(k[_MUMAX], max(k[_MUMIN], mu))
+        s[_MU + i] = mu
+        s[_MUP + i] = min(mu, s[_MUP + i] + k[_PREL] * dt)
+        cut = k[_KP] * (lam - lt) if lam > lt else 0.0
+        s[_FLIM + i] = max(k[_MUMIN], mu - cut) * Ni
+        # episode flags, debounced over 2 ticks like the other slip sources
+        n[_FRUN + i] = n[_FRUN + i] + 1 if abs(slip) > k[_SF] else 0
+        n[_FLG + i] = 1 if n[_FRUN + i] >= 2 else 0
+
+
+@njit
+def _available_core(s, k, ux, uy):
+    h, m, g = k[_H], k[_MASS], k[_G]
+    best = math.inf
+    for i in range(3):
+        a = _AINV + 3 * i
+        f = abs(k[_FT + 2 * i] * ux + k[_FT + 2 * i + 1] * uy)
+        n0 = k[a] * m * g
+        dn = -h * m * (k[a + 1] * ux + k[a + 2] * uy)   # dN_i per m/s^2 along u
+        mu = s[_MUP + i]
+        den = f - mu * dn
+        if den > 1e-9:
+            best = min(best, mu * n0 / den)
+    return best
+
+
+@njit
+def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
+    n = math.hypot(gx, gy)
+    if n < 1e-9:
+        return a_max
+    c, sn = math.cos(phi), math.sin(phi)
+    ux, uy = (c * gx + sn * gy) / n, (-sn * gx + c * gy) / n
+    a = min(_available_core(s, k, ux, uy), _available_core(s, k, -ux, -uy)) * k[_PMARG]
+    if braking:
+        a = min(a, s[_APLAN])
+    s[_APLAN] = a
+    return min(a_max, a)
+
+
+@njit
+def _max_scale(b0, b1, b2, a0, a1, a2, u0, u1, u2, d0, d1, d2):
+    """Largest s in [0, 1] with -dn_i <= base_i + s add_i <= up_i for every i (0 if base violates)."""
+    sc = 1.0
+    for i in range(3):
+        b = b0 if i == 0 else (b1 if i == 1 else b2)
+        a = a0 if i == 0 else (a1 if i == 1 else a2)
+        if a > 1e-12:
+            up = u0 if i == 0 else (u1 if i == 1 else u2)
+            sc = min(sc, (up - b) / a)
+        elif a < -1e-12:
+            dn = d0 if i == 0 else (d1 if i == 1 else d2)
+            sc = min(sc, (-dn - b) / a)
+    return max(0.0, sc)
+
+
+@njit
+def limit_core(s, n, k, ka, ax, ay, al, w0, w1, w2, out, o):
+    """`WheelTraction.limit` (ka: the allocation's kernel parameters): a_cmd (3), scale, the bounds
+    (3) and the forces (3) into out[o:o+10]."""
+    force_limits_core(ka, w0, w1, w2, 0.95, out, o)   # lo, hi: scratch in the output's slots
+    lo0, lo1, lo2, hi0, hi1, hi2 = out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5]
+    fl0, fl1, fl2 = s[_FLIM], s[_FLIM + 1], s[_FLIM + 2]
+    up0, up1, up2 = min(fl0, hi0), min(fl1, hi1), min(fl2, hi2)
+    dn0, dn1, dn2 = min(fl0, lo0), min(fl1, lo1), min(fl2, lo2)
+    ft0 = k[_FT] * ax + k[_FT + 1] * ay
+    ft1 = k[_FT + 2] * ax + k[_FT + 3] * ay
+    ft2 = k[_FT + 4] * ax + k[_FT + 5] * ay
+    fr0, fr1, fr2 = k[_FR] * al, k[_FR + 1] * al, k[_FR + 2] * al
+    sr = _max_scale(0.0, 0.0, 0.0, fr0, fr1, fr2, up0, up1, up2, dn0, dn1, dn2)
+    fr0, fr1, fr2 = fr0 * sr, fr1 * sr, fr2 * sr
+    sc = _max_scale(fr0, fr1, fr2, ft0, ft1, ft2, up0, up1, up2, dn0, dn1, dn2)
+    for i in range(3):
+        fri = fr0 if i == 0 else (fr1 if i == 1 else fr2)
+        fti = ft0 if i == 0 else (ft1 if i == 1 else ft2)
+        up = up0 if i == 0 else (up1 if i == 1 else up2)
+        dn = dn0 if i == 0 else (dn1 if i == 1 else dn2)
+        f = fri + sc * fti
+        s[_SIGN + i] = 1.0 if f > 1e-6 else (-1.0 if f < -1e-6 else 0.0)
+        bound = up if f >= 0.0 else dn   # in the direction of the force
+        # commanded to the friction limit (not the motor's): then the slip tells about the floor
+        at = abs(f) >= 0.98 * bound and (sc < 1.0 or sr < 1.0) and bound >= 0.999 * s[_FLIM + i]
+        n[_ATL + i] = 1 if at else 0
+        out[o + 4 + i] = bound
+        out[o + 7 + i] = f
+    out[o], out[o + 1], out[o + 2], out[o + 3] = sc * ax, sc * ay, sr * al, sc
+
+
 class WheelTraction:
     """State and per-tick work of the wheel method. Order in a tick: `update(slip, a_local)` with the
     fused observer's slips, then `planner_a_max(...)`, then `limit(a_cmd_local, rim_ref)` in the
-    controller before the allocation."""
+    controller before the allocation. The state is in arrays, the work in compiled kernels
+    (cosim.jit); the attributes below are views of it as lists."""
 
     def __init__(self, p: WheelTractionParams, alloc: Allocation, g: float = 9.81, dt: float = 1e-3):
         self.p, self.alloc, self.dt = p, alloc, dt
         ap = alloc.p
         self.m, self.g = ap.m, g
-        self.mu = [p.mu_prior] * 3
-        self.mu_plan = [p.mu_prior] * 3
-        self.slip_e = [0.0, 0.0, 0.0]
-        self.N = [ap.m * g / 3.0] * 3
-        self._engaged = [False, False, False]
-        self._at_limit = [False, False, False]
-        self._engaged_ticks = [0, 0, 0]
-        self._force_prev = [0.0, 0.0, 0.0]
-        self._a_plan = math.inf
-        self._sign = [0.0, 0.0, 0.0]
-        self._f_lim = [0.0, 0.0, 0.0]
+        self._s = st = np.zeros(_NS)
+        self._n = np.zeros(_NN, dtype=np.int64)
+        st[_MU:_MU + 3] = p.mu_prior
+        st[_MUP:_MUP + 3] = p.mu_prior
+        st[_LOAD:_LOAD + 3] = ap.m * g / 3.0
+        st[_APLAN] = math.inf
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
         # Load model: [1 1 1; p_x; p_y] N = [m g; -h m ax; -h m ay], p_i the wheel positions
         # (p_ix, p_iy) = (R_i d_iy, -R_i d_ix) (as in the plant's moment balance, design.md 4).
@@ -133,125 +270,60 @@ class WheelTraction:
         Mt = alloc.MinvT
         self._ft = [(ap.m * Mt[i][0], ap.m * Mt[i][1]) for i in range(3)]
         self._fr = [ap.J_z * Mt[i][2] for i in range(3)]
-        self.flags = [False, False, False]
-        self.mu_used = [0.0, 0.0, 0.0]
-        self._flag_run = [0, 0, 0]
+        self._k = np.array([p.slip_target, p.slip_flag, p.kp, p.ki, p.mu_prior, p.mu_min, p.mu_max,
+                            p.recover_rate, p.plan_release, p.plan_margin, p.h_cog, ap.m, g, dt]
+                           + [v for row in self._Ainv for v in row] + [v for f in self._ft for v in f]
+                           + list(self._fr), dtype=float)
+        self._out = np.zeros(10)
+
+    # -- views of the state ------------------------------------------------------------------------
+    mu = property(lambda self: self._s[_MU:_MU + 3].tolist(), doc="friction estimate per wheel")
+    mu_plan = property(lambda self: self._s[_MUP:_MUP + 3].tolist(), doc="the planner's friction per wheel")
+    slip_e = property(lambda self: self._s[_SLE:_SLE + 3].tolist(), doc="slip in the direction of the force")
+    N = property(lambda self: self._s[_LOAD:_LOAD + 3].tolist(), doc="loads (N) of the last update")
+    mu_used = property(lambda self: self._s[_MUU:_MUU + 3].tolist(), doc="|f_i| / N_i delivered")
+    _f_lim = property(lambda self: self._s[_FLIM:_FLIM + 3].tolist())
+    flags = property(lambda self: [bool(v) for v in self._n[_FLG:_FLG + 3]], doc="slip episode per wheel")
 
     # -- loads and friction ------------------------------------------------------------------------
     def loads(self, ax_l: float, ay_l: float) -> list[float]:
-        h, m = self.p.h_cog, self.m
-        b = (m * self.g, -h * m * ax_l, -h * m * ay_l)
-        Ai = self._Ainv
-        return [max(0.0, Ai[i][0] * b[0] + Ai[i][1] * b[1] + Ai[i][2] * b[2]) for i in range(3)]
+        s = self._s.copy()
+        _loads(s, self._k, float(ax_l), float(ay_l))
+        return s[_LOAD:_LOAD + 3].tolist()
 
     def update(self, slip, a_local, force) -> None:
         """Per tick, before the planner: slips from the fused observer, the measured local
         acceleration (for the loads), the contact forces the wheels delivered (from the motor
         currents: a wheel the motor cannot drive to its limit shows no grip, only its limit).
         Updates the friction estimates and this tick's force limits."""
-        p, dt = self.p, self.dt
-        self.N = N = self.loads(float(a_local[0]), float(a_local[1]))
-        lt = p.slip_target
-        for i in range(3):
-            self.mu_used[i] = abs(force[i]) / N[i] if N[i] > 0.0 else 0.0
-            # at the friction limit: the force delivered reached last tick's friction bound
-            at = self._at_limit[i] and abs(force[i]) >= 0.95 * self._f_lim[i]
-            # evidence only from a force held in one direction (not a command that flips)
-            same = force[i] * self._force_prev[i] > 0.0
-            self._engaged_ticks[i] = self._engaged_ticks[i] + 1 if (at and same) else 0
-            self._force_prev[i] = force[i]
-            self._engaged[i] = at
-            sg = self._sign[i]
-            lam = slip[i] * sg if sg != 0.0 else abs(slip[i])
-            self.slip_e[i] = lam
-            mu = self.mu[i]
-            if lam > lt:       # past the target: the floor gives less than this
-                mu += p.ki * (lt - lam) * dt
-            elif self._engaged_ticks[i] >= EVIDENCE_TICKS and lam < 0.5 * lt:
-                # held at its limit for a while and clearly below the target: the floor gives more;
-                # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
-                # Near the target is no evidence: a motor that cannot quite deliver looks the same.
-                mu += min(p.ki * (0.5 * lt - lam), p.recover_rate) * dt
-            elif mu < p.mu_prior and self.mu_used[i] >= PROBE_USAGE * mu and lam < 0.5 * lt:
-                # pushing hard and still below the slip target: probe back up toward the prior
-                # (after a wet patch the grip is found again); above the prior only with evidence
-                mu = min(p.mu_prior, mu + p.recover_rate * dt)
-            # else: no evidence (cruising, standing): the estimate is kept, not forgotten
-            mu = min(p.mu_max, max(p.mu_min, mu))
-            self.mu[i] = mu
-            self.mu_plan[i] = min(mu, self.mu_plan[i] + p.plan_release * dt)
-            cut = p.kp * (lam - lt) if lam > lt else 0.0
-            self._f_lim[i] = max(p.mu_min, mu - cut) * N[i]
-            # episode flags, debounced over 2 ticks like the other slip sources
-            self._flag_run[i] = self._flag_run[i] + 1 if abs(slip[i]) > p.slip_flag else 0
-            self.flags[i] = self._flag_run[i] >= 2
+        _update_core(self._s, self._n, self._k, float(slip[0]), float(slip[1]), float(slip[2]),
+                     float(a_local[0]), float(a_local[1]), float(force[0]), float(force[1]), float(force[2]))
 
     def available_accel(self, ux: float, uy: float) -> float:
         """Largest acceleration (m/s^2) along the local unit direction (ux, uy) that every wheel can
         transmit with its planning friction (`mu_plan`), loads shifted by that acceleration."""
-        Ai, h, m, g = self._Ainv, self.p.h_cog, self.m, self.g
-        best = math.inf
-        for i in range(3):
-            f = abs(self._ft[i][0] * ux + self._ft[i][1] * uy)
-            n0 = Ai[i][0] * m * g
-            dn = -h * m * (Ai[i][1] * ux + Ai[i][2] * uy)   # dN_i per m/s^2 along u
-            mu = self.mu_plan[i]
-            den = f - mu * dn
-            if den > 1e-9:
-                best = min(best, mu * n0 / den)
-        return best
+        return _available_core(self._s, self._k, float(ux), float(uy))
 
     def planner_a_max(self, a_max: float, dir_global, phi: float, braking: bool = False) -> float:
         """The planner's a_max: the scenario's, or the floor's (both ways along the direction of
         travel, times plan_margin) if that is lower. While the reference brakes the floor's limit
         may fall but not rise: a braking plan made with one a_max and finished with a larger one
         makes the report's planner chatter between braking and driving."""
-        gx, gy = dir_global
-        n = math.hypot(gx, gy)
-        if n < 1e-9:
-            return a_max
-        c, s = math.cos(phi), math.sin(phi)
-        ux, uy = (c * gx + s * gy) / n, (-s * gx + c * gy) / n
-        a = min(self.available_accel(ux, uy), self.available_accel(-ux, -uy)) * self.p.plan_margin
-        if braking:
-            a = min(a, self._a_plan)
-        self._a_plan = a
-        return min(a_max, a)
+        return _planner_a_max_core(self._s, self._k, float(a_max), float(dir_global[0]), float(dir_global[1]),
+                                   float(phi), bool(braking))
 
     # -- force-limited allocation ------------------------------------------------------------------
     def limit(self, a_cmd, rim_ref) -> WheelTractionOutput:
         """Scale the commanded local acceleration (ax, ay, phiddot) so that no wheel's contact force
         exceeds its friction or motor limit: rotation first, then the largest translation scale."""
-        lo, hi = self.alloc.force_limits(rim_ref)
-        fl = self._f_lim
-        up = [min(fl[i], hi[i]) for i in range(3)]
-        dn = [min(fl[i], lo[i]) for i in range(3)]
-        ax, ay, al = a_cmd
-        ft = [self._ft[i][0] * ax + self._ft[i][1] * ay for i in range(3)]
-        fr = [self._fr[i] * al for i in range(3)]
-        sr = _max_scale([0.0] * 3, fr, up, dn)
-        fr = [v * sr for v in fr]
-        s = _max_scale(fr, ft, up, dn)
-        f = [fr[i] + s * ft[i] for i in range(3)]
-        for i in range(3):
-            self._sign[i] = 1.0 if f[i] > 1e-6 else (-1.0 if f[i] < -1e-6 else 0.0)
-            bound = up[i] if f[i] >= 0.0 else dn[i]
-            # commanded to the friction limit (not the motor's): then the slip tells about the floor
-            self._at_limit[i] = abs(f[i]) >= 0.98 * bound and (s < 1.0 or sr < 1.0) and bound >= 0.999 * fl[i]
-        bounds = [up[i] if f[i] >= 0.0 else dn[i] for i in range(3)]   # in the direction of the force
-        return WheelTractionOutput([s * ax, s * ay, sr * al], s, bounds, f)
+        out = self._out
+        limit_core(self._s, self._n, self._k, self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
+                   float(rim_ref[0]), float(rim_ref[1]), float(rim_ref[2]), out, 0)
+        return _limit_output(out.tolist(), 0)
 
 
-def _max_scale(base, add, up, dn) -> float:
-    """Largest s in [0, 1] with -dn_i <= base_i + s add_i <= up_i for every i (0 if base violates)."""
-    s = 1.0
-    for i in range(3):
-        b, a = base[i], add[i]
-        if a > 1e-12:
-            s = min(s, (up[i] - b) / a)
-        elif a < -1e-12:
-            s = min(s, (-dn[i] - b) / a)
-    return max(0.0, s)
+def _limit_output(v: list, o: int) -> WheelTractionOutput:
+    return WheelTractionOutput(v[o:o + 3], v[o + 3], v[o + 4:o + 7], v[o + 7:o + 10])
 
 
 def _inv3(A):

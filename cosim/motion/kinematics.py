@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from cosim.jit import njit
+
 SQRT3 = math.sqrt(3.0)
 
 #: Drive directions d_i of wheels 1..3 in the local frame (rows).
@@ -90,6 +92,10 @@ class Kinematics:
 def wrap_angle(a: float) -> float:
     """Angle in (-pi, pi] (the one angle wrap of the project)."""
     return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+
+
+#: The same function compiled, for the numba cores (cosim.jit) to call.
+wrap_angle_jit = njit(wrap_angle)
 
 
 def rot(phi: float) -> np.ndarray:

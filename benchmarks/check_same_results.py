@@ -1,0 +1,124 @@
+"""Guard for speed work: every built-in scenario's results, before and after a change, for the same seed.
+
+    .venv/bin/python benchmarks/check_same_results.py save BASE.pkl      # before the change
+    .venv/bin/python benchmarks/check_same_results.py compare BASE.pkl   # after: prints differences
+
+Each scenario runs twice: with the full MCAP log (every message decoded and kept, numbers flattened
+per topic and field) and without a log (the summary). `compare` runs them again and prints, per
+scenario, the largest relative difference over the summaries and every logged number
+(|a - b| / max(|a|, |b|, 1e-12); booleans, strings, counts must be equal), and exits 1 if any exceeds
+--rtol (default 1e-9). Wall time and the real-time factor are not compared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pickle
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+SKIP_SUMMARY = {"wall_time_s", "log_path"}
+
+
+def _flatten(prefix, value, out):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}", v, out)
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _flatten(f"{prefix}[{i}]", v, out)
+    else:
+        out.setdefault(prefix, []).append(value)
+
+
+def run_one(name: str) -> dict:
+    import dataclasses
+
+    from cosim.api import Simulation, load_scenario
+    from cosim.logging.reader import read_messages
+
+    with tempfile.TemporaryDirectory(prefix="same-") as tmp:
+        path = Path(tmp) / f"{name}.mcap"
+        s_log = Simulation(load_scenario(name), path).run()
+        values: dict[str, list] = {}
+        times: dict[str, list] = {}
+        for topic, t_ns, payload in read_messages(path):
+            times.setdefault(topic, []).append(t_ns)
+            if topic == "/events":
+                payload = {k: v for k, v in payload.items() if k not in ("timestamp",)}
+            _flatten(topic, payload, values)
+    s_nolog = Simulation(load_scenario(name), None).run()
+    summ = {}
+    for tag, s in (("log", s_log), ("nolog", s_nolog)):
+        for k, v in dataclasses.asdict(s).items():
+            if k not in SKIP_SUMMARY:
+                summ[f"summary[{tag}].{k}"] = [v]
+    return {"values": values, "times": times, "summary": summ}
+
+
+def _diff(a, b) -> float:
+    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str) or isinstance(b, str) or a is None or b is None:
+        return 0.0 if a == b else math.inf
+    a, b = float(a), float(b)
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    return abs(a - b) / max(abs(a), abs(b), 1e-12)
+
+
+def compare(base: dict, new: dict, rtol: float) -> bool:
+    ok = True
+    for name in sorted(base):
+        b, n = base[name], new[name]
+        worst, where, bad = 0.0, None, []
+        if b["times"] != n["times"]:
+            bad.append("message times or counts differ: " + ", ".join(
+                f"{t} {len(b['times'].get(t, []))}->{len(n['times'].get(t, []))}"
+                for t in sorted(set(b["times"]) | set(n["times"])) if b["times"].get(t) != n["times"].get(t)))
+        for group in ("summary", "values"):
+            keys = set(b[group]) | set(n[group])
+            for key in sorted(keys):
+                va, vb = b[group].get(key), n[group].get(key)
+                if va is None or vb is None or len(va) != len(vb):
+                    bad.append(f"{key}: missing or different length")
+                    continue
+                for i, (x, y) in enumerate(zip(va, vb)):
+                    d = _diff(x, y)
+                    if d > worst:
+                        worst, where = d, f"{key}[msg {i}]: {x!r} -> {y!r}"
+        flag = "ok" if worst <= rtol and not bad else "DIFFERS"
+        ok &= flag == "ok"
+        print(f"  {name:<16} {flag:<8} max rel diff {worst:.3g}" + (f"  at {where}" if worst else ""))
+        for line in bad[:5]:
+            print(f"      {line}")
+    return ok
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("action", choices=("save", "compare"))
+    ap.add_argument("file")
+    ap.add_argument("--rtol", type=float, default=1e-9)
+    ap.add_argument("--only", nargs="*", help="scenario names (default: all built-in)")
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args(argv)
+    from cosim.scenario import builtin_names
+
+    names = args.only or list(builtin_names())
+    with ProcessPoolExecutor(args.jobs) as ex:
+        results = dict(zip(names, ex.map(run_one, names)))
+    if args.action == "save":
+        Path(args.file).write_bytes(pickle.dumps(results))
+        print(f"saved {len(results)} scenarios to {args.file}")
+        return 0
+    base = pickle.loads(Path(args.file).read_bytes())
+    base = {k: v for k, v in base.items() if k in results}
+    return 0 if compare(base, results, args.rtol) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
