@@ -23,9 +23,9 @@ on time, for any latency, for dropped frames and for frames arriving out of orde
 would need a clone per frame in flight, taken at a camera instant the observer does not know (frames are
 dropped), so it was not chosen. Cost: ~70 extra ticks per frame, measured in benchmarks/bench_observer.py.
 
-Backends: "lean" (plain Python floats, the upper triangle of P; the default, per-tick path) and "filterpy"
-(three filterpy KalmanFilter objects, the reference). Both run the same equations; tests check that
-they agree.
+Backends: "lean" (the default, per-tick path: compiled kernels on arrays, the upper triangle of P,
+cosim.jit) and "filterpy" (three filterpy KalmanFilter objects driven by the Python code below, the
+reference). Both run the same equations; tests check that they agree.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from cosim.errors import CosimError, require_finite
-from cosim.motion.kinematics import wrap_angle
+from cosim.jit import njit
+from cosim.motion.kinematics import wrap_angle, wrap_angle_jit
 from observers.noise_models import (ObserverTuning, SensorModel, jerk_q, offset_q, odometry_pose_var,
                                     vision_var)
 from observers.odometry import check_counts, rotate_increment
@@ -249,82 +250,219 @@ def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadySta
 
 
 # ---------------------------------------------------------------------------------------------------
-# Filter cores: same equations, two implementations. State per axis (o, v, a, b).
+# Filter cores: same equations, two implementations (compiled, and filterpy as the reference).
+# State per axis (o, v, a, b).
 
 
 _UPPER = tuple((i, j) for i in range(4) for j in range(i, 4))   # P's upper triangle, row-major
 
 
-class _LeanCore:
-    """All three axes in plain Python floats: cheaper than numpy on 4-vectors (a numpy call costs about
-    as much as the ~80 flops of one axis). X: 3 tuples (o, v, a, b); P: 3 tuples of the 10 upper-triangle
-    entries (oo, ov, oa, ob, vv, va, vb, aa, ab, bb). Tuples are never mutated, so a snapshot for the
-    replay buffer is just the two references."""
+@njit
+def _predict(X, P, Q, T, h):
+    """x' = F x, P' = F P F^T + Q on the three axes (P, Q: upper triangles, see `_UPPER`)."""
+    for k in range(3):
+        o, v, a = X[k, 0], X[k, 1], X[k, 2]
+        oo, ov, oa, ob, vv, va, vb, aa, ab, bb = (P[k, 0], P[k, 1], P[k, 2], P[k, 3], P[k, 4], P[k, 5],
+                                                  P[k, 6], P[k, 7], P[k, 8], P[k, 9])
+        X[k, 0], X[k, 1] = o + T * v + h * a, v + T * a
+        # u_i = P f_i for the rows f_o = (1, T, h, 0), f_v = (0, 1, T, 0) of F; P' = F P F^T.
+        uo_o, uo_v, uo_a = oo + T * ov + h * oa, ov + T * vv + h * va, oa + T * va + h * aa
+        uv_o, uv_v, uv_a = ov + T * oa, vv + T * va, va + T * aa
+        P[k, 0] = uo_o + T * uo_v + h * uo_a + Q[k, 0]
+        P[k, 1] = uv_o + T * uv_v + h * uv_a + Q[k, 1]
+        P[k, 2] = oa + T * va + h * aa + Q[k, 2]
+        P[k, 3] = ob + T * vb + h * ab + Q[k, 3]
+        P[k, 4] = uv_v + T * uv_a + Q[k, 4]
+        P[k, 5] = va + T * aa + Q[k, 5]
+        P[k, 6] = vb + T * ab + Q[k, 6]
+        P[k, 7] = aa + Q[k, 7]
+        P[k, 8] = ab + Q[k, 8]
+        P[k, 9] = bb + Q[k, 9]
 
-    def __init__(self, F, Q, X0, P0):
-        self.dt, self.h = float(F[0, 1]), float(F[0, 2])
-        self.Q = tuple(tuple(float(q[i, j]) for i, j in _UPPER) for q in Q)
-        self.X = tuple(tuple(float(v) for v in x) for x in X0)
-        self.P = tuple(tuple(float(p[i, j]) for i, j in _UPPER) for p in P0)
 
-    def predict(self):
-        T, h = self.dt, self.h
-        Xn, Pn = [], []
-        for (o, v, a, b), (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), q in zip(self.X, self.P, self.Q):
-            Xn.append((o + T * v + h * a, v + T * a, a, b))
-            # u_i = P f_i for the rows f_o = (1, T, h, 0), f_v = (0, 1, T, 0) of F; P' = F P F^T.
-            uo_o, uo_v, uo_a = oo + T * ov + h * oa, ov + T * vv + h * va, oa + T * va + h * aa
-            uv_o, uv_v, uv_a = ov + T * oa, vv + T * va, va + T * aa
-            Pn.append((uo_o + T * uo_v + h * uo_a + q[0], uv_o + T * uv_v + h * uv_a + q[1],
-                       oa + T * va + h * aa + q[2], ob + T * vb + h * ab + q[3],
-                       uv_v + T * uv_a + q[4], va + T * aa + q[5], vb + T * ab + q[6],
-                       aa + q[7], ab + q[8], bb + q[9]))
-        self.X, self.P = tuple(Xn), tuple(Pn)
+@njit
+def _update_odometry(X, P, z0, z1, z2, r):
+    """Scalar measurement of o per axis: c = P e_o, K = c / (c_o + r), P -= c c^T / s."""
+    for k in range(3):
+        zk = z0 if k == 0 else (z1 if k == 1 else z2)
+        o, v, a, b = X[k, 0], X[k, 1], X[k, 2], X[k, 3]
+        oo, ov, oa, ob, vv, va, vb, aa, ab, bb = (P[k, 0], P[k, 1], P[k, 2], P[k, 3], P[k, 4], P[k, 5],
+                                                  P[k, 6], P[k, 7], P[k, 8], P[k, 9])
+        s = oo + r[k]
+        g = (zk - o) / s
+        X[k, 0], X[k, 1], X[k, 2], X[k, 3] = o + oo * g, v + ov * g, a + oa * g, b + ob * g
+        ko, kv, ka, kb = oo / s, ov / s, oa / s, ob / s
+        P[k, 0], P[k, 1], P[k, 2], P[k, 3] = oo - ko * oo, ov - ko * ov, oa - ko * oa, ob - ko * ob
+        P[k, 4], P[k, 5], P[k, 6] = vv - kv * ov, va - kv * oa, vb - kv * ob
+        P[k, 7], P[k, 8], P[k, 9] = aa - ka * oa, ab - ka * ob, bb - kb * ob
 
-    def update_odometry(self, z, r):
-        # Scalar measurement of o per axis: c = P e_o, K = c / (c_o + r), P -= c c^T / s.
-        Xn, Pn = [], []
-        for (o, v, a, b), (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), zk, rk in zip(self.X, self.P, z, r):
-            s = oo + rk
-            g = (zk - o) / s
-            Xn.append((o + oo * g, v + ov * g, a + oa * g, b + ob * g))
-            ko, kv, ka, kb = oo / s, ov / s, oa / s, ob / s
-            Pn.append((oo - ko * oo, ov - ko * ov, oa - ko * oa, ob - ko * ob, vv - kv * ov, va - kv * oa,
-                       vb - kv * ob, aa - ka * oa, ab - ka * ob, bb - kb * ob))
-        self.X, self.P = tuple(Xn), tuple(Pn)
 
-    def update_axis(self, k, h, z, r, wrap=False):
-        oo, ov, oa, ob, vv, va, vb, aa, ab, bb = self.P[k]
-        h0, h1, h2, h3 = (float(v) for v in h)
-        c = (oo * h0 + ov * h1 + oa * h2 + ob * h3, ov * h0 + vv * h1 + va * h2 + vb * h3,
-             oa * h0 + va * h1 + aa * h2 + ab * h3, ob * h0 + vb * h1 + ab * h2 + bb * h3)
-        s = h0 * c[0] + h1 * c[1] + h2 * c[2] + h3 * c[3] + r
-        x = self.X[k]
-        innov = z - (h0 * x[0] + h1 * x[1] + h2 * x[2] + h3 * x[3])
-        if wrap:
-            innov = wrap_angle(innov)
-        g = innov / s
-        X, P = list(self.X), list(self.P)
-        X[k] = (x[0] + c[0] * g, x[1] + c[1] * g, x[2] + c[2] * g, x[3] + c[3] * g)
-        P[k] = tuple(self.P[k][n] - c[i] * c[j] / s for n, (i, j) in enumerate(_UPPER))
-        self.X, self.P = tuple(X), tuple(P)
+@njit
+def _update_axis(X, P, k, h0, h1, h2, h3, z, r, wrap):
+    """One scalar measurement h . x of axis k (wrap: the innovation is an angle)."""
+    oo, ov, oa, ob, vv, va, vb, aa, ab, bb = (P[k, 0], P[k, 1], P[k, 2], P[k, 3], P[k, 4], P[k, 5],
+                                              P[k, 6], P[k, 7], P[k, 8], P[k, 9])
+    c0 = oo * h0 + ov * h1 + oa * h2 + ob * h3
+    c1 = ov * h0 + vv * h1 + va * h2 + vb * h3
+    c2 = oa * h0 + va * h1 + aa * h2 + ab * h3
+    c3 = ob * h0 + vb * h1 + ab * h2 + bb * h3
+    s = h0 * c0 + h1 * c1 + h2 * c2 + h3 * c3 + r
+    innov = z - (h0 * X[k, 0] + h1 * X[k, 1] + h2 * X[k, 2] + h3 * X[k, 3])
+    if wrap:
+        innov = wrap_angle_jit(innov)
+    g = innov / s
+    X[k, 0] += c0 * g
+    X[k, 1] += c1 * g
+    X[k, 2] += c2 * g
+    X[k, 3] += c3 * g
+    n = 0
+    for i in range(4):
+        ci = c0 if i == 0 else (c1 if i == 1 else (c2 if i == 2 else c3))
+        for j in range(i, 4):
+            cj = c0 if j == 0 else (c1 if j == 1 else (c2 if j == 2 else c3))
+            P[k, n] = P[k, n] - ci * cj / s
+            n += 1
 
-    def snapshot(self):
-        return self.X, self.P
 
-    def restore(self, snap):
-        self.X, self.P = snap
+@njit
+def _apply_vision(X, P, r_vis, z0, z1, z2, tau):
+    h2 = 0.5 * tau * tau                    # p(t_taken) = o + v tau + a tau^2/2 - b
+    _update_axis(X, P, 0, 1.0, tau, h2, -1.0, z0, r_vis[0], False)
+    _update_axis(X, P, 1, 1.0, tau, h2, -1.0, z1, r_vis[1], False)
+    _update_axis(X, P, 2, 1.0, tau, h2, -1.0, z2, r_vis[2], True)
+
+
+@njit
+def _rotate_increment(d0, d1, d2, phi_start):
+    """`observers.odometry.rotate_increment`: the global displacement, with the mid-tick heading."""
+    mid = phi_start + 0.5 * d2
+    c, s = math.cos(mid), math.sin(mid)
+    return c * d0 - s * d1, s * d0 + c * d1, d2
+
+
+# Integer state of the compiled observer: last tick, t0 (ns), frames rejected and used.
+_I_TICK, _I_T0, _I_REJ, _I_USED = 0, 1, 2, 3
+
+
+@njit
+def _lean_step(X, P, Q, r_enc, Minv, st, odo, cnt, hX, hP, hz, hd, hnv, T, h, dt_ns, t_ns, c0, c1, c2):
+    """One tick of the compiled ("lean") observer: odometry increment, predict, update, ring buffer.
+    Returns False (and changes nothing) when t_ns is not the next tick."""
+    n = hX.shape[0]
+    if st[_I_TICK] < 0:
+        st[_I_T0] = t_ns
+        cnt[0], cnt[1], cnt[2] = c0, c1, c2
+        st[_I_TICK] = 0
+        i = 0
+        d_l0 = d_l1 = d_l2 = 0.0
+    else:
+        expected = st[_I_T0] + (st[_I_TICK] + 1) * dt_ns
+        if t_ns != expected:
+            return False
+        d0, d1, d2 = c0 - cnt[0], c1 - cnt[1], c2 - cnt[2]
+        d_l0 = Minv[0, 0] * d0 + Minv[0, 1] * d1 + Minv[0, 2] * d2
+        d_l1 = Minv[1, 0] * d0 + Minv[1, 1] * d1 + Minv[1, 2] * d2
+        d_l2 = Minv[2, 0] * d0 + Minv[2, 1] * d1 + Minv[2, 2] * d2
+        cnt[0], cnt[1], cnt[2] = c0, c1, c2
+        dx, dy, dphi = _rotate_increment(d_l0, d_l1, d_l2, X[2, 0] - X[2, 3])
+        odo[0], odo[1], odo[2] = odo[0] + dx, odo[1] + dy, odo[2] + dphi
+        st[_I_TICK] += 1
+        _predict(X, P, Q, T, h)
+        _update_odometry(X, P, odo[0], odo[1], odo[2], r_enc)
+        i = st[_I_TICK] % n
+    hX[i] = X
+    hP[i] = P
+    hz[i, 0], hz[i, 1], hz[i, 2] = odo[0], odo[1], odo[2]
+    hd[i, 0], hd[i, 1], hd[i, 2] = d_l0, d_l1, d_l2
+    hnv[i] = 0
+    return True
+
+
+@njit
+def _lean_vision(X, P, Q, r_enc, r_vis, st, odo, hX, hP, hz, hd, hv, hnv, T, h, dt_ns, z0, z1, z2, t_taken):
+    """A frame taken at t_taken: roll back to the stored tick just before it, apply it there, re-run
+    the filter to now (rotating the stored increments with the corrected heading, re-applying other
+    frames on the way). Returns 1 used, 0 rejected (too old), -1 no room for it in the buffer."""
+    n = hX.shape[0]
+    t0, tick = st[_I_T0], st[_I_TICK]
+    j = (t_taken - t0) // dt_ns          # stored tick at or just before t_taken
+    if j < 0 or j <= tick - n:
+        st[_I_REJ] += 1                  # too old: keep running without it
+        return 0
+    i = j % n
+    m = hnv[i]
+    if m >= hv.shape[1]:
+        return -1
+    tau = (t_taken - t0 - j * dt_ns) * 1e-9
+    hv[i, m, 0], hv[i, m, 1], hv[i, m, 2], hv[i, m, 3] = z0, z1, z2, tau
+    hnv[i] = m + 1
+    X[:] = hX[i]
+    P[:] = hP[i]
+    _apply_vision(X, P, r_vis, z0, z1, z2, tau)
+    hX[i] = X
+    hP[i] = P
+    ox, oy, ophi = hz[i, 0], hz[i, 1], hz[i, 2]
+    for k in range(j + 1, tick + 1):
+        ik = k % n
+        # The frame changed the heading: rotate the stored local increments again with it,
+        # so that the replay is the filter that had the frame on time.
+        dx, dy, dphi = _rotate_increment(hd[ik, 0], hd[ik, 1], hd[ik, 2], X[2, 0] - X[2, 3])
+        ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
+        hz[ik, 0], hz[ik, 1], hz[ik, 2] = ox, oy, ophi
+        _predict(X, P, Q, T, h)
+        _update_odometry(X, P, ox, oy, ophi, r_enc)
+        for e in range(hnv[ik]):
+            _apply_vision(X, P, r_vis, hv[ik, e, 0], hv[ik, e, 1], hv[ik, e, 2], hv[ik, e, 3])
+        hX[ik] = X
+        hP[ik] = P
+    odo[0], odo[1], odo[2] = ox, oy, ophi
+    st[_I_USED] += 1
+    return 1
+
+
+@njit
+def _lean_estimate(X, P, out):
+    """x y phi vx vy phidot ax ay phiddot, var (9), a_local (2), var_a_local (2), offset (3)."""
+    for k in range(3):
+        out[k] = X[k, 0] - X[k, 3]
+        out[3 + k] = X[k, 1]
+        out[6 + k] = X[k, 2]
+        # upper-triangle indices: oo 0, ob 3, vv 4, aa 7, bb 9
+        out[9 + k] = P[k, 0] + P[k, 9] - 2.0 * P[k, 3]
+        out[12 + k] = P[k, 4]
+        out[15 + k] = P[k, 7]
+        out[22 + k] = X[k, 3]
+    c, s = math.cos(out[2]), math.sin(out[2])
+    ax, ay = X[0, 2], X[1, 2]
+    vxx, vyy = out[15], out[16]
+    out[18], out[19] = c * ax + s * ay, -s * ax + c * ay
+    out[20], out[21] = c * c * vxx + s * s * vyy, s * s * vxx + c * c * vyy
+
+
+class _CompiledCore:
+    """All three axes in arrays, the tick's work in compiled kernels (`_lean_step`, `_lean_vision`,
+    cosim.jit), with the ring buffer of the vision replay. X: (3, 4) (o, v, a, b); P: (3, 10), the
+    upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb)."""
+
+    def __init__(self, F, Q, X0, P0, n):
+        self.T, self.h = float(F[0, 1]), float(F[0, 2])
+        self.Q = np.array([[q[i, j] for i, j in _UPPER] for q in Q])
+        self.X = np.array(X0, dtype=float)
+        self.P = np.array([[p[i, j] for i, j in _UPPER] for p in P0])
+        self.hX, self.hP = np.zeros((n, 3, 4)), np.zeros((n, 3, 10))
+        self.hz, self.hd = np.zeros((n, 3)), np.zeros((n, 3))
+        self.hv, self.hnv = np.zeros((n, 2, 4)), np.zeros(n, dtype=np.int64)   # frames stored per tick
 
     def get(self):
         P = np.empty((3, 4, 4))
         for k, p in enumerate(self.P):
             for n, (i, j) in enumerate(_UPPER):
                 P[k, i, j] = P[k, j, i] = p[n]
-        return np.array(self.X), P
+        return self.X.copy(), P
 
     def set(self, X, P):
-        self.X = tuple(tuple(float(v) for v in x) for x in X)
-        self.P = tuple(tuple(float(p[i, j]) for i, j in _UPPER) for p in P)
+        self.X[:] = X
+        self.P[:] = [[p[i, j] for i, j in _UPPER] for p in P]
 
 
 class _FilterpyCore:
@@ -396,11 +534,20 @@ class KalmanObserver:
         self._M_inv_step = tuple(tuple(float(v) for v in row) for row in m.kinematics.M_inv * m.rim_step)
         X0 = np.zeros((3, 4))
         X0[:, _O] = params.initial_pose
-        core_cls = _LeanCore if params.backend == "lean" else _FilterpyCore
-        self._core = core_cls(transition(m.dt), process_noise(m, params.tuning), X0,
-                              initial_covariance(params))
         n = max(2, int(math.ceil(params.buffer_time / m.dt)) + 1)
         self._n = n
+        self._lean = params.backend == "lean"
+        if self._lean:
+            self._core = _CompiledCore(transition(m.dt), process_noise(m, params.tuning), X0,
+                                       initial_covariance(params), n)
+            self._st = np.array([-1, 0, 0, 0], dtype=np.int64)     # tick, t0, rejected, used
+            self._odo_a = np.array(params.initial_pose, dtype=float)
+            self._cnt = np.zeros(3)
+            self._Minv = np.array(self._M_inv_step)
+            self._r_enc_a, self._r_vis_a = np.array(self._r_enc), np.array(self._r_vis)
+            return
+        self._core = _FilterpyCore(transition(m.dt), process_noise(m, params.tuning), X0,
+                                   initial_covariance(params))
         # Ring buffer per tick: the core's posterior snapshot, the odometry pose o fed to the filter,
         # the tick's local increment (to re-rotate it on replay) and the frames applied at that tick.
         self._hist_snap: list = [None] * n
@@ -422,6 +569,8 @@ class KalmanObserver:
         iterable of samples (x, y, phi, t_taken_ns) that arrived in this tick."""
         counts = _counts3(encoder_counts)
         t_ns = int(t_ns)
+        if self._lean:
+            return self._step_lean(t_ns, counts, vision)
         if self._tick < 0:
             self._t0_ns = t_ns
             self._counts = counts
@@ -448,18 +597,35 @@ class KalmanObserver:
                 self._add_vision(s, t_ns)
         return self._estimate(t_ns)
 
+    # the compiled observer's counters, as the reference's attributes
+    vision_rejected = property(lambda self: int(self._st[_I_REJ]) if self._lean else self._rejected,
+                               lambda self, v: setattr(self, "_rejected", v))
+    vision_used = property(lambda self: int(self._st[_I_USED]) if self._lean else self._used,
+                           lambda self, v: setattr(self, "_used", v))
+
     # -- internals --------------------------------------------------------------------------------
 
-    def _phi_estimate(self) -> float:
-        X = self._core.X if isinstance(self._core, _LeanCore) else self._core.get()[0]
-        return float(X[2][_O] - X[2][_B])
+    def _step_lean(self, t_ns: int, counts, vision) -> Estimate:
+        c = self._core
+        ok = _lean_step(c.X, c.P, c.Q, self._r_enc_a, self._Minv, self._st, self._odo_a, self._cnt, c.hX, c.hP,
+                         c.hz, c.hd, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1], counts[2])
+        if not ok:
+            expected = int(self._st[_I_T0] + (self._st[_I_TICK] + 1) * self._dt_ns)
+            raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
+        if vision is not None:
+            samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
+            for s in samples:
+                z, t_taken = self._check_vision(s, t_ns)
+                while _lean_vision(c.X, c.P, c.Q, self._r_enc_a, self._r_vis_a, self._st, self._odo_a, c.hX, c.hP,
+                                   c.hz, c.hd, c.hv, c.hnv, c.T, c.h, self._dt_ns, z[0], z[1], z[2], t_taken) < 0:
+                    c.hv = np.concatenate([c.hv, np.zeros_like(c.hv)], axis=1)   # more frames on one tick
+        out = np.empty(25)
+        _lean_estimate(c.X, c.P, out)
+        e = out.tolist()
+        return Estimate(t_ns, e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], out[9:18], out[18:20],
+                        out[20:22], out[22:25])
 
-    def _store(self, tick: int, z, d_local) -> None:
-        i = tick % self._n
-        self._hist_snap[i], self._hist_z[i], self._hist_d[i] = self._core.snapshot(), z, d_local
-        self._hist_vis[i] = []
-
-    def _add_vision(self, s, t_now_ns: int) -> None:
+    def _check_vision(self, s, t_now_ns: int):
         try:
             z = (require_finite("vision.x", s.x), require_finite("vision.y", s.y),
                  require_finite("vision.phi", s.phi))
@@ -468,6 +634,19 @@ class KalmanObserver:
             raise CosimError(f"vision: expected a sample with x, y, phi, t_taken_ns, got {s!r}") from None
         if t_taken > t_now_ns:
             raise CosimError(f"vision.t_taken_ns: {t_taken} ns is after the current tick {t_now_ns} ns")
+        return z, t_taken
+
+    def _phi_estimate(self) -> float:
+        X = self._core.get()[0]
+        return float(X[2][_O] - X[2][_B])
+
+    def _store(self, tick: int, z, d_local) -> None:
+        i = tick % self._n
+        self._hist_snap[i], self._hist_z[i], self._hist_d[i] = self._core.snapshot(), z, d_local
+        self._hist_vis[i] = []
+
+    def _add_vision(self, s, t_now_ns: int) -> None:
+        z, t_taken = self._check_vision(s, t_now_ns)
         j = (t_taken - self._t0_ns) // self._dt_ns          # stored tick at or just before t_taken
         if j < 0 or j <= self._tick - self._n:
             self.vision_rejected += 1                        # too old: keep running without it
@@ -504,19 +683,11 @@ class KalmanObserver:
             self._core.update_axis(k, h, z[k], self._r_vis[k], wrap=(k == 2))
 
     def _estimate(self, t_ns: int) -> Estimate:
-        if isinstance(self._core, _LeanCore):
-            X, P = self._core.X, self._core.P
-            # upper-triangle indices: oo 0, ob 3, vv 4, aa 7, bb 9
-            po, pv, pa = (X[k][_O] - X[k][_B] for k in range(3)), (p[4] for p in P), (p[7] for p in P)
-            var_pos = [p[0] + p[9] - 2.0 * p[3] for p in P]
-            pos = tuple(po)
-            var = np.array(var_pos + list(pv) + list(pa))
-        else:
-            Xa, Pa = self._core.get()
-            X = Xa
-            pos = tuple(float(v) for v in Xa[:, _O] - Xa[:, _B])
-            var = np.concatenate([Pa[:, _O, _O] + Pa[:, _B, _B] - 2.0 * Pa[:, _O, _B], Pa[:, _V, _V],
-                                  Pa[:, _A, _A]])
+        Xa, Pa = self._core.get()
+        X = Xa
+        pos = tuple(float(v) for v in Xa[:, _O] - Xa[:, _B])
+        var = np.concatenate([Pa[:, _O, _O] + Pa[:, _B, _B] - 2.0 * Pa[:, _O, _B], Pa[:, _V, _V],
+                              Pa[:, _A, _A]])
         phi = float(pos[2])
         c, s = math.cos(phi), math.sin(phi)
         ax, ay = float(X[0][_A]), float(X[1][_A])
