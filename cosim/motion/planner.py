@@ -27,9 +27,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.errors import CosimError, require_finite
+from cosim.jit import njit
 from cosim.motion.options import PlannerOptions, TractionOptions
-from cosim.motion.traction import TractionController
+from cosim.motion.traction import TractionController, control_core, mask_slip_core, _O_MERGE
 
 #: check_case iterations of calculate_time (N in the listing).
 N_ESTIMATE = 10
@@ -40,7 +43,8 @@ EPS = 1e-16  # "machine precision" of the listing, added to some distances
 _HALF_PI = 0.5 * math.pi
 
 
-def check_case(wf, wodot, wfdot, v_max, a_max, q, t_a, w_a, wd_a, eps_pos, eps_v, T, h=0.0):
+@njit
+def _check_case(wf, wodot, wfdot, v_max, a_max, q, t_a, w_a, wd_a, eps_pos, eps_v, T, h):
     """Appendix C `check_case` for one axis: which acceleration the remaining move wants.
 
     wf is the distance to go (m), wodot the current and wfdot the final velocity (m/s). q, t_a, w_a,
@@ -120,7 +124,8 @@ def check_case(wf, wodot, wfdot, v_max, a_max, q, t_a, w_a, wd_a, eps_pos, eps_v
     return False, case, rev * q, t_a, rev * w_a, rev * wd_a
 
 
-def calculate_time(wf, wodot, wfdot, v_max, a_max, eps_pos, eps_v, T, h0=0.0, eta_fix=False, cruise_flag=True):
+@njit
+def _calculate_time(wf, wodot, wfdot, v_max, a_max, eps_pos, eps_v, T, h0, eta_fix, cruise_flag):
     """Appendix C `calculate_time`: ETA (s) of one axis by chaining up to N_ESTIMATE check_cases.
 
     Returns (eta, q, overshootflag, case, iterations): q and case are those of the first iteration
@@ -138,7 +143,7 @@ def calculate_time(wf, wodot, wfdot, v_max, a_max, eps_pos, eps_v, T, h0=0.0, et
     case0 = -1
     i = 0
     for i in range(N_ESTIMATE):
-        conv, case, q, t_a, w_a, wd_a = check_case(
+        conv, case, q, t_a, w_a, wd_a = _check_case(
             wf, wodot, wfdot, v_max, a_max, q, t_a, w_a, wd_a, eps_pos, eps_v, T, h0 if i == 0 else 0.0
         )
         if i == 0:
@@ -158,6 +163,18 @@ def calculate_time(wf, wodot, wfdot, v_max, a_max, eps_pos, eps_v, T, h0=0.0, et
         if conv:
             return t, q_impl, flag, case0, i + 1
     return (t if eta_fix else 0.0), q_impl, flag, case0, i + 1
+
+
+def check_case(wf, wodot, wfdot, v_max, a_max, q, t_a, w_a, wd_a, eps_pos, eps_v, T, h=0.0):
+    """`_check_case` (compiled, cosim.jit) for callers in Python: the same arguments, as floats."""
+    return _check_case(float(wf), float(wodot), float(wfdot), float(v_max), float(a_max), float(q), float(t_a),
+                       float(w_a), float(wd_a), float(eps_pos), float(eps_v), float(T), float(h))
+
+
+def calculate_time(wf, wodot, wfdot, v_max, a_max, eps_pos, eps_v, T, h0=0.0, eta_fix=False, cruise_flag=True):
+    """`_calculate_time` (compiled, cosim.jit) for callers in Python: the same arguments, as floats."""
+    return _calculate_time(float(wf), float(wodot), float(wfdot), float(v_max), float(a_max), float(eps_pos),
+                           float(eps_v), float(T), float(h0), bool(eta_fix), bool(cruise_flag))
 
 
 @dataclass(slots=True)
@@ -191,32 +208,248 @@ class PlannerOutput:
 _INPUT_NAMES = ("x_ref", "y_ref", "vx_ref", "vy_ref", "x", "y", "vx", "vy", "v_max", "a_max")
 
 
+# Planner state (floats: alpha, last q_x, q_y, eta; ints: flag_x, flag_y, case_x, case_y, ret) and
+# options (one float array) of the compiled core.
+_ALPHA, _LQX, _LQY, _LETA = 0, 1, 2, 3
+_FX, _FY, _CX, _CY, _RET = 0, 1, 2, 3, 4
+(_P_T, _P_EP, _P_EV, _P_EV2, _P_FIX, _P_NOCRUISE, _P_HYST, _P_HBAND, _P_RESCALE, _P_RESET, _P_CLAMP,
+ _P_SYNC) = range(12)
+
+
+def _options_array(o: PlannerOptions) -> np.ndarray:
+    return np.array([o.sample_time, o.eps_position, o.eps_velocity, o.eps_velocity2, bool(o.eta_unconverged),
+                     bool(o.no_cruise_overshoot), bool(o.hysteresis), o.hysteresis_band, bool(o.rescale_after_snap),
+                     bool(o.reset_overshoot), bool(o.clamp_accel), o.sync_precision], dtype=float)
+
+
+@njit
+def _control(ts, ti, to, pi, a_max, slip):
+    a_max, ret = control_core(ts, ti, to, a_max, slip)
+    pi[_RET] = ret
+    return a_max, ret != 0
+
+
+@njit
+def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx, vy, v_max, a_max,
+                  robot_id, slip_in_x, slip_in_y, outf, outi):
+    """`TrajectoryPlanner.step` after its input checks, on the state arrays; the output into outf
+    (ax, ay, eta, eta_x, eta_y, alpha, safety_factor, d_safety_factor, a_max) and outi (case_x,
+    case_y, overshoot_x, overshoot_y, branch, bisect_iters, slip_x, slip_y, roundmax_x, roundmax_y,
+    traction_ret)."""
+    T = po[_P_T]
+    e_p = po[_P_EP]
+    e_v = po[_P_EV]
+    e_v2 = po[_P_EV2]
+    fix = po[_P_FIX] != 0.0
+    cf = not (po[_P_NOCRUISE] != 0.0)
+    reset_overshoot = po[_P_RESET] != 0.0
+    merge = to[_O_MERGE] != 0.0
+    xf = x_ref - x
+    yf = y_ref - y
+    xfdot = vx_ref
+    yfdot = vy_ref
+    xodot = vx
+    yodot = vy
+    # hysteresis band for the current state only, when the axis cruised (case 3) last tick
+    hyst = po[_P_HYST] != 0.0
+    hx = po[_P_HBAND] if (hyst and pi[_CX] == 3) else 0.0
+    hy = po[_P_HBAND] if (hyst and pi[_CY] == 3) else 0.0
+
+    slip_x, slip_y = mask_slip_core(ti, to, slip_in_x, slip_in_y, pi[_CX], pi[_CY])
+    pi[_RET] = 0
+
+    # feasibility of the final velocities (also keeps alpha_min <= alpha_max)
+    xfdot, yfdot = _final_velocities(xfdot, yfdot, v_max, e_v2, po[_P_RESCALE] != 0.0)
+
+    alpha_min = 0.0
+    alpha_max = _HALF_PI
+    eta_x_min = eta_x_max = eta_y_min = eta_y_max = 0.0
+    if xfdot != 0.0:
+        alpha_max = math.acos(min(abs(xfdot) / v_max, 1.0))
+        v_x, v_y = abs(xfdot), math.sin(alpha_max) * v_max
+        a_y, a_x = math.sin(alpha_max) * a_max, math.cos(alpha_max) * a_max
+        eta_x_max, _, pi[_FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
+        eta_y_min, _, pi[_FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
+    if yfdot != 0.0:
+        alpha_min = math.asin(min(abs(yfdot) / v_max, 1.0))
+        v_y, v_x = abs(yfdot), math.cos(alpha_min) * v_max
+        a_x, a_y = math.cos(alpha_min) * a_max, math.sin(alpha_min) * a_max
+        eta_x_min, _, pi[_FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
+        eta_y_max, _, pi[_FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
+    alpha = ps[_ALPHA]
+    alpha = alpha_min if alpha < alpha_min else alpha
+    alpha = alpha_max if alpha > alpha_max else alpha
+
+    conv_x = abs(xf) <= e_p and abs(xfdot - xodot) < e_v2
+    conv_y = abs(yf) <= e_p and abs(yfdot - yodot) < e_v2
+    case_x = case_y = -1
+    eta_x = eta_y = 0.0
+    iters = 0
+    q_x, q_y, eta = ps[_LQX], ps[_LQY], ps[_LETA]  # kept if no branch assigns (the listing's "not possible" case)
+
+    if conv_x and conv_y and abs(yf) < e_p:  # listing 7.4: both converged
+        branch = 1
+        if merge:
+            a_max, _ = _control(ts, ti, to, pi, a_max, slip_x or slip_y)
+        else:
+            a_max, controlled = _control(ts, ti, to, pi, a_max, slip_x)
+            if not controlled:
+                a_max, controlled = _control(ts, ti, to, pi, a_max, slip_y)
+        q_x = _clip((xfdot - xodot) / T, a_max)
+        q_y = _clip((yfdot - yodot) / T, a_max)
+        eta_x = (xfdot - xodot) / q_x if q_x != 0.0 else 0.0
+        eta_y = (yfdot - yodot) / q_y if q_y != 0.0 else 0.0
+        eta = eta_x if eta_x > eta_y else eta_y
+        if reset_overshoot:
+            pi[_FX] = pi[_FY] = 0
+    elif conv_x:  # listing 7.5: only x converged
+        branch = 2
+        a_max, controlled = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
+        q_x = _clip((xfdot - xodot) / T, a_max)
+        if not controlled and not merge:
+            a_max, controlled = _control(ts, ti, to, pi, a_max, slip_y)
+        eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
+        eta = eta_y
+        if reset_overshoot:
+            pi[_FX] = 0
+    elif conv_y:  # listing 7.6: only y converged
+        branch = 3
+        a_max, controlled = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
+        eta_x, q_x, flag, case_x, _ = _calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
+        eta = eta_x
+        pi[_FX] = 0 if controlled else flag
+        if not controlled and not merge:
+            a_max, controlled = _control(ts, ti, to, pi, a_max, slip_y)
+        q_y = _clip((yfdot - yodot) / T, a_max)
+        if reset_overshoot:
+            pi[_FY] = 0
+    else:  # listing 7.7: no direction converged, synchronise if possible
+        branch = 4
+        a_max, controlled_x = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
+        if not controlled_x and not merge:
+            a_max, _ = _control(ts, ti, to, pi, a_max, slip_y)
+        syncable = False
+        zero_x = zero_y = False
+        if robot_id == 1:  # keeper: each axis on its own with the full limits
+            eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
+            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
+            eta = eta_x if eta_x > eta_y else eta_y
+        elif xfdot != 0.0 and yfdot != 0.0:
+            if eta_y_min <= eta_x_max and eta_x_min <= eta_y_max:
+                syncable = True
+            elif eta_y_min > eta_x_max:
+                alpha = alpha_max
+                zero_x = True
+            elif eta_x_min > eta_y_max:
+                alpha = alpha_min
+                zero_y = True
+        elif xfdot != 0.0:
+            if eta_y_min <= eta_x_max:
+                syncable = True
+            else:
+                alpha = alpha_max
+                zero_x = True
+        elif yfdot != 0.0:
+            if eta_x_min <= eta_y_max:
+                syncable = True
+            else:
+                alpha = alpha_min
+                zero_y = True
+        else:
+            syncable = True
+        if zero_x:  # y cannot make it in time: all effort to y at alpha_max, x output 0
+            sa = math.sin(alpha)
+            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(
+                yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
+            )
+            eta = eta_y
+            q_x = 0.0
+            if reset_overshoot:
+                pi[_FX] = 0
+        elif zero_y:
+            ca = math.cos(alpha)
+            eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(
+                xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
+            )
+            eta = eta_x
+            q_y = 0.0
+            if reset_overshoot:
+                pi[_FY] = 0
+        elif syncable:
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            eta_x, q_x, flag, case_x, _ = _calculate_time(xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf)
+            pi[_FX] = 0 if controlled_x else flag
+            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf)
+            prec = po[_P_SYNC]
+            if abs(eta_x - eta_y) > prec:  # renew alpha by bisection in [alpha_min, alpha_max]
+                while abs(eta_x - eta_y) > prec:
+                    if eta_x < eta_y:
+                        alpha_min = alpha
+                        alpha = 0.5 * alpha + 0.5 * alpha_max
+                    else:
+                        alpha_max = alpha
+                        alpha = 0.5 * alpha + 0.5 * alpha_min
+                    ca, sa = math.cos(alpha), math.sin(alpha)
+                    eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(
+                        xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
+                    )
+                    eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(
+                        yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
+                    )
+                    iters += 1
+                    if iters > MAX_BISECT:
+                        break
+            eta = 0.5 * (eta_x + eta_y)
+
+    if po[_P_CLAMP] != 0.0:  # listing 4.1
+        q_x = _clip(q_x, a_max)
+        q_y = _clip(q_y, a_max)
+    ps[_ALPHA] = alpha
+    pi[_CX] = case_x
+    pi[_CY] = case_y
+    ps[_LQX], ps[_LQY], ps[_LETA] = q_x, q_y, eta
+    outf[0], outf[1], outf[2], outf[3], outf[4], outf[5] = q_x, q_y, eta, eta_x, eta_y, alpha
+    outf[6], outf[7], outf[8] = ts[0], ts[1], a_max
+    outi[0], outi[1], outi[2], outi[3], outi[4], outi[5] = case_x, case_y, pi[_FX], pi[_FY], branch, iters
+    outi[6], outi[7], outi[8], outi[9], outi[10] = slip_x, slip_y, ti[0], ti[1], pi[_RET]
+
+
+def _pstate(kind, i):
+    if kind == "f":
+        return property(lambda self: float(self._ps[i]), lambda self, v: self._ps.__setitem__(i, v))
+    return property(lambda self: int(self._pi[i]), lambda self, v: self._pi.__setitem__(i, v))
+
+
 class TrajectoryPlanner:
     """The appendix C planner with the ch. 7 traction controller, as an object with its own state
-    (alpha, overshoot flags, last cases, traction state). One instance per robot.
+    (alpha, overshoot flags, last cases, traction state). One instance per robot. The tick's work is
+    one compiled core (`_planner_core`, cosim.jit) on the state arrays; the attributes are views.
 
     options: PlannerOptions (clamp, hysteresis, bug fixes, thresholds); traction: TractionOptions.
+    Both are read when the planner is made and at `reset()`.
     """
+
+    alpha = _pstate("f", _ALPHA)
+    flag_x = _pstate("i", _FX)
+    flag_y = _pstate("i", _FY)
+    case_x = _pstate("i", _CX)
+    case_y = _pstate("i", _CY)
 
     def __init__(self, options: PlannerOptions | None = None, traction: TractionOptions | None = None):
         self.opt = options if options is not None else PlannerOptions()
         self.traction = TractionController(traction)
+        self._ps = np.zeros(4)
+        self._pi = np.zeros(5, dtype=np.int64)
+        self._outf = np.zeros(9)
+        self._outi = np.zeros(11, dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Initial state: alpha = pi/4, flags 0, cases -1, traction factor 1."""
-        self.alpha = 0.25 * math.pi
-        self.flag_x = 0
-        self.flag_y = 0
-        self.case_x = -1
-        self.case_y = -1
-        self._last = (0.0, 0.0, 0.0)
+        self._po = _options_array(self.opt)
+        self._ps[:] = (0.25 * math.pi, 0.0, 0.0, 0.0)
+        self._pi[:] = (0, 0, -1, -1, 0)
         self.traction.reset()
-
-    def _control(self, a_max, slip):
-        a_max, ret = self.traction.control(a_max, slip)
-        self._ret = ret
-        return a_max, ret != 0
 
     def step(
         self,
@@ -244,186 +477,23 @@ class TrajectoryPlanner:
                 require_finite(f"planner.{name}", v)
         if not (v_max > 0.0 and a_max > 0.0):
             raise CosimError(f"planner: v_max and a_max must be > 0, got v_max={v_max!r}, a_max={a_max!r}")
-        o = self.opt
-        T = o.sample_time
-        e_p = o.eps_position
-        e_v = o.eps_velocity
-        e_v2 = o.eps_velocity2
-        fix = o.eta_unconverged
-        cf = not o.no_cruise_overshoot
-        tc = self.traction
-        merge = tc.opt.merge_slip
-        xf = x_ref - x
-        yf = y_ref - y
-        xfdot = vx_ref
-        yfdot = vy_ref
-        xodot = vx
-        yodot = vy
-        # hysteresis band for the current state only, when the axis cruised (case 3) last tick
-        hx = o.hysteresis_band if (o.hysteresis and self.case_x == 3) else 0.0
-        hy = o.hysteresis_band if (o.hysteresis and self.case_y == 3) else 0.0
-
-        slip_x, slip_y = tc.mask_slip(bool(slip[0]), bool(slip[1]), self.case_x, self.case_y)
-        self._ret = 0
-
-        # feasibility of the final velocities (also keeps alpha_min <= alpha_max)
-        xfdot, yfdot = final_velocities(xfdot, yfdot, v_max, e_v2, o.rescale_after_snap)
-
-        alpha_min = 0.0
-        alpha_max = _HALF_PI
-        eta_x_min = eta_x_max = eta_y_min = eta_y_max = 0.0
-        if xfdot != 0.0:
-            alpha_max = math.acos(min(abs(xfdot) / v_max, 1.0))
-            v_x, v_y = abs(xfdot), math.sin(alpha_max) * v_max
-            a_y, a_x = math.sin(alpha_max) * a_max, math.cos(alpha_max) * a_max
-            eta_x_max, _, self.flag_x, _, _ = calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
-            eta_y_min, _, self.flag_y, _, _ = calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
-        if yfdot != 0.0:
-            alpha_min = math.asin(min(abs(yfdot) / v_max, 1.0))
-            v_y, v_x = abs(yfdot), math.cos(alpha_min) * v_max
-            a_x, a_y = math.cos(alpha_min) * a_max, math.sin(alpha_min) * a_max
-            eta_x_min, _, self.flag_x, _, _ = calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
-            eta_y_max, _, self.flag_y, _, _ = calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
-        alpha = self.alpha
-        alpha = alpha_min if alpha < alpha_min else alpha
-        alpha = alpha_max if alpha > alpha_max else alpha
-
-        conv_x = abs(xf) <= e_p and abs(xfdot - xodot) < e_v2
-        conv_y = abs(yf) <= e_p and abs(yfdot - yodot) < e_v2
-        case_x = case_y = -1
-        eta_x = eta_y = 0.0
-        iters = 0
-        q_x, q_y, eta = self._last  # kept if no branch assigns (the listing's "not possible" case)
-
-        if conv_x and conv_y and abs(yf) < e_p:  # listing 7.4: both converged
-            branch = 1
-            if merge:
-                a_max, _ = self._control(a_max, slip_x or slip_y)
-            else:
-                a_max, controlled = self._control(a_max, slip_x)
-                if not controlled:
-                    a_max, controlled = self._control(a_max, slip_y)
-            q_x = _clip((xfdot - xodot) / T, a_max)
-            q_y = _clip((yfdot - yodot) / T, a_max)
-            eta_x = (xfdot - xodot) / q_x if q_x != 0.0 else 0.0
-            eta_y = (yfdot - yodot) / q_y if q_y != 0.0 else 0.0
-            eta = eta_x if eta_x > eta_y else eta_y
-            if o.reset_overshoot:
-                self.flag_x = self.flag_y = 0
-        elif conv_x:  # listing 7.5: only x converged
-            branch = 2
-            a_max, controlled = self._control(a_max, (slip_x or slip_y) if merge else slip_x)
-            q_x = _clip((xfdot - xodot) / T, a_max)
-            if not controlled and not merge:
-                a_max, controlled = self._control(a_max, slip_y)
-            eta_y, q_y, self.flag_y, case_y, _ = calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
-            eta = eta_y
-            if o.reset_overshoot:
-                self.flag_x = 0
-        elif conv_y:  # listing 7.6: only y converged
-            branch = 3
-            a_max, controlled = self._control(a_max, (slip_x or slip_y) if merge else slip_x)
-            eta_x, q_x, flag, case_x, _ = calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
-            eta = eta_x
-            self.flag_x = 0 if controlled else flag
-            if not controlled and not merge:
-                a_max, controlled = self._control(a_max, slip_y)
-            q_y = _clip((yfdot - yodot) / T, a_max)
-            if o.reset_overshoot:
-                self.flag_y = 0
-        else:  # listing 7.7: no direction converged, synchronise if possible
-            branch = 4
-            a_max, controlled_x = self._control(a_max, (slip_x or slip_y) if merge else slip_x)
-            if not controlled_x and not merge:
-                a_max, _ = self._control(a_max, slip_y)
-            syncable = False
-            zero_x = zero_y = False
-            if robot_id == 1:  # keeper: each axis on its own with the full limits
-                eta_x, q_x, self.flag_x, case_x, _ = calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
-                eta_y, q_y, self.flag_y, case_y, _ = calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
-                eta = eta_x if eta_x > eta_y else eta_y
-            elif xfdot != 0.0 and yfdot != 0.0:
-                if eta_y_min <= eta_x_max and eta_x_min <= eta_y_max:
-                    syncable = True
-                elif eta_y_min > eta_x_max:
-                    alpha = alpha_max
-                    zero_x = True
-                elif eta_x_min > eta_y_max:
-                    alpha = alpha_min
-                    zero_y = True
-            elif xfdot != 0.0:
-                if eta_y_min <= eta_x_max:
-                    syncable = True
-                else:
-                    alpha = alpha_max
-                    zero_x = True
-            elif yfdot != 0.0:
-                if eta_x_min <= eta_y_max:
-                    syncable = True
-                else:
-                    alpha = alpha_min
-                    zero_y = True
-            else:
-                syncable = True
-            if zero_x:  # y cannot make it in time: all effort to y at alpha_max, x output 0
-                sa = math.sin(alpha)
-                eta_y, q_y, self.flag_y, case_y, _ = calculate_time(
-                    yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
-                )
-                eta = eta_y
-                q_x = 0.0
-                if o.reset_overshoot:
-                    self.flag_x = 0
-            elif zero_y:
-                ca = math.cos(alpha)
-                eta_x, q_x, self.flag_x, case_x, _ = calculate_time(
-                    xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
-                )
-                eta = eta_x
-                q_y = 0.0
-                if o.reset_overshoot:
-                    self.flag_y = 0
-            elif syncable:
-                ca, sa = math.cos(alpha), math.sin(alpha)
-                eta_x, q_x, flag, case_x, _ = calculate_time(xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf)
-                self.flag_x = 0 if controlled_x else flag
-                eta_y, q_y, self.flag_y, case_y, _ = calculate_time(yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf)
-                prec = o.sync_precision
-                if abs(eta_x - eta_y) > prec:  # renew alpha by bisection in [alpha_min, alpha_max]
-                    while abs(eta_x - eta_y) > prec:
-                        if eta_x < eta_y:
-                            alpha_min = alpha
-                            alpha = 0.5 * alpha + 0.5 * alpha_max
-                        else:
-                            alpha_max = alpha
-                            alpha = 0.5 * alpha + 0.5 * alpha_min
-                        ca, sa = math.cos(alpha), math.sin(alpha)
-                        eta_x, q_x, self.flag_x, case_x, _ = calculate_time(
-                            xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
-                        )
-                        eta_y, q_y, self.flag_y, case_y, _ = calculate_time(
-                            yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
-                        )
-                        iters += 1
-                        if iters > MAX_BISECT:
-                            break
-                eta = 0.5 * (eta_x + eta_y)
-
-        if o.clamp_accel:  # listing 4.1
-            q_x = _clip(q_x, a_max)
-            q_y = _clip(q_y, a_max)
-        self.alpha = alpha
-        self.case_x = case_x
-        self.case_y = case_y
-        self._last = (q_x, q_y, eta)
-        return PlannerOutput(
-            q_x, q_y, eta, eta_x, eta_y, alpha, case_x, case_y, self.flag_x, self.flag_y, branch, iters,
-            slip_x, slip_y, tc.sf_last, tc.dif_sf_last, a_max, tc.roundmax_x, tc.roundmax_y, self._ret,
-        )
+        tc, outf, outi = self.traction, self._outf, self._outi
+        _planner_core(self._ps, self._pi, self._po, tc._ts, tc._ti, tc._to, float(x_ref), float(y_ref),
+                      float(vx_ref), float(vy_ref), float(x), float(y), float(vx), float(vy), float(v_max),
+                      float(a_max), int(robot_id), bool(slip[0]), bool(slip[1]), outf, outi)
+        f, i = outf.tolist(), outi.tolist()
+        return PlannerOutput(f[0], f[1], f[2], f[3], f[4], f[5], i[0], i[1], i[2], i[3], i[4], i[5],
+                             i[6] != 0, i[7] != 0, f[6], f[7], f[8], i[8], i[9], i[10])
 
 
 def final_velocities(xfdot: float, yfdot: float, v_max: float, e_v2: float,
                      rescale_after_snap: bool = False) -> tuple[float, float]:
+    """`_final_velocities` (compiled) for callers in Python."""
+    return _final_velocities(float(xfdot), float(yfdot), float(v_max), float(e_v2), bool(rescale_after_snap))
+
+
+@njit
+def _final_velocities(xfdot, yfdot, v_max, e_v2, rescale_after_snap):
     """Appendix C's feasibility of the final velocities: scaled to 0.8 v_max if faster, then snapped
     (below e_v2/2 to 0, else at least e_v2). Not in the C: after the snap a component at or past
     v_max makes acos/asin give 0 or NaN and calculate_time divide by zero; only there is the pair
@@ -443,10 +513,12 @@ def final_velocities(xfdot: float, yfdot: float, v_max: float, e_v2: float,
     return xfdot, yfdot
 
 
+@njit
 def _clip(v: float, lim: float) -> float:
     return lim if v > lim else (-lim if v < -lim else v)
 
 
+@njit
 def _snap(v: float, e_v2: float) -> float:
     """Final velocities below e_v2/2 become 0, others at least e_v2 in magnitude (appendix C)."""
     if abs(v) < 0.5 * e_v2:

@@ -7,11 +7,14 @@ Per tick the planner does, as listings 7.2-7.7 do:
      (3 or 5, or 21 within `roundmax` ticks of a 3/5) and updates the roundmax counters;
   3. ``TractionController.control(a_max, slip)`` once (x) and, only if that returned 0, again (y);
      each call multiplies a_max by the new safety factor.
-Pure Python on floats; all state is in the object.
+All state is in the object (two small arrays); the routines are compiled (cosim.jit).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
+from cosim.jit import njit
 from cosim.motion.options import TractionOptions
 
 
@@ -27,30 +30,141 @@ def detect_slip(a_meas: float, a_in: float, eps: float = 0.2, one_sided: bool = 
     return abs(a_meas - a_in) >= eps
 
 
+# State of the compiled routines: floats (sf_last, dif_sf_last, a_max_last), ints (roundmax_x,
+# roundmax_y, hold, settle); options as one float array.
+_SF, _DSF, _AML = 0, 1, 2
+_RX, _RY, _HOLD, _SETTLE = 0, 1, 2, 3
+(_O_ESF, _O_EDSF, _O_ESTD, _O_SFMIN, _O_RMAX, _O_HOLD, _O_HOLDT, _O_SETTLE, _O_SETTLET, _O_MERGE,
+ _O_N) = range(11)
+
+
+def options_array(o: TractionOptions) -> np.ndarray:
+    """The options the compiled routines read, as one array."""
+    return np.array([o.eps_sf_last, o.eps_dsf_last, o.eps_stand_val, o.sf_min, o.roundmax, bool(o.hold),
+                     o.hold_ticks, bool(o.settle), o.settle_ticks, bool(o.merge_slip)], dtype=float)
+
+
+@njit
+def mask_slip_core(ti, to, slip_x, slip_y, case_x, case_y):
+    """`TractionController.mask_slip` on the state arrays."""
+    n = int(to[_O_RMAX])
+    if case_x == 3 or case_x == 5:
+        slip_x = False
+        ti[_RX] = n
+    else:
+        ti[_RX] -= 1
+    if case_y == 3 or case_y == 5:
+        slip_y = False
+        ti[_RY] = n
+    else:
+        ti[_RY] -= 1
+    if case_x == 21 and ti[_RX] > 0:
+        slip_x = False
+    if case_y == 21 and ti[_RY] > 0:
+        slip_y = False
+    return slip_x, slip_y
+
+
+@njit
+def control_core(ts, ti, to, a_max, slip):
+    """`TractionController.control` on the state arrays: (safety_factor * a_max, ret)."""
+    sf_last = ts[_SF]
+    dif = ts[_DSF]
+    hold, settle = to[_O_HOLD] != 0.0, to[_O_SETTLE] != 0.0
+    if settle and ti[_SETTLE] > 0:  # a decrease is still taking effect: judge it later
+        ti[_SETTLE] -= 1
+        if slip:
+            ts[_AML] = sf_last * a_max
+            ts[_DSF] = 0.0  # unchanged this tick, as sf - sf_last
+            if hold:
+                ti[_HOLD] = int(to[_O_HOLDT])
+            return ts[_AML], 3
+    e_dsf = to[_O_EDSF]
+    if sf_last > 1.0 - to[_O_ESF]:  # previous factor near 1
+        if slip:
+            if dif >= e_dsf:  # smaller positive correction
+                sf = 1.0 - abs(dif / 2.0)
+            else:  # correction nearly 0: standard decrease
+                sf = 1.0 - to[_O_ESTD]
+            ret = 1
+        else:
+            sf = 1.0
+            ret = 0
+    elif slip:  # a correction is going on and the robot still slips
+        if dif >= e_dsf:
+            sf = sf_last - abs(dif / 2.0)
+        elif dif <= -e_dsf:  # last decrease was too small: double it
+            sf = sf_last - 2.0 * abs(dif)
+        else:
+            sf = sf_last - to[_O_ESTD]
+        ret = 3
+    elif hold and ti[_HOLD] > 0:  # section 7.5: wait before positive corrections
+        sf = sf_last
+        ret = 2
+    else:  # no slip: raise the factor
+        if dif >= e_dsf:
+            sf = sf_last + 2.0 * abs(dif)
+        elif dif <= -e_dsf:
+            sf = sf_last + abs(dif / 2.0)
+        else:  # standard positive correction: half the remaining way to 1
+            sf = sf_last + abs((1.0 - sf_last) / 2.0)
+        ret = 2
+    if hold:
+        if slip:
+            ti[_HOLD] = int(to[_O_HOLDT])
+        elif ti[_HOLD] > 0:
+            ti[_HOLD] -= 1
+    if sf > 1.0:
+        sf = 1.0
+    elif sf < to[_O_SFMIN]:
+        sf = to[_O_SFMIN]
+    if settle and sf < sf_last:
+        ti[_SETTLE] = int(to[_O_SETTLET])
+    a_max = sf * a_max
+    ts[_SF] = sf
+    ts[_DSF] = sf - sf_last
+    ts[_AML] = a_max
+    return a_max, ret
+
+
+def _state(kind, i, doc):
+    if kind == "f":
+        return property(lambda self: float(self._ts[i]), lambda self, v: self._ts.__setitem__(i, v), doc=doc)
+    return property(lambda self: int(self._ti[i]), lambda self, v: self._ti.__setitem__(i, v), doc=doc)
+
+
 class TractionController:
     """State of the report's `struct traction` (listing 7.1) and the two routines acting on it.
 
     Attributes (the report's names): sf_last (safety factor of the last call), dif_sf_last (its last
     change), a_max_last (a_max after the last call, m/s^2), roundmax_x, roundmax_y (listing 7.2
-    counters), hold (ticks left of the section 7.5 hold, only with options.hold).
+    counters), hold (ticks left of the section 7.5 hold, only with options.hold). They are views of
+    two small arrays, which the compiled routines (`mask_slip_core`, `control_core`, cosim.jit) and
+    the planner's compiled core work on. The options are read when the controller is made.
     """
 
-    __slots__ = ("opt", "sf_last", "dif_sf_last", "a_max_last", "roundmax_x", "roundmax_y", "hold",
-                 "settle")
+    __slots__ = ("opt", "_ts", "_ti", "_to")
+
+    sf_last = _state("f", _SF, "safety factor of the last call")
+    dif_sf_last = _state("f", _DSF, "its last change")
+    a_max_last = _state("f", _AML, "a_max after the last call (m/s^2)")
+    roundmax_x = _state("i", _RX, "listing 7.2 counter, x")
+    roundmax_y = _state("i", _RY, "listing 7.2 counter, y")
+    hold = _state("i", _HOLD, "ticks left of the section 7.5 hold")
+    settle = _state("i", _SETTLE, "ticks left before a decrease is judged")
 
     def __init__(self, options: TractionOptions | None = None):
         self.opt = options if options is not None else TractionOptions()
+        self._ts = np.zeros(3)
+        self._ti = np.zeros(4, dtype=np.int64)
+        self._to = options_array(self.opt)
         self.reset()
 
     def reset(self) -> None:
         """Back to the initial state: safety factor 1, no correction going on."""
-        self.sf_last = 1.0
-        self.dif_sf_last = 0.0
-        self.a_max_last = 0.0
-        self.roundmax_x = 0
-        self.roundmax_y = 0
-        self.hold = 0
-        self.settle = 0
+        self._to = options_array(self.opt)
+        self._ts[:] = (1.0, 0.0, 0.0)
+        self._ti[:] = 0
 
     def mask_slip(self, slip_x: bool, slip_y: bool, case_x: int, case_y: int) -> tuple[bool, bool]:
         """Listing 7.2 after the threshold test: ignore slip while driving near v_max.
@@ -59,22 +173,7 @@ class TractionController:
         set roundmax; any other case decrements it (without floor, as the listing does); case 21
         with roundmax > 0 also clears the flag (21 alternates with 3/5 in the chatter of ch. 5).
         """
-        n = self.opt.roundmax
-        if case_x == 3 or case_x == 5:
-            slip_x = False
-            self.roundmax_x = n
-        else:
-            self.roundmax_x -= 1
-        if case_y == 3 or case_y == 5:
-            slip_y = False
-            self.roundmax_y = n
-        else:
-            self.roundmax_y -= 1
-        if case_x == 21 and self.roundmax_x > 0:
-            slip_x = False
-        if case_y == 21 and self.roundmax_y > 0:
-            slip_y = False
-        return slip_x, slip_y
+        return mask_slip_core(self._ti, self._to, bool(slip_x), bool(slip_y), int(case_x), int(case_y))
 
     def control(self, a_max: float, slip: bool) -> tuple[float, int]:
         """Listing 7.8 `traction_control`: new safety factor from the last one, its last change and
@@ -84,59 +183,4 @@ class TractionController:
         factor near 1, 2 no slip during a correction (factor raised), 3 slip during a correction.
         The planner treats ret != 0 as "controlled" and then skips the call for the other axis.
         """
-        o = self.opt
-        sf_last = self.sf_last
-        dif = self.dif_sf_last
-        if o.settle and self.settle > 0:  # a decrease is still taking effect: judge it later
-            self.settle -= 1
-            if slip:
-                self.a_max_last = sf_last * a_max
-                self.dif_sf_last = 0.0  # unchanged this tick, as sf - sf_last
-                if o.hold:
-                    self.hold = o.hold_ticks
-                return self.a_max_last, 3
-        if sf_last > 1.0 - o.eps_sf_last:  # previous factor near 1
-            if slip:
-                if dif >= o.eps_dsf_last:  # smaller positive correction
-                    sf = 1.0 - abs(dif / 2.0)
-                else:  # correction nearly 0: standard decrease
-                    sf = 1.0 - o.eps_stand_val
-                ret = 1
-            else:
-                sf = 1.0
-                ret = 0
-        elif slip:  # a correction is going on and the robot still slips
-            if dif >= o.eps_dsf_last:
-                sf = sf_last - abs(dif / 2.0)
-            elif dif <= -o.eps_dsf_last:  # last decrease was too small: double it
-                sf = sf_last - 2.0 * abs(dif)
-            else:
-                sf = sf_last - o.eps_stand_val
-            ret = 3
-        elif o.hold and self.hold > 0:  # section 7.5: wait before positive corrections
-            sf = sf_last
-            ret = 2
-        else:  # no slip: raise the factor
-            if dif >= o.eps_dsf_last:
-                sf = sf_last + 2.0 * abs(dif)
-            elif dif <= -o.eps_dsf_last:
-                sf = sf_last + abs(dif / 2.0)
-            else:  # standard positive correction: half the remaining way to 1
-                sf = sf_last + abs((1.0 - sf_last) / 2.0)
-            ret = 2
-        if o.hold:
-            if slip:
-                self.hold = o.hold_ticks
-            elif self.hold > 0:
-                self.hold -= 1
-        if sf > 1.0:
-            sf = 1.0
-        elif sf < o.sf_min:
-            sf = o.sf_min
-        if o.settle and sf < sf_last:
-            self.settle = o.settle_ticks
-        a_max = sf * a_max
-        self.sf_last = sf
-        self.dif_sf_last = sf - sf_last
-        self.a_max_last = a_max
-        return a_max, ret
+        return control_core(self._ts, self._ti, self._to, float(a_max), bool(slip))
