@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.errors import CosimError, require_finite
+from cosim.jit import njit
 from observers.accel_compensation import AccelCompensator, AccelMount
 from observers.kalman import Estimate, SteadyStateDesign, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
@@ -93,6 +94,51 @@ class SlipResult:
     a_acc_matched: np.ndarray  # (2,) the same through the observer's filter
 
 
+@njit
+def _threshold(k, phidot, var_phidot, has_var_a, var_a):
+    """`SlipDetector.threshold` (k: `SlipDetector._k`)."""
+    var = k[24] + k[25] * (2.0 * phidot) ** 2 * var_phidot
+    if has_var_a and var_a > k[26]:
+        var += var_a - k[26]
+    return k[27] + k[28] * math.sqrt(var)
+
+
+@njit
+def _slip_core(k, st, f0, f1, f2, three, phi, w, al, al0, al1, var_phidot, var_a, out):
+    """One tick of `SlipDetector` (the "float" backend): flags (2), residual (2), threshold (2),
+    a_acc_local (2), a_acc_matched (2) into out. k: the mount C (9), bias (3), r (3), the matched
+    filter's A (9), the threshold's gauss_var, |r_xy|^2, var_a_ss, quant_bound, k_sigma; st: the
+    filter's errors ex, ey, the last input (2) and whether there is one. False: a bad sample."""
+    f0, f1, f2 = f0 - k[9], f1 - k[10], f2 - k[11]
+    if not (three and math.isfinite(f0 + f1 + f2)):
+        return False
+    rx, ry = k[12], k[13]
+    # C (f - bias), no lever arm yet (`AccelCompensator.compensate_one` with phidot = phiddot = 0)
+    w2, a0 = 0.0 * 0.0, 0.0
+    fb0 = k[0] * f0 + k[1] * f1 + k[2] * f2 - (-a0 * ry - w2 * rx)
+    fb1 = k[3] * f0 + k[4] * f1 + k[5] * f2 - (a0 * rx - w2 * ry)
+    l0, l1 = -al * ry - w * w * rx, al * rx - w * w * ry
+    c, s = math.cos(phi), math.sin(phi)
+    gx, gy = c * fb0 - s * fb1, s * fb0 + c * fb1                 # local -> global
+    if st[8] == 0.0:
+        st[6], st[7], st[8] = gx, gy, 1.0   # start converged: as if a had always been this value
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = k[15], k[16], k[17], k[18], k[19], k[20], k[21], k[22], k[23]
+    ex0, ex1, ex2, ey0, ey1, ey2 = st[0], st[1], st[2], st[3], st[4], st[5]
+    st[0], st[1] = a00 * ex0 + a01 * ex1 + a02 * ex2, a10 * ex0 + a11 * ex1 + a12 * ex2
+    st[2] = a20 * ex0 + a21 * ex1 + a22 * ex2 + gx - st[6]
+    st[3], st[4] = a00 * ey0 + a01 * ey1 + a02 * ey2, a10 * ey0 + a11 * ey1 + a12 * ey2
+    st[5] = a20 * ey0 + a21 * ey1 + a22 * ey2 + gy - st[7]
+    st[6], st[7] = gx, gy
+    mx, my = gx - st[2], gy - st[5]
+    m0, m1 = c * mx + s * my - l0, -s * mx + c * my - l1
+    r0, r1 = al0 - m0, al1 - m1
+    thr = _threshold(k, w, var_phidot, True, var_a)
+    out[0], out[1] = abs(r0) > thr, abs(r1) > thr
+    out[2], out[3], out[4], out[5] = r0, r1, thr, thr
+    out[6], out[7], out[8], out[9] = fb0 - l0, fb1 - l1, m0, m1
+    return True
+
+
 class SlipDetector:
     """Per-tick slip detector. `step(estimate, f_sensor)` with the observer's Estimate of this tick and
     the raw accelerometer sample (sensor frame, m/s^2)."""
@@ -133,19 +179,21 @@ class SlipDetector:
         #: The observer's steady-state acceleration variance (x axis; y is the same): while its own
         #: variance is above this (after start-up), the excess widens the threshold.
         self._var_a_ss = float(self.design.P[0][2][2])
-        # Float copies for the per-tick path: the matched filter's A = AT^T and its error state.
-        self._A = tuple(tuple(float(v) for v in row) for row in self._mf.AT.T)
-        self._ex = self._ey = (0.0, 0.0, 0.0)
-        self._a_prev = None
+        # The per-tick path's constants for the compiled core (`_slip_core`): the mount, the matched
+        # filter's A = AT^T, the threshold's terms; its state: the filter's errors and last input.
+        comp = self.comp
+        self._k = np.array([v for row in comp._Cf for v in row] + list(comp._bf) + list(comp._rf)
+                           + [float(v) for v in self._mf.AT.T.ravel()]
+                           + [self._gauss_var, self._rxy2, self._var_a_ss, self.quant_bound, self.k_sigma],
+                           dtype=float)
+        self._st = np.zeros(9)      # ex (3), ey (3), a_prev (2), a_prev set (0/1)
 
     def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0, var_a: float | None = None) -> float:
         """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term and with
         the observer's own acceleration variance var_a where it exceeds its steady state (the first
         ~20 ms after start-up, when the filter has not converged yet)."""
-        var = self._gauss_var + self._rxy2 * (2.0 * phidot) ** 2 * var_phidot
-        if var_a is not None and var_a > self._var_a_ss:
-            var += var_a - self._var_a_ss
-        return self.quant_bound + self.k_sigma * math.sqrt(var)
+        return _threshold(self._k, float(phidot), float(var_phidot), var_a is not None,
+                          0.0 if var_a is None else float(var_a))
 
     def step(self, est: Estimate, f_sensor) -> SlipResult:
         """One tick: the observer's Estimate and the raw accelerometer sample (sensor frame)."""
@@ -154,30 +202,19 @@ class SlipDetector:
         return r
 
     def _step_float(self, est: Estimate, f_sensor) -> SlipResult:
-        """`_step_numpy` in plain floats (numpy costs ~1 us per call on these 2- and 3-vectors)."""
-        fb0, fb1, _ = self.comp.compensate_one(f_sensor, 0.0, 0.0)   # C (f - bias), no lever arm yet
-        w, al = float(est.phidot), float(est.phiddot)
-        rx, ry, _ = self.comp._rf
-        l0, l1 = -al * ry - w * w * rx, al * rx - w * w * ry
-        c, s = math.cos(est.phi), math.sin(est.phi)
-        gx, gy = c * fb0 - s * fb1, s * fb0 + c * fb1                 # local -> global
-        if self._a_prev is None:
-            self._a_prev = (gx, gy)          # start converged: as if a had always been this value
-        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._A
-        ex, ey = self._ex, self._ey
-        ex = (a00 * ex[0] + a01 * ex[1] + a02 * ex[2], a10 * ex[0] + a11 * ex[1] + a12 * ex[2],
-              a20 * ex[0] + a21 * ex[1] + a22 * ex[2] + gx - self._a_prev[0])
-        ey = (a00 * ey[0] + a01 * ey[1] + a02 * ey[2], a10 * ey[0] + a11 * ey[1] + a12 * ey[2],
-              a20 * ey[0] + a21 * ey[1] + a22 * ey[2] + gy - self._a_prev[1])
-        self._ex, self._ey, self._a_prev = ex, ey, (gx, gy)
-        mx, my = gx - ex[2], gy - ey[2]
-        m0, m1 = c * mx + s * my - l0, -s * mx + c * my - l1
-        al0, al1 = float(est.a_local[0]), float(est.a_local[1])
-        r0, r1 = al0 - m0, al1 - m1
-        thr = self.threshold(w, float(est.var[5]), float(max(est.var[6], est.var[7])))
-        return SlipResult(flags=np.array([abs(r0) > thr, abs(r1) > thr]), residual=np.array([r0, r1]),
-                          threshold=np.array([thr, thr]), a_acc_local=np.array([fb0 - l0, fb1 - l1]),
-                          a_acc_matched=np.array([m0, m1]))
+        """`_step_numpy` as one compiled core on floats (`_slip_core`, cosim.jit)."""
+        out = np.empty(10)
+        try:
+            ok = _slip_core(self._k, self._st, float(f_sensor[0]), float(f_sensor[1]), float(f_sensor[2]),
+                            len(f_sensor) == 3, float(est.phi), float(est.phidot), float(est.phiddot),
+                            float(est.a_local[0]), float(est.a_local[1]), float(est.var[5]),
+                            float(max(est.var[6], est.var[7])), out)
+        except (TypeError, ValueError, IndexError):
+            ok = False
+        if not ok:
+            raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")
+        return SlipResult(flags=out[0:2] != 0.0, residual=out[2:4], threshold=out[4:6], a_acc_local=out[6:8],
+                          a_acc_matched=out[8:10])
 
     def _step_numpy(self, est: Estimate, f_sensor) -> SlipResult:
         """The reference: the same equations on numpy vectors."""
