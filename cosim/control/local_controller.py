@@ -25,9 +25,9 @@ class ControlOutput:
     tau: list[float]           # feedforward wheel torques (N m)
 
 
-# Output layout of `_control_core` (float64): err_local, a_ff_local, u_fb_local, w_ref, U, tau (3 each),
-# then the limiter's a_cmd (3), scale, bounds (3), forces (3).
-_O_E, _O_FF, _O_FB, _O_W, _O_U, _O_TAU, _O_LIM, _NO = 0, 3, 6, 9, 12, 15, 18, 28
+# Output layout of `_control_core` (float64): err_local, a_ff_local, u_fb_local, w_ref, U, tau, the
+# allocation's forces (3 each), then the limiter's a_cmd (3), scale, bounds (3), forces (3).
+_O_E, _O_FF, _O_FB, _O_W, _O_U, _O_TAU, _O_F, _O_LIM, _NO = 0, 3, 6, 9, 12, 15, 18, 21, 31
 
 
 @njit
