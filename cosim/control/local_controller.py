@@ -103,6 +103,7 @@ class LocalController:
         self.last_limit = None
         self._intg = np.zeros(3)
         self._out = np.zeros(_NO)
+        self._lim_seen, self._lim_kind = None, (True, (_NONE, _NONE_I, _NONE))
 
     @property
     def _int(self) -> list:
@@ -114,9 +115,12 @@ class LocalController:
     def step(self, ref_p, ref_v, ref_a, est_p, est_v, w_meas=None) -> ControlOutput:
         """ref_p/est_p = (x, y, phi), ref_v/est_v = (vx, vy, phidot), ref_a = (ax, ay, phiddot), global."""
         g, out, lim = self.g, self._out, self.limiter
-        wt = getattr(lim, "__self__", None)
-        native = lim is None or (type(wt) is WheelTraction and getattr(lim, "__func__", None) is WheelTraction.limit)
-        ws, wn, wk = (wt._s, wt._n, wt._k) if lim is not None and native else (_NONE, _NONE_I, _NONE)
+        if lim is not self._lim_seen:   # the limiter's kind, worked out once per limiter set
+            wt = getattr(lim, "__self__", None)
+            native = lim is None or (type(wt) is WheelTraction and getattr(lim, "__func__", None) is WheelTraction.limit)
+            arrays = (wt._s, wt._n, wt._k) if lim is not None and native else (_NONE, _NONE_I, _NONE)
+            self._lim_seen, self._lim_kind = lim, (native, arrays)
+        native, (ws, wn, wk) = self._lim_kind
         has_w = w_meas is not None
         wm = w_meas if has_w else (0.0, 0.0, 0.0)
         _control_core(self.alloc.k, self._intg, g.kp, g.kd, g.ki, g.ts, float(self.integral_limit),
