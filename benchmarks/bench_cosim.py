@@ -9,7 +9,7 @@
 and the ratios (what the master's Python - sensors, observer, motion stack, controller - and the
 logging cost on top of the FMUs). Real-time factor = simulated time / wall time.
 
-    .venv/bin/python benchmarks/bench_cosim.py [--duration 3] [--repeat 3]
+    .venv/bin/python benchmarks/bench_cosim.py [--duration 3] [--repeat 3] [--scenario wet-patch]
     .venv/bin/python benchmarks/bench_cosim.py --minutes [N]     # memory check, default 10 min
 
 The three measurements are interleaved (full, nolog, fmus, full, ...) and the median of `repeat`
@@ -40,7 +40,7 @@ H = 1e-3
 
 
 def run_master(duration: float, log_dir: Path | None) -> tuple[float, int]:
-    """Wall time and ticks of one run of the default scenario (with a log if log_dir)."""
+    """Wall time and ticks of one run of the scenario (with a log if log_dir)."""
     sc = override(load_scenario(SCENARIO), [f"duration={duration}"])
     sim = Simulation(sc, log_dir / f"{SCENARIO}.mcap" if log_dir else None)
     t0 = time.perf_counter()
@@ -113,9 +113,10 @@ def side_by_side(duration: float, repeat: int) -> None:
           f"{log_size / duration / 1e6:.2f} MB per simulated s)")
     print(f"    master overhead on top of the FMUs: {med['nolog'] - med['fmus']:.1f} us/tick; "
           f"logging {med['full'] - med['nolog']:.1f} us/tick")
-    rtf = 1000.0 / med["full"]
-    verdict = "meets" if rtf >= 5.0 else "MISSES"
-    print(f"  default scenario with full logging: {rtf:.1f}x real time ({verdict} the >= 5x target)")
+    for case, target in (("full", 15.0), ("nolog", 25.0)):   # issue 11's targets
+        rtf = 1000.0 / med[case]
+        verdict = "meets" if rtf >= target else "MISSES"
+        print(f"  {labels[case]}: {rtf:.1f}x real time ({verdict} the >= {target:g}x target)")
 
 
 def _rss_mb() -> float:
@@ -157,9 +158,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repeats (default 3)")
+    ap.add_argument("--scenario", default="wet-patch", help="built-in scenario (default wet-patch)")
     ap.add_argument("--minutes", type=float, nargs="?", const=10.0, default=None,
                     help="memory check instead: run N simulated minutes (default 10) and print RSS")
     args = ap.parse_args(argv)
+    global SCENARIO
+    SCENARIO = args.scenario
     if args.minutes is not None:
         if not args.minutes > 0:
             ap.error("--minutes: expected a positive number")

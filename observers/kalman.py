@@ -342,16 +342,29 @@ def _rotate_increment(d0, d1, d2, phi_start):
 
 # Integer state of the compiled observer: last tick, t0 (ns), frames rejected and used.
 _I_TICK, _I_T0, _I_REJ, _I_USED = 0, 1, 2, 3
+# Its float state, one array F: X (3x4), P (3x10), Q (3x10), r_enc, r_vis, counts -> local increment
+# (3x3), the odometry pose, the last counts. The ring buffer H, one row a tick: X, P, the odometry
+# pose fed to the filter, the local increment.
+_F_X, _F_P, _F_Q, _F_RENC, _F_RVIS, _F_MINV, _F_ODO, _F_CNT, _NF = 0, 12, 42, 72, 75, 78, 87, 90, 93
+_H_Z, _H_D, _NH = 42, 45, 48
 
 
 @njit
-def _lean_step(X, P, Q, r_enc, Minv, st, odo, cnt, hX, hP, hz, hd, hnv, T, h, dt_ns, t_ns, c0, c1, c2):
+def _views(F):
+    return (F[_F_X:_F_P].reshape((3, 4)), F[_F_P:_F_Q].reshape((3, 10)), F[_F_Q:_F_RENC].reshape((3, 10)),
+            F[_F_RENC:_F_RVIS], F[_F_RVIS:_F_MINV], F[_F_MINV:_F_ODO].reshape((3, 3)))
+
+
+@njit
+def _lean_step(F, st, H, hnv, T, h, dt_ns, t_ns, c0, c1, c2):
     """One tick of the compiled ("lean") observer: odometry increment, predict, update, ring buffer.
     Returns False (and changes nothing) when t_ns is not the next tick."""
-    n = hX.shape[0]
+    X, P, Q, r_enc, _, Minv = _views(F)
+    n = H.shape[0]
+    odo, cnt = _F_ODO, _F_CNT
     if st[_I_TICK] < 0:
         st[_I_T0] = t_ns
-        cnt[0], cnt[1], cnt[2] = c0, c1, c2
+        F[cnt], F[cnt + 1], F[cnt + 2] = c0, c1, c2
         st[_I_TICK] = 0
         i = 0
         d_l0 = d_l1 = d_l2 = 0.0
@@ -359,31 +372,31 @@ def _lean_step(X, P, Q, r_enc, Minv, st, odo, cnt, hX, hP, hz, hd, hnv, T, h, dt
         expected = st[_I_T0] + (st[_I_TICK] + 1) * dt_ns
         if t_ns != expected:
             return False
-        d0, d1, d2 = c0 - cnt[0], c1 - cnt[1], c2 - cnt[2]
+        d0, d1, d2 = c0 - F[cnt], c1 - F[cnt + 1], c2 - F[cnt + 2]
         d_l0 = Minv[0, 0] * d0 + Minv[0, 1] * d1 + Minv[0, 2] * d2
         d_l1 = Minv[1, 0] * d0 + Minv[1, 1] * d1 + Minv[1, 2] * d2
         d_l2 = Minv[2, 0] * d0 + Minv[2, 1] * d1 + Minv[2, 2] * d2
-        cnt[0], cnt[1], cnt[2] = c0, c1, c2
+        F[cnt], F[cnt + 1], F[cnt + 2] = c0, c1, c2
         dx, dy, dphi = _rotate_increment(d_l0, d_l1, d_l2, X[2, 0] - X[2, 3])
-        odo[0], odo[1], odo[2] = odo[0] + dx, odo[1] + dy, odo[2] + dphi
+        F[odo], F[odo + 1], F[odo + 2] = F[odo] + dx, F[odo + 1] + dy, F[odo + 2] + dphi
         st[_I_TICK] += 1
         _predict(X, P, Q, T, h)
-        _update_odometry(X, P, odo[0], odo[1], odo[2], r_enc)
+        _update_odometry(X, P, F[odo], F[odo + 1], F[odo + 2], r_enc)
         i = st[_I_TICK] % n
-    hX[i] = X
-    hP[i] = P
-    hz[i, 0], hz[i, 1], hz[i, 2] = odo[0], odo[1], odo[2]
-    hd[i, 0], hd[i, 1], hd[i, 2] = d_l0, d_l1, d_l2
+    H[i, 0:_H_Z] = F[0:_F_Q]
+    H[i, _H_Z], H[i, _H_Z + 1], H[i, _H_Z + 2] = F[odo], F[odo + 1], F[odo + 2]
+    H[i, _H_D], H[i, _H_D + 1], H[i, _H_D + 2] = d_l0, d_l1, d_l2
     hnv[i] = 0
     return True
 
 
 @njit
-def _lean_vision(X, P, Q, r_enc, r_vis, st, odo, hX, hP, hz, hd, hv, hnv, T, h, dt_ns, z0, z1, z2, t_taken):
+def _lean_vision(F, st, H, hv, hnv, T, h, dt_ns, z0, z1, z2, t_taken):
     """A frame taken at t_taken: roll back to the stored tick just before it, apply it there, re-run
     the filter to now (rotating the stored increments with the corrected heading, re-applying other
     frames on the way). Returns 1 used, 0 rejected (too old), -1 no room for it in the buffer."""
-    n = hX.shape[0]
+    X, P, Q, r_enc, r_vis, _ = _views(F)
+    n = H.shape[0]
     t0, tick = st[_I_T0], st[_I_TICK]
     j = (t_taken - t0) // dt_ns          # stored tick at or just before t_taken
     if j < 0 or j <= tick - n:
@@ -396,33 +409,31 @@ def _lean_vision(X, P, Q, r_enc, r_vis, st, odo, hX, hP, hz, hd, hv, hnv, T, h, 
     tau = (t_taken - t0 - j * dt_ns) * 1e-9
     hv[i, m, 0], hv[i, m, 1], hv[i, m, 2], hv[i, m, 3] = z0, z1, z2, tau
     hnv[i] = m + 1
-    X[:] = hX[i]
-    P[:] = hP[i]
+    F[0:_F_Q] = H[i, 0:_H_Z]
     _apply_vision(X, P, r_vis, z0, z1, z2, tau)
-    hX[i] = X
-    hP[i] = P
-    ox, oy, ophi = hz[i, 0], hz[i, 1], hz[i, 2]
+    H[i, 0:_H_Z] = F[0:_F_Q]
+    ox, oy, ophi = H[i, _H_Z], H[i, _H_Z + 1], H[i, _H_Z + 2]
     for k in range(j + 1, tick + 1):
         ik = k % n
         # The frame changed the heading: rotate the stored local increments again with it,
         # so that the replay is the filter that had the frame on time.
-        dx, dy, dphi = _rotate_increment(hd[ik, 0], hd[ik, 1], hd[ik, 2], X[2, 0] - X[2, 3])
+        dx, dy, dphi = _rotate_increment(H[ik, _H_D], H[ik, _H_D + 1], H[ik, _H_D + 2], X[2, 0] - X[2, 3])
         ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
-        hz[ik, 0], hz[ik, 1], hz[ik, 2] = ox, oy, ophi
+        H[ik, _H_Z], H[ik, _H_Z + 1], H[ik, _H_Z + 2] = ox, oy, ophi
         _predict(X, P, Q, T, h)
         _update_odometry(X, P, ox, oy, ophi, r_enc)
         for e in range(hnv[ik]):
             _apply_vision(X, P, r_vis, hv[ik, e, 0], hv[ik, e, 1], hv[ik, e, 2], hv[ik, e, 3])
-        hX[ik] = X
-        hP[ik] = P
-    odo[0], odo[1], odo[2] = ox, oy, ophi
+        H[ik, 0:_H_Z] = F[0:_F_Q]
+    F[_F_ODO], F[_F_ODO + 1], F[_F_ODO + 2] = ox, oy, ophi
     st[_I_USED] += 1
     return 1
 
 
 @njit
-def _lean_estimate(X, P, out):
+def _lean_estimate(F, out):
     """x y phi vx vy phidot ax ay phiddot, var (9), a_local (2), var_a_local (2), offset (3)."""
+    X, P = F[_F_X:_F_P].reshape((3, 4)), F[_F_P:_F_Q].reshape((3, 10))
     for k in range(3):
         out[k] = X[k, 0] - X[k, 3]
         out[3 + k] = X[k, 1]
@@ -441,16 +452,22 @@ def _lean_estimate(X, P, out):
 
 class _CompiledCore:
     """All three axes in arrays, the tick's work in compiled kernels (`_lean_step`, `_lean_vision`,
-    cosim.jit), with the ring buffer of the vision replay. X: (3, 4) (o, v, a, b); P: (3, 10), the
-    upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb)."""
+    cosim.jit), with the ring buffer of the vision replay. F holds the state (see `_F_X`...): X (3, 4)
+    (o, v, a, b) and P (3, 10), the upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), are
+    views of it."""
 
-    def __init__(self, F, Q, X0, P0, n):
+    def __init__(self, F, Q, X0, P0, n, r_enc, r_vis, M_inv_step):
         self.T, self.h = float(F[0, 1]), float(F[0, 2])
-        self.Q = np.array([[q[i, j] for i, j in _UPPER] for q in Q])
-        self.X = np.array(X0, dtype=float)
-        self.P = np.array([[p[i, j] for i, j in _UPPER] for p in P0])
-        self.hX, self.hP = np.zeros((n, 3, 4)), np.zeros((n, 3, 10))
-        self.hz, self.hd = np.zeros((n, 3)), np.zeros((n, 3))
+        self.F = np.zeros(_NF)
+        self.X = self.F[_F_X:_F_P].reshape(3, 4)
+        self.P = self.F[_F_P:_F_Q].reshape(3, 10)
+        self.X[:] = X0
+        self.P[:] = [[p[i, j] for i, j in _UPPER] for p in P0]
+        self.F[_F_Q:_F_RENC] = [q[i, j] for q in Q for i, j in _UPPER]
+        self.F[_F_RENC:_F_RVIS], self.F[_F_RVIS:_F_MINV] = r_enc, r_vis
+        self.F[_F_MINV:_F_ODO] = np.ravel(M_inv_step)
+        self.F[_F_ODO:_F_CNT] = X0[:, _O]
+        self.H = np.zeros((n, _NH))
         self.hv, self.hnv = np.zeros((n, 2, 4)), np.zeros(n, dtype=np.int64)   # frames stored per tick
 
     def get(self):
@@ -539,12 +556,8 @@ class KalmanObserver:
         self._lean = params.backend == "lean"
         if self._lean:
             self._core = _CompiledCore(transition(m.dt), process_noise(m, params.tuning), X0,
-                                       initial_covariance(params), n)
+                                       initial_covariance(params), n, self._r_enc, self._r_vis, self._M_inv_step)
             self._st = np.array([-1, 0, 0, 0], dtype=np.int64)     # tick, t0, rejected, used
-            self._odo_a = np.array(params.initial_pose, dtype=float)
-            self._cnt = np.zeros(3)
-            self._Minv = np.array(self._M_inv_step)
-            self._r_enc_a, self._r_vis_a = np.array(self._r_enc), np.array(self._r_vis)
             return
         self._core = _FilterpyCore(transition(m.dt), process_noise(m, params.tuning), X0,
                                    initial_covariance(params))
@@ -607,20 +620,18 @@ class KalmanObserver:
 
     def _step_lean(self, t_ns: int, counts, vision) -> Estimate:
         c = self._core
-        ok = _lean_step(c.X, c.P, c.Q, self._r_enc_a, self._Minv, self._st, self._odo_a, self._cnt, c.hX, c.hP,
-                         c.hz, c.hd, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1], counts[2])
-        if not ok:
+        if not _lean_step(c.F, self._st, c.H, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1], counts[2]):
             expected = int(self._st[_I_T0] + (self._st[_I_TICK] + 1) * self._dt_ns)
             raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
         if vision is not None:
             samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
             for s in samples:
                 z, t_taken = self._check_vision(s, t_ns)
-                while _lean_vision(c.X, c.P, c.Q, self._r_enc_a, self._r_vis_a, self._st, self._odo_a, c.hX, c.hP,
-                                   c.hz, c.hd, c.hv, c.hnv, c.T, c.h, self._dt_ns, z[0], z[1], z[2], t_taken) < 0:
+                while _lean_vision(c.F, self._st, c.H, c.hv, c.hnv, c.T, c.h, self._dt_ns, z[0], z[1], z[2],
+                                   t_taken) < 0:
                     c.hv = np.concatenate([c.hv, np.zeros_like(c.hv)], axis=1)   # more frames on one tick
         out = np.empty(25)
-        _lean_estimate(c.X, c.P, out)
+        _lean_estimate(c.F, out)
         e = out.tolist()
         return Estimate(t_ns, e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], out[9:18], out[18:20],
                         out[20:22], out[22:25])
