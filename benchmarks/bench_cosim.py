@@ -9,7 +9,7 @@
 and the ratios (what the master's Python - sensors, observer, motion stack, controller - and the
 logging cost on top of the FMUs). Real-time factor = simulated time / wall time.
 
-    .venv/bin/python benchmarks/bench_cosim.py [--duration 3] [--repeat 3] [--scenario wet-patch]
+    .venv/bin/python benchmarks/bench_cosim.py [--duration 3] [--repeat 3] [--scenario wet-patch] [--clock cpu]
     .venv/bin/python benchmarks/bench_cosim.py --minutes [N]     # memory check, default 10 min
 
 The three measurements are interleaved (full, nolog, fmus, full, ...) and the median of `repeat`
@@ -37,15 +37,18 @@ from cosim.master import MOTOR_INPUTS, MOTOR_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUT
 
 SCENARIO = "wet-patch"
 H = 1e-3
+#: The clock of the side-by-side figures: wall time, or with --clock cpu this process's CPU time (on a
+#: machine shared with other jobs, closer to what a quiet machine's wall clock would show).
+CLOCK = time.perf_counter
 
 
 def run_master(duration: float, log_dir: Path | None) -> tuple[float, int]:
     """Wall time and ticks of one run of the scenario (with a log if log_dir)."""
     sc = override(load_scenario(SCENARIO), [f"duration={duration}"])
     sim = Simulation(sc, log_dir / f"{SCENARIO}.mcap" if log_dir else None)
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     summary = sim.run()
-    wall = time.perf_counter() - t0
+    wall = CLOCK() - t0
     if summary.error:
         raise SystemExit(f"bench_cosim: the run failed: {summary.error}")
     return wall, sim.k
@@ -64,7 +67,7 @@ def run_fmus(duration: float, paths: dict) -> tuple[float, int]:
         U = (2.0, -2.0, 0.5)           # constant voltages: the robot drives and turns slowly
         n = round(duration * 1000)
         i_w = PLANT_OUTPUTS.index("wheel[1].w")
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         for k in range(n):
             out = plant.get(p_out)
             t = k * H
@@ -75,7 +78,7 @@ def run_fmus(duration: float, paths: dict) -> tuple[float, int]:
                 tau.append(m.get(m_out[i])[0])
             plant.set(p_in, [tau[0], tau[1], tau[2], 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
             plant.do_step(t, H)
-        return time.perf_counter() - t0, n
+        return CLOCK() - t0, n
     finally:
         for f in (plant, *motors):
             f.free()
@@ -101,7 +104,8 @@ def side_by_side(duration: float, repeat: int) -> None:
     labels = {"full": f"{SCENARIO}, full MCAP logging", "nolog": f"{SCENARIO}, no log",
               "fmus": "4 FMUs alone (3 DCMotor + TurtlePlant)"}
     print(f"bench_cosim: {duration:g} s simulated per run, median of {repeat} interleaved runs "
-          f"(python {sys.version.split()[0]}, {os.cpu_count()} cpus)")
+          f"(python {sys.version.split()[0]}, {os.cpu_count()} cpus, "
+          f"{'CPU time' if CLOCK is time.process_time else 'wall time'})")
     print(f"  {'case':<42} {'us/tick':>9} {'real-time factor':>17}  {'spread (min..max us)':>22}")
     for c in cases:
         print(f"  {labels[c]:<42} {med[c]:9.1f} {1000.0 / med[c]:16.1f}x  "
@@ -159,11 +163,14 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repeats (default 3)")
     ap.add_argument("--scenario", default="wet-patch", help="built-in scenario (default wet-patch)")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="wall time (default) or this process's CPU time (a shared machine)")
     ap.add_argument("--minutes", type=float, nargs="?", const=10.0, default=None,
                     help="memory check instead: run N simulated minutes (default 10) and print RSS")
     args = ap.parse_args(argv)
-    global SCENARIO
+    global SCENARIO, CLOCK
     SCENARIO = args.scenario
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     if args.minutes is not None:
         if not args.minutes > 0:
             ap.error("--minutes: expected a positive number")

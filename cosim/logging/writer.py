@@ -88,9 +88,11 @@ class McapLog:
         metadata = _check_metadata(metadata or {})
         self.context = fg.Context()
         # zstd in the calling thread: measured faster a message than the SDK's default thread pool on
-        # a 2-core machine that also runs the simulation.
+        # a 2-core machine that also runs the simulation. Level 1: on the run's JSON messages it costs
+        # 1.7 instead of 2.6 us a message (the SDK's default level) and the file is ~10 % smaller
+        # (measured on a wet-patch run's messages for issue 11, SPEED-NOTES.md).
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size, profile="",
-                                   compression_threads=0)
+                                   compression_threads=0, compression_level=1)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = fg.open_mcap(self.path, allow_overwrite=True, context=self.context,
