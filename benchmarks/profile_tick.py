@@ -1,0 +1,124 @@
+"""Where a tick goes: each block the master calls, timed with perf_counter_ns around its calls.
+
+    .venv/bin/python benchmarks/profile_tick.py [SCENARIO] [--log] [--duration 2] [--repeat 3]
+
+Wraps the blocks' methods on one `Simulation` (the master itself is not changed) and prints us per
+tick, the best of `repeat` runs per item (a shared machine). Indented items are inside the one
+above; "master's own code" is the step's total minus its timed top-level parts. Each timed call
+costs ~0.3 us of overhead, so the items read a little high. Written for issue 11 (SPEED-NOTES.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+import tempfile
+from pathlib import Path
+from time import perf_counter_ns as now
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cosim.master as M  # noqa: E402
+import cosim.quality as Q  # noqa: E402
+from cosim.api import Simulation, load_scenario, override  # noqa: E402
+
+acc: collections.Counter = collections.Counter()
+
+
+def _wrap(obj, attr: str, label: str) -> None:
+    f = getattr(obj, attr)
+
+    def timed(*a, **k):
+        t = now()
+        r = f(*a, **k)
+        acc[label] += now() - t
+        return r
+
+    setattr(obj, attr, timed)
+
+
+def _instrument(sim: Simulation) -> None:
+    start = sim.start
+
+    def started():
+        start()
+        _wrap(sim.plant, "get", "fmu: plant.get (outputs at t_k)")
+        if sim.log:
+            _wrap(sim.log, "write", "  McapLog.write (JSON topics)")
+            _wrap(sim.log, "write_tf", "  McapLog.write_tf")
+            _wrap(sim.log, "write_scene", "  McapLog.write_scene")
+
+    sim.start = started
+    _wrap(sim, "_step_fmus", "fmu: motors + plant set/do_step/get")
+    _wrap(sim, "_exchange", "  _exchange (master)")
+    _wrap(sim.encoders, "sample", "encoders.sample")
+    _wrap(sim.vision, "step", "vision.step")
+    _wrap(sim.accelerometer, "sample", "accelerometer.sample")
+    if sim.estimator is not None:
+        _wrap(sim.estimator, "step", "estimator.step (Kalman)")
+    _wrap(sim._comp, "compensate_one", "accelerometer compensation")
+    _wrap(sim.controller.alloc, "wheel_torques", "alloc.wheel_torques")
+    _wrap(sim.fused, "step", "fused.step")
+    if sim.wheel_tc is not None:
+        _wrap(sim.wheel_tc, "update", "wheel_tc.update")
+        _wrap(sim.wheel_tc, "planner_a_max", "wheel_tc.planner_a_max")
+    _wrap(sim, "_slip_flags", "_slip_flags (master)")
+    if sim.slip_detector is not None:
+        _wrap(sim.slip_detector, "step", "  slip_detector.step")
+    _wrap(sim.planner, "step", "planner.step")
+    _wrap(sim.phimaker, "step", "phimaker.step")
+    _wrap(sim, "_drift_and_control", "_drift_and_control (master)")
+    _wrap(sim.controller, "step", "  controller.step")
+    _wrap(sim, "_log_tick", "_log_tick (master)")
+    _wrap(sim, "_log_wheels", "_log_wheels (master)")
+    _wrap(sim.manipulators, "apply_due", "manipulators.apply_due")
+    _wrap(sim.preprocessor, "limits", "preprocessor.limits")
+    _wrap(sim, "_mu_used", "_mu_used (master)")
+    _wrap(M, "parking_brake", "parking_brake")
+    _wrap(sim, "step", "TOTAL step()")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", nargs="?", default="wet-patch")
+    ap.add_argument("--log", action="store_true", help="with the full MCAP log")
+    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    update = Q.MotionQuality.update
+
+    def quality(self, *a):
+        t = now()
+        r = update(self, *a)
+        acc["quality.update"] += now() - t
+        return r
+
+    Q.MotionQuality.update = quality
+    best: dict | None = None
+    with tempfile.TemporaryDirectory(prefix="profile-tick-") as tmp:
+        Simulation(override(load_scenario(args.scenario), ["duration=0.2"]), None).run()   # warm-up
+        for _ in range(args.repeat):
+            acc.clear()
+            sim = Simulation(override(load_scenario(args.scenario), [f"duration={args.duration}"]),
+                             Path(tmp) / "run.mcap" if args.log else None)
+            _instrument(sim)
+            sim.run()
+            n = sim.k
+            per = {k: v / n / 1e3 for k, v in acc.items()}
+            best = per if best is None else {k: min(v, per.get(k, v)) for k, v in best.items()}
+    total = best.pop("TOTAL step()")
+    print(f"profile_tick: {args.scenario}, {'full log' if args.log else 'no log'}, {args.duration:g} s, "
+          f"best of {args.repeat}, us/tick")
+    top = 0.0
+    for k, v in sorted(best.items(), key=lambda kv: -kv[1]):
+        if not k.startswith(" "):
+            top += v
+        print(f"  {k:<42} {v:7.1f}")
+    print(f"  {'master own code (total - timed parts)':<42} {total - top:7.1f}")
+    print(f"  {'TOTAL step()':<42} {total:7.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
