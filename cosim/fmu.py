@@ -307,7 +307,7 @@ class ValueRefs(Sequence):
     instances of the model that made it.
     """
 
-    __slots__ = ("names", "refs", "n", "_model_key", "_c_vr", "_c_get", "_c_set")
+    __slots__ = ("names", "refs", "n", "_model_key", "_c_vr", "_c_n", "_c_get", "_c_set")
 
     def __init__(self, names: Sequence[str], refs: Sequence[int], model_key: tuple):
         self.names = tuple(names)
@@ -315,6 +315,7 @@ class ValueRefs(Sequence):
         self.n = len(self.refs)
         self._model_key = model_key
         self._c_vr = (ctypes.c_uint * self.n)(*self.refs)
+        self._c_n = ctypes.c_size_t(self.n)
         self._c_get = (ctypes.c_double * self.n)()
         self._c_set = (ctypes.c_double * self.n)()
 
@@ -376,6 +377,7 @@ class FmuInstance:
         self._reported = 0
         self._states: list[FmuState] = []
         self._c = None
+        self._cp = ctypes.c_void_p(None)
 
         # Logger: keep the callback objects alive as long as the instance.
         self._logger = _LoggerType(self._on_log)
@@ -424,8 +426,11 @@ class FmuInstance:
             f.argtypes = argtypes
             f.restype = ctypes.c_int
             self._f[fname] = f
-        self._get_real = self._f["fmi2GetReal"]
-        self._set_real = self._f["fmi2SetReal"]
+        # The batched get/set of the loop: the same functions without argtypes, called with ready
+        # ctypes arguments (the component pointer, the ValueRefs' arrays and size): no per-argument
+        # conversion, 0.36 instead of 0.9 us a call (issue 11).
+        self._get_real, self._set_real = dll["fmi2GetReal"], dll["fmi2SetReal"]
+        self._get_real.restype = self._set_real.restype = ctypes.c_int
         self._do_step = self._f["fmi2DoStep"]
 
         try:
@@ -437,6 +442,7 @@ class FmuInstance:
                 text += f"; {REBUILD}"
             raise FmuError(text) from None
         self._c = self._slave.component
+        self._cp = ctypes.c_void_p(self._c)
         try:
             self._setup()
         except CosimError:
@@ -507,7 +513,7 @@ class FmuInstance:
         ints = [(n, v) for n, v in self.parameters.items() if self._model.variables[n].type == "Integer"]
         for name, value in reals:  # one by one, so that an error names the parameter that caused it
             vr = (ctypes.c_uint * 1)(self._model.variables[name].valueReference)
-            self._check(self._set_real(self._c, vr, 1, (ctypes.c_double * 1)(value)), f"fmi2SetReal({name})")
+            self._check(self._f["fmi2SetReal"](self._c, vr, 1, (ctypes.c_double * 1)(value)), f"fmi2SetReal({name})")
         for name, value in ints:
             vr = (ctypes.c_uint * 1)(self._model.variables[name].valueReference)
             self._check(self._f["fmi2SetInteger"](self._c, vr, 1, (ctypes.c_int * 1)(value)),
@@ -551,7 +557,7 @@ class FmuInstance:
         """Values of the Real variables `refs` (from `vrs`), in one fmi2GetReal call."""
         if type(refs) is not ValueRefs or refs._model_key != self._model.key:
             refs = self._refs(refs)
-        status = self._get_real(self._c, refs._c_vr, refs.n, refs._c_get)
+        status = self._get_real(self._cp, refs._c_vr, refs._c_n, refs._c_get)
         if status:
             self._check(status, "fmi2GetReal")
         return refs._c_get[:]
@@ -566,7 +572,7 @@ class FmuInstance:
         except (TypeError, ValueError):
             values = list(values)
             raise CosimError(f"{self.name}: set {list(refs.names)} needs {refs.n} numbers, got {values!r}") from None
-        status = self._set_real(self._c, refs._c_vr, refs.n, buf)
+        status = self._set_real(self._cp, refs._c_vr, refs._c_n, buf)
         if status:
             self._check(status, f"fmi2SetReal({', '.join(refs.names)})")
 
@@ -690,6 +696,7 @@ class FmuInstance:
             self._slave.freeInstance()
         finally:
             self._c = None
+            self._cp = ctypes.c_void_p(None)   # as before: a freed instance's get/set pass NULL
 
     def __enter__(self) -> FmuInstance:
         return self
