@@ -104,11 +104,13 @@ def _threshold(k, phidot, var_phidot, has_var_a, var_a):
 
 
 @njit
-def _slip_core(k, st, f0, f1, f2, three, phi, w, al, al0, al1, var_phidot, var_a, out):
+def _slip_core(k, st, f0, f1, f2, three, phi, w, al, a_local, var, out):
     """One tick of `SlipDetector` (the "float" backend): flags (2), residual (2), threshold (2),
     a_acc_local (2), a_acc_matched (2) into out. k: the mount C (9), bias (3), r (3), the matched
     filter's A (9), the threshold's gauss_var, |r_xy|^2, var_a_ss, quant_bound, k_sigma; st: the
-    filter's errors ex, ey, the last input (2) and whether there is one. False: a bad sample."""
+    filter's errors ex, ey, the last input (2) and whether there is one; a_local, var: the estimate's.
+    False: a bad sample."""
+    al0, al1, var_phidot, var_a = a_local[0], a_local[1], var[5], max(var[6], var[7])
     f0, f1, f2 = f0 - k[9], f1 - k[10], f2 - k[11]
     if not (three and math.isfinite(f0 + f1 + f2)):
         return False
@@ -197,24 +199,31 @@ class SlipDetector:
 
     def step(self, est: Estimate, f_sensor) -> SlipResult:
         """One tick: the observer's Estimate and the raw accelerometer sample (sensor frame)."""
-        r = self._step_float(est, f_sensor) if self.backend == "float" else self._step_numpy(est, f_sensor)
+        if self.backend == "float":
+            return self._step_float(est, f_sensor)   # debounced there
+        r = self._step_numpy(est, f_sensor)
         r.flags[0], r.flags[1] = self.debounce(bool(r.flags[0]), bool(r.flags[1]))
         return r
 
     def _step_float(self, est: Estimate, f_sensor) -> SlipResult:
         """`_step_numpy` as one compiled core on floats (`_slip_core`, cosim.jit)."""
         out = np.empty(10)
+        a_local, var = est.a_local, est.var
+        if type(a_local) is not np.ndarray or a_local.dtype != np.float64:
+            a_local = np.asarray(a_local, dtype=float)
+        if type(var) is not np.ndarray or var.dtype != np.float64:
+            var = np.asarray(var, dtype=float)
         try:
             ok = _slip_core(self._k, self._st, float(f_sensor[0]), float(f_sensor[1]), float(f_sensor[2]),
                             len(f_sensor) == 3, float(est.phi), float(est.phidot), float(est.phiddot),
-                            float(est.a_local[0]), float(est.a_local[1]), float(est.var[5]),
-                            float(max(est.var[6], est.var[7])), out)
+                            a_local, var, out)
         except (TypeError, ValueError, IndexError):
             ok = False
         if not ok:
             raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")
-        return SlipResult(flags=out[0:2] != 0.0, residual=out[2:4], threshold=out[4:6], a_acc_local=out[6:8],
-                          a_acc_matched=out[8:10])
+        raw0, raw1 = out[:2].tolist()
+        return SlipResult(flags=np.array(self.debounce(raw0 != 0.0, raw1 != 0.0)), residual=out[2:4],
+                          threshold=out[4:6], a_acc_local=out[6:8], a_acc_matched=out[8:10])
 
     def _step_numpy(self, est: Estimate, f_sensor) -> SlipResult:
         """The reference: the same equations on numpy vectors."""
