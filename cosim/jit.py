@@ -9,7 +9,7 @@ once per tick. `njit` compiles lazily on first call and caches the machine code 
 No fastmath: the compiled cores do the same IEEE operations in the same order as the Python they
 replaced, and the built-in scenarios' results are unchanged (benchmarks/check_same_results.py).
 NUMBA_DISABLE_JIT=1 runs every core as the plain Python it is written in (a debugger can step it);
-`py(core)` is that Python function, which the tests compare with the compiled one.
+tests/test_jit_cores.py checks that the closed loop gives the same log either way.
 """
 
 from __future__ import annotations
@@ -20,8 +20,3 @@ import numba
 def njit(fn):
     """Compile `fn` (lazily, cached on disk) with the project's options."""
     return numba.njit(cache=True, nogil=True)(fn)
-
-
-def py(core):
-    """The plain Python function behind a compiled core (the same code, interpreted)."""
-    return getattr(core, "py_func", core)
