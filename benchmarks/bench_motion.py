@@ -47,6 +47,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     args = ap.parse_args()
+    run("report", 0.01)   # load the compiled planner (cosim.jit) before timing: not a tick's cost
     for mode in ("report", "fixed"):
         c = sorted(run(mode, args.seconds))
         n = len(c)
