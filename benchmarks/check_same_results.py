@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/check_same_results.py save BASE.pkl      # before the change
     .venv/bin/python benchmarks/check_same_results.py compare BASE.pkl   # after: prints differences
+    .venv/bin/python benchmarks/check_same_results.py logs A.mcap B.mcap [--rtol 0]   # two logs
 
 Each scenario runs twice: with the full MCAP log (every message decoded and kept, numbers flattened
 per topic and field) and without a log (the summary). `compare` runs them again and prints, per
@@ -36,22 +37,29 @@ def _flatten(prefix, value, out):
         out.setdefault(prefix, []).append(value)
 
 
+def log_values(path) -> tuple[dict, dict]:
+    """Every logged number of a log, flattened per topic and field, and the message times per topic."""
+    from cosim.logging.reader import read_messages
+
+    values: dict[str, list] = {}
+    times: dict[str, list] = {}
+    for topic, t_ns, payload in read_messages(path):
+        times.setdefault(topic, []).append(t_ns)
+        if topic == "/events":
+            payload = {k: v for k, v in payload.items() if k not in ("timestamp",)}
+        _flatten(topic, payload, values)
+    return values, times
+
+
 def run_one(name: str) -> dict:
     import dataclasses
 
     from cosim.api import Simulation, load_scenario
-    from cosim.logging.reader import read_messages
 
     with tempfile.TemporaryDirectory(prefix="same-") as tmp:
         path = Path(tmp) / f"{name}.mcap"
         s_log = Simulation(load_scenario(name), path).run()
-        values: dict[str, list] = {}
-        times: dict[str, list] = {}
-        for topic, t_ns, payload in read_messages(path):
-            times.setdefault(topic, []).append(t_ns)
-            if topic == "/events":
-                payload = {k: v for k, v in payload.items() if k not in ("timestamp",)}
-            _flatten(topic, payload, values)
+        values, times = log_values(path)
     s_nolog = Simulation(load_scenario(name), None).run()
     summ = {}
     for tag, s in (("log", s_log), ("nolog", s_nolog)):
@@ -100,12 +108,22 @@ def compare(base: dict, new: dict, rtol: float) -> bool:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("action", choices=("save", "compare"))
+    ap.add_argument("action", choices=("save", "compare", "logs"))
     ap.add_argument("file")
+    ap.add_argument("other", nargs="?", help="logs: the second log")
     ap.add_argument("--rtol", type=float, default=1e-9)
     ap.add_argument("--only", nargs="*", help="scenario names (default: all built-in)")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
+    if args.action == "logs":   # two logs of the same scenario and seed, e.g. from two checkouts
+        if not args.other:
+            ap.error("logs: needs two log files")
+        results = {}
+        for tag, path in (("a", args.file), ("b", args.other)):
+            values, times = log_values(path)
+            results[tag] = {"values": values, "times": times, "summary": {}}
+        same = compare({Path(args.other).stem: results["a"]}, {Path(args.other).stem: results["b"]}, args.rtol)
+        return 0 if same else 1
     from cosim.scenario import builtin_names
 
     names = args.only or list(builtin_names())

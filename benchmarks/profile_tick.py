@@ -2,8 +2,9 @@
 
     .venv/bin/python benchmarks/profile_tick.py [SCENARIO] [--log] [--duration 2] [--repeat 3]
 
-Wraps the blocks' methods on one `Simulation` (the master itself is not changed) and prints us per
-tick, the best of `repeat` runs per item (a shared machine). Indented items are inside the one
+Wraps the blocks' steps (the names the system's compiled tick calls), the observers and the log's
+calls on one `Simulation` (nothing is changed) and prints us per tick, the best of `repeat` runs per
+item (a shared machine). Indented items are inside the one
 above; "master's own code" is the step's total minus its timed top-level parts. Each timed call
 costs ~0.3 us of overhead, so the items read a little high. Written for issue 11 (SPEED-NOTES.md).
 """
@@ -19,8 +20,6 @@ from time import perf_counter_ns as now
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cosim.master as M  # noqa: E402
-import cosim.quality as Q  # noqa: E402
 from cosim.api import Simulation, load_scenario, override  # noqa: E402
 
 acc: collections.Counter = collections.Counter()
@@ -39,44 +38,41 @@ def _wrap(obj, attr: str, label: str) -> None:
 
 
 def _instrument(sim: Simulation) -> None:
+    """Every block's step (the names the system's compiled tick calls: S_<block>), the log's
+    messages, the observers, the plant's read and the manipulators."""
+    env = sim.system._env
+    for name in [n for n in env if n.startswith("S_")]:
+        block = name[2:]
+        fmu = next(r.fmu for r in sim.system.rows if r.name == block)
+        _wrap_env(env, name, f"{'fmu: ' if fmu else ''}{block}.step")
     start = sim.start
 
     def started():
         start()
-        _wrap(sim.plant, "get", "fmu: plant.get (outputs at t_k)")
+        _wrap(sim.blocks["plant"], "read", "fmu: plant.read (outputs at t_k)")
+        for obs in sim.observers:
+            _wrap(obs, "observe", f"observer: {type(obs).__name__}")
         if sim.log:
+            _wrap(sim.run_log, "messages", "  messages (compiled from the topics)")
             _wrap(sim.log, "write", "  McapLog.write (JSON topics)")
             _wrap(sim.log, "write_tf", "  McapLog.write_tf")
             _wrap(sim.log, "write_scene", "  McapLog.write_scene")
 
     sim.start = started
-    _wrap(sim, "_step_fmus", "fmu: motors + plant set/do_step/get")
-    _wrap(sim, "_exchange", "  _exchange (master)")
-    _wrap(sim.encoders, "sample", "encoders.sample")
-    _wrap(sim.vision, "step", "vision.step")
-    _wrap(sim.accelerometer, "sample", "accelerometer.sample")
-    if sim.estimator is not None:
-        _wrap(sim.estimator, "step", "estimator.step (Kalman)")
-    _wrap(sim._comp, "compensate_one", "accelerometer compensation")
-    _wrap(sim.controller.alloc, "wheel_torques", "alloc.wheel_torques")
-    _wrap(sim.fused, "step", "fused.step")
-    if sim.wheel_tc is not None:
-        _wrap(sim.wheel_tc, "update", "wheel_tc.update")
-        _wrap(sim.wheel_tc, "planner_a_max", "wheel_tc.planner_a_max")
-    _wrap(sim, "_slip_flags", "_slip_flags (master)")
-    if sim.slip_detector is not None:
-        _wrap(sim.slip_detector, "step", "  slip_detector.step")
-    _wrap(sim.planner, "step", "planner.step")
-    _wrap(sim.phimaker, "step", "phimaker.step")
-    _wrap(sim, "_drift_and_control", "_drift_and_control (master)")
-    _wrap(sim.controller, "step", "  controller.step")
-    _wrap(sim, "_log_tick", "_log_tick (master)")
-    _wrap(sim, "_log_wheels", "_log_wheels (master)")
     _wrap(sim.manipulators, "apply_due", "manipulators.apply_due")
-    _wrap(sim.preprocessor, "limits", "preprocessor.limits")
-    _wrap(sim, "_mu_used", "_mu_used (master)")
-    _wrap(M, "parking_brake", "parking_brake")
     _wrap(sim, "step", "TOTAL step()")
+
+
+def _wrap_env(env: dict, name: str, label: str) -> None:
+    f = env[name]
+
+    def timed(*a):
+        t = now()
+        r = f(*a)
+        acc[label] += now() - t
+        return r
+
+    env[name] = timed
 
 
 def main(argv=None) -> int:
@@ -86,15 +82,6 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
-    update = Q.MotionQuality.update
-
-    def quality(self, *a):
-        t = now()
-        r = update(self, *a)
-        acc["quality.update"] += now() - t
-        return r
-
-    Q.MotionQuality.update = quality
     best: dict | None = None
     with tempfile.TemporaryDirectory(prefix="profile-tick-") as tmp:
         Simulation(override(load_scenario(args.scenario), ["duration=0.2"]), None).run()   # warm-up
