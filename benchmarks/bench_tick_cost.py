@@ -3,7 +3,7 @@ master): the same scenarios, with and without the log, interleaved A, B, A, B...
 other users of the machine hits both alike; prints the median and the minimum us per tick of each
 and their differences (the minimum is the least disturbed by other load).
 
-    .venv/bin/python benchmarks/bench_tick_cost.py OTHER_CHECKOUT [--repeat 5] [--duration 3]
+    .venv/bin/python benchmarks/bench_tick_cost.py CHECKOUT_A [CHECKOUT_B] [--repeat 5] [--duration 3]
 
 CPU time of the run (process_time), not wall time: less hit by other processes on a shared machine.
 Both run with this checkout's FMUs and virtual environment; OTHER_CHECKOUT only supplies the Python
@@ -46,7 +46,8 @@ def tick_us(tree: Path, fmus: dict, name: str, dur: float, log: bool) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("other", type=Path)
+    ap.add_argument("other", type=Path, help="checkout A")
+    ap.add_argument("this", type=Path, nargs="?", default=ROOT, help="checkout B (default: this one)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--scenarios", nargs="*", default=["wet-patch", "x-move"])
@@ -55,14 +56,14 @@ def main() -> int:
     from cosim.build_fmus import ensure_fmus
 
     fmus = ensure_fmus()
-    print(f"us per tick (CPU), median and minimum of {args.repeat} (A = {args.other}, B = {ROOT}); "
+    print(f"us per tick (CPU), median and minimum of {args.repeat} (A = {args.other}, B = {args.this}); "
           f"load average {os.getloadavg()[0]:.2f}")
     for name in args.scenarios:
         for log in (False, True):
             a, b = [], []
             for _ in range(args.repeat):
                 a.append(tick_us(args.other, fmus, name, args.duration, log))
-                b.append(tick_us(ROOT, fmus, name, args.duration, log))
+                b.append(tick_us(args.this, fmus, name, args.duration, log))
             ma, mb = statistics.median(a), statistics.median(b)
             print(f"  {name:10s} {'log' if log else 'no log':6s}  median A {ma:6.1f}  B {mb:6.1f}  B-A {mb - ma:+6.1f} us"
                   f"   min A {min(a):6.1f}  B {min(b):6.1f}  B-A {min(b) - min(a):+6.1f} us")

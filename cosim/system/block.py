@@ -55,6 +55,9 @@ class Block:
     outputs: ClassVar[tuple[Port, ...]] = ()
     topics: ClassVar[dict[str, dict[str, str]]] = {}
     extra_topics: ClassVar[tuple[str, ...]] = ()   # topics written by `messages` (not once a tick)
+    #: True: `step` does nothing (the outputs are set from outside, or constant for the run); the
+    #: compiled tick does not call it
+    passive: ClassVar[bool] = False
     name: str = ""
 
     def step(self, t_ns: int, *inputs) -> None:  # pragma: no cover - every block has its own

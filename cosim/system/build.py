@@ -197,7 +197,8 @@ class System:
                     raise ValueError(f"{row.name}.{port.name}: {src} runs later; write 'prev:{src}.{out}'")
                 self.connections.append((src, out, row.name, port.name, delayed))
                 args.append(f"{self._block(src)}.{out}")
-            calls[row.fmu].append(f"    {self._bind(f'S_{row.name}', blk.step)}({', '.join(args)})")
+            if not cls.passive:
+                calls[row.fmu].append(f"    {self._bind(f'S_{row.name}', blk.step)}({', '.join(args)})")
         self.source = {"tick": "def tick(t_ns):\n" + "\n".join(calls[False] or ["    pass"]),
                        "communicate": "def communicate(t_ns):\n" + "\n".join(calls[True] or ["    pass"])}
         # the log: only for a logged run (some sources, e.g. the slip test, run only then)

@@ -21,6 +21,7 @@ class Inputs(Block):
     """The inputs of a run that the scenario's events change (through cosim.manipulators): the
     planner's goal, the surface under each wheel, the external force, the imposed "error + 1"."""
 
+    passive = True   # the manipulators (and scripts, between ticks) change `run_inputs`
     outputs = (Port("target", "m | rad | m/s", "goal x, y, phi, vx, vy (global)"),
                Port("mu_scale", "", "surface friction factor under each wheel"),
                Port("force", "N | N*m", "external Fx, Fy (global), M"),
@@ -89,6 +90,7 @@ class Preprocessor(Block):
     """Trajectory preprocessor: the limits of the mode (driving or dribbling)."""
 
     outputs = (Port("limits", "m/s | m/s^2 | rad/s | rad/s^2", "v_max, a_max, w_max, dw_max"),)
+    passive = True   # the mode (planner.dribbling) is the scenario's, fixed for the run
 
     @classmethod
     def from_context(cls, ctx) -> "Preprocessor":
