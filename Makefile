@@ -19,21 +19,28 @@ venv: $(STAMP)
 fmus: $(STAMP)
 	$(COSIM) build-fmus
 
+# Loads the compiled cores once (numba caches them beside their sources): a fresh clone compiles them
+# here, ~20 s, not inside the first run's timed loop. Redone only when a Python source changed.
+JIT := $(VENV)/.jit-warm
+$(JIT): $(STAMP) $(shell find cosim observers -name '*.py')
+	$(PY) -m cosim.warm_up
+	touch $(JIT)
+
 # The main job: the default scenario (a sprint across a wet patch), logged for Foxglove.
-run: fmus
+run: fmus $(JIT)
 	$(COSIM) run wet-patch --out logs/demo.mcap
 
-test: fmus
+test: fmus $(JIT)
 	$(PY) -m pytest -q
 
 # Nightly-style robustness run (issue 12): >= 1000 hypothesis examples per fuzz test, a bigger signal
 # matrix, 10000 rounds per FMU of the C fuzz under ASan/UBSan; prints the counts. COSIM_FUZZ=N scales.
 COSIM_FUZZ ?= 1
-fuzz: fmus
+fuzz: fmus $(JIT)
 	COSIM_FUZZ=$(COSIM_FUZZ) $(PY) -m pytest -q -s -p no:cacheprovider tests/test_fuzz_cli.py \
 		tests/test_signals.py tests/test_fmu_fuzz.py tests/test_fmu_faults.py
 
-bench: fmus
+bench: fmus $(JIT)
 	$(PY) benchmarks/run_all.py
 
 clean:

@@ -43,7 +43,7 @@ class Summary:
             ("lowest safety factor", f"{self.lowest_safety_factor:.2f}"),
             ("overshoot / max |lateral|", f"{self.overshoot_m * 1000:.1f} mm / {self.max_lateral_m * 1000:.1f} mm"),
             ("heading excursion", f"{math.degrees(self.heading_excursion_rad):.2f} deg"),
-            ("real-time factor", f"{self.real_time_factor:.1f}x"),
+            ("real-time factor", f"{self.real_time_factor:.3g}x"),
             ("log", self.log_path or "(none)"),
         ]
 

@@ -34,17 +34,6 @@ def _worker_init() -> None:
     limit_blas_threads()
 
 
-def _warm_up(fmu_paths) -> None:
-    """Two ticks of a run without a log, here, before the workers are forked: every block's module
-    (python-control, filterpy, the compiled cores and their caches) is then loaded once and inherited,
-    instead of costing each worker its first seconds."""
-    from cosim.master import Simulation
-    from cosim.scenario import apply_overrides, load
-
-    for name in ("x-move", "wet-patch"):   # the report method and the wheel method
-        Simulation(apply_overrides(load(name), ["duration=0.002"]), fmu_paths=fmu_paths).run()
-
-
 class LocalPool:
     """A process pool on this machine; `workers` defaults to the number of cores."""
 
@@ -55,7 +44,9 @@ class LocalPool:
 
         self.workers = workers or os.cpu_count() or 1
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
-        _warm_up(ensure_fmus())
+        from cosim.warm_up import warm_up
+
+        warm_up(ensure_fmus())   # before the fork: the workers inherit every module and core
         self._pool = self._make()
         self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
 

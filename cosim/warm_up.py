@@ -1,0 +1,24 @@
+"""Load every block's modules and compiled cores once: two ticks of each traction method without a
+log. The sweep pool runs it before it forks its workers (they inherit everything loaded); `make` runs
+it after building the FMUs (`python -m cosim.warm_up`), so that the first run of a fresh clone does not
+compile the cores (~20 s, once; cached on disk, cosim/jit.py) inside its timed loop."""
+
+from __future__ import annotations
+
+import sys
+
+
+def warm_up(fmu_paths=None) -> None:
+    from cosim.build_fmus import ensure_fmus
+    from cosim.master import Simulation
+    from cosim.scenario import apply_overrides, load
+
+    paths = fmu_paths or ensure_fmus()
+    for name in ("x-move", "wet-patch"):   # the report method and the wheel method
+        Simulation(apply_overrides(load(name), ["duration=0.002"]), fmu_paths=paths).run()
+
+
+if __name__ == "__main__":
+    warm_up()
+    print("cosim: compiled cores loaded (cached beside their sources)")
+    sys.exit(0)
