@@ -75,17 +75,31 @@ class Simulation:
         self.fmu_hashes = fmu_hashes()
         self.rng = np.random.default_rng(sc.seed)
         self.n_ticks = round(sc.duration_s * 1e9) // TICK_NS
-        self.inputs = RunInputs()
+        run_inputs = RunInputs()
         try:
-            self.context, self.system = build_system(sc, self.fmu_paths, self.inputs, self.rng, TS,
+            self.context, self.system = build_system(sc, self.fmu_paths, run_inputs, self.rng, TS,
                                                      logged=self.log_path is not None)
         except ValueError as exc:  # the blocks' own checks name the field; make them user errors
             raise CosimError(str(exc)) from None
         self.blocks = self.system.blocks
         self.inputs.target = (*self.context.robot.pose0, 0.0, 0.0)
+        #: the estimate the log's robot_estimate frame and the callback's TickState show
+        self.estimate_block = self.blocks.get("estimator") or self.blocks["fused"]
         self.manipulators = Manipulators(sc.events)
         self.plant_params = self.context.plant_params
         self.motor_params = self.context.motor_params
+
+    @property
+    def inputs(self) -> RunInputs:
+        """The run's inputs (goal, surface, push, imposed error): the scenario's events change them,
+        and so may a script between ticks, in place or by assigning a new `RunInputs`."""
+        return self.blocks["inputs"].run_inputs
+
+    @inputs.setter
+    def inputs(self, value: RunInputs) -> None:
+        if not isinstance(value, RunInputs):
+            raise CosimError(f"inputs: expected a cosim.manipulators.RunInputs, got {type(value).__name__}")
+        self.blocks["inputs"].run_inputs = self.context.run_inputs = value
 
     # The FMU instances (e.g. for tests that check they are freed), the wheel method's state.
     plant = property(lambda self: self.context.network.plant)
@@ -135,7 +149,7 @@ class Simulation:
         self.observers = [self.summary_observer]
         self._wall0 = time.perf_counter()
         if self.run_log is not None:
-            self.run_log.open(self.metadata(), self.system, self.validate_log,
+            self.run_log.open(self.metadata(), self.system, self.estimate_block, self.validate_log,
                               f"run start: {self.scenario.name}, seed {self.scenario.seed}")
             self.log = self.run_log.log
             self.observers.append(self.run_log)
@@ -156,9 +170,8 @@ class Simulation:
         state = None
         if on_tick:   # built only for a callback: the dict of 27 outputs costs ~3 us a tick
             b = self.blocks
-            est = (b.get("estimator") or b["fused"]).estimate
-            state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, plant.out)), est, b["planner"].out,
-                              b["drift"].a_ref, b["controller"].U)
+            state = TickState(k, t_ns, dict(zip(PLANT_OUTPUTS, plant.out)), self.estimate_block.estimate,
+                              b["planner"].out, b["drift"].a_ref, b["controller"].U)
             on_tick(state)
         self.system.communicate(t_ns)
         self.k += 1

@@ -22,7 +22,7 @@ class RunLog:
         self.output.probe()
         self.log = None
 
-    def open(self, metadata: dict, system, validate: bool, start_text: str) -> None:
+    def open(self, metadata: dict, system, estimate_block, validate: bool, start_text: str) -> None:
         from cosim.logging.writer import McapLog
 
         path = self.output.open()   # refuses a second writer on the same target
@@ -31,7 +31,7 @@ class RunLog:
         b = system.blocks
         self.messages = system.messages
         self.plant, self.inputs = b["plant"], b["inputs"]
-        self.estimator = b.get("estimator") or b["fused"]
+        self.estimator = estimate_block
 
     def event(self, t_ns: int, text: str) -> None:
         self.log.write_event(t_ns, "info", text)

@@ -137,6 +137,8 @@ def test_the_wiring_refuses_a_bad_table():
         system([Row("b", _Dst, {"u": "a.y"}), Row("a", _Src)], {"a": _Src(), "b": _Dst()})
     later = system([Row("b", _Dst, {"u": "prev:a.y"}), Row("a", _Src)], {"a": _Src(), "b": _Dst()})
     assert later.connections == [("a", "y", "b", "u", True)]
+    with pytest.raises(ValueError, match="runs earlier, its value is this tick's; write 'a.y'"):
+        system([Row("a", _Src), Row("b", _Dst, {"u": "prev:a.y"})], {"a": _Src(), "b": _Dst()})
     with pytest.raises(ValueError, match="no output 'a.w'"):
         system([Row("a", _Src), Row("b", _Dst, {"u": "a.w"})], {"a": _Src(), "b": _Dst()})
     with pytest.raises(ValueError, match=r"no input\(s\) \['q'\]"):
@@ -199,3 +201,26 @@ def test_cosim_system_prints_the_table(capsys, fmus):
     assert "def tick(t_ns):" in capsys.readouterr().out
     assert main(["system", "no-such-scenario"]) == 2
     assert "cosim: error:" in capsys.readouterr().err
+
+
+def test_a_script_may_replace_the_inputs_between_ticks(fmus):
+    """sim.inputs, changed in place or replaced by a new RunInputs, is what the blocks see."""
+    from cosim.manipulators import RunInputs
+
+    sims = []
+    for replace in (False, True):
+        sim = Simulation(override(load_scenario("x-move"), ["duration=1"]), fmu_paths=fmus)
+        sim.start()
+        sim.step()   # the scenario's event at t = 0 sets its target (2, 0); then the script's
+        if replace:
+            sim.inputs = RunInputs(target=(0.0, 0.5, 0.0, 0.0, 0.0))
+        else:
+            sim.inputs.target = (0.0, 0.5, 0.0, 0.0, 0.0)
+        for _ in range(400):
+            sim.step()
+        assert sim.blocks["inputs"].target == (0.0, 0.5, 0.0, 0.0, 0.0)
+        sims.append((sim.blocks["plant"].x, sim.blocks["plant"].y, sim.finish().final_error_m))
+    assert sims[0] == sims[1]
+    assert sims[0][1] > 0.05 and abs(sims[0][0]) < 0.01   # it went for (0, 0.5), not for x = 2
+    with pytest.raises(Exception, match="inputs: expected a cosim.manipulators.RunInputs"):
+        Simulation(override(load_scenario("x-move"), ["duration=1"]), fmu_paths=fmus).inputs = (1, 2)

@@ -16,7 +16,8 @@ def cmd_system(args) -> int:
     from pathlib import Path
 
     with tempfile.TemporaryDirectory() as tmp:   # a log target only shapes the table: nothing is written
-        sim = Simulation(sc, None if args.no_log else Path(tmp) / "system.mcap")
+        sim = Simulation(sc, None if args.no_log else Path(tmp) / "system.mcap",
+                         allow_unphysical=args.allow_unphysical)
     system = sim.system
     if args.code:
         for name in ("tick", "communicate", "messages"):
@@ -46,6 +47,7 @@ def register(sub) -> None:
     p.add_argument("scenario", help="built-in name or path to a .toml file")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--no-log", action="store_true", help="the table of a run without a log")
+    p.add_argument("--allow-unphysical", action="store_true", help="as for `cosim run`")
     p.add_argument("--code", action="store_true", help="print the tick, communicate and messages functions "
                                                        "compiled from the table")
     p.set_defaults(func=cmd_system)

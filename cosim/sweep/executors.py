@@ -22,6 +22,7 @@ import os
 import signal
 import sys
 import uuid
+from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
 from cosim.errors import CosimError
@@ -46,7 +47,7 @@ class LocalPool:
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
         from cosim.warm_up import warm_up
 
-        warm_up(ensure_fmus())   # before the fork: the workers inherit every module and core
+        warm_up({k: Path(v) for k, v in self._fmus.items()})   # before the fork: the workers inherit it all
         self._pool = self._make()
         self.description = f"local pool, {self.workers} worker{'s' * (self.workers != 1)}"
 

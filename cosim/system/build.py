@@ -195,6 +195,9 @@ class System:
                     raise ValueError(f"{row.name}.{port.name}: no output {text!r} in the system")
                 if not delayed and order[src] >= i:
                     raise ValueError(f"{row.name}.{port.name}: {src} runs later; write 'prev:{src}.{out}'")
+                if delayed and order[src] < i:   # it would read this tick's value, not the last one
+                    raise ValueError(f"{row.name}.{port.name}: {src} runs earlier, its value is this tick's; "
+                                     f"write '{src}.{out}'")
                 self.connections.append((src, out, row.name, port.name, delayed))
                 args.append(f"{self._block(src)}.{out}")
             if not cls.passive:

@@ -11,9 +11,8 @@ from dataclasses import dataclass
 from cosim.errors import CosimError
 from cosim.estimator import OdometryEstimator, StateEstimate
 from cosim.motion.traction import detect_slip
-from cosim.system.block import Block, Port, choice, flag, in_range, number, take
+from cosim.system.block import Block, Port, choice, flag, number, take
 
-ESTIMATOR_KINDS = ("observer", "odometry", "truth")
 _ESTIMATE = Port("estimate", "SI", "pose, velocity, acceleration (global), covariance, odometry offset")
 
 
@@ -31,7 +30,7 @@ class EstimatorConfig:
         fused = tuple((k[len("fused."):], est.pop(k)) for k in [k for k in est if k.startswith("fused.")])
         if est:
             raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
-        choice("estimator.kind", kind, ESTIMATOR_KINDS)
+        choice("estimator.kind", kind, tuple(ESTIMATORS))
         return cls(kind, fused)
 
 
@@ -165,6 +164,10 @@ class Fused(Block):
         self.slip, self.force, self.rim = fe.slip, fe.force, [fe.rim[i] for i in range(3)]
 
 
+#: estimator.kind -> its block (the table's choice)
+ESTIMATORS = {"observer": KalmanEstimator, "odometry": OdometryEstimatorBlock, "truth": TruthEstimator}
+
+
 @dataclass(frozen=True)
 class SlipTestConfig:
     """[traction] keys of the report's slip test (listing 7.2). The test compares the measured
@@ -189,7 +192,8 @@ class SlipTestConfig:
         source = choice("traction.slip_source", t.get("slip_source", "report"), ("report", "observer"))
         one_sided = flag("traction.one_sided", t.get("one_sided", fixed))
         filter_s = number("traction.filter_s", t.get("filter_s", 0.02 if fixed else 0.0))
-        in_range("traction.filter_s", filter_s, 0.0, 1.0, "0..1 s")
+        if not 0.0 <= filter_s <= 1.0:
+            raise CosimError(f"traction.filter_s: expected 0..1 s, got {filter_s!r}")
         return cls(enabled, source, filter_s, one_sided)
 
 

@@ -168,6 +168,7 @@ class Plant(Block):
         (self.x, self.y, self.phi, self.vx, self.vy, self.phidot, self.ax, self.ay, self.phiddot) = out[0:9]
         self.angle, self.w, self.slip, self.F, self.N, self.acc_f = (
             out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27])
+        self._c, self._s = math.cos(self.phi), math.sin(self.phi)
 
     def step(self, t_ns: int, mu_scale, force) -> None:
         net = self.net
@@ -178,13 +179,9 @@ class Plant(Block):
         net.plant.set(net.vr_plant_in, p_in)
         net.plant.do_step(t_ns * 1e-9, self.dt)
 
-    # the local-frame views of /plant/truth, computed only when logged
-    def _local(self, gx: float, gy: float) -> tuple[float, float]:
-        c, s = math.cos(self.phi), math.sin(self.phi)
-        return c * gx + s * gy, -s * gx + c * gy
-
-    vx_local = property(lambda self: self._local(self.vx, self.vy)[0])
-    vy_local = property(lambda self: self._local(self.vx, self.vy)[1])
-    ax_local = property(lambda self: self._local(self.ax, self.ay)[0])
-    ay_local = property(lambda self: self._local(self.ax, self.ay)[1])
+    # the local-frame views of /plant/truth (Rot(phi)^T): the rotation once a tick, in read()
+    vx_local = property(lambda self: self._c * self.vx + self._s * self.vy)
+    vy_local = property(lambda self: -self._s * self.vx + self._c * self.vy)
+    ax_local = property(lambda self: self._c * self.ax + self._s * self.ay)
+    ay_local = property(lambda self: -self._s * self.ax + self._c * self.ay)
     rim_speed = property(lambda self: [wi * self.r_wheel for wi in self.w])

@@ -46,7 +46,7 @@ def system_table(method: str, kind: str, logged: bool) -> list[Row]:
     # What the wheel method measures per wheel: the fused observer's, or the plant's own (oracle).
     wheels = "estimator" if truth else "fused"
     estimator_needed = logged or not wheel or truth
-    estimator = {"observer": eb.KalmanEstimator, "odometry": eb.OdometryEstimatorBlock, "truth": eb.TruthEstimator}[kind]
+    estimator = eb.ESTIMATORS[kind]
     est_in = {"out": "prev:plant.out"} if truth else {"counts": "encoders.counts", "frames": "vision.frames"}
 
     rows = [
