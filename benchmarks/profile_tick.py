@@ -25,16 +25,17 @@ from cosim.api import Simulation, load_scenario, override  # noqa: E402
 acc: collections.Counter = collections.Counter()
 
 
-def _wrap(obj, attr: str, label: str) -> None:
-    f = getattr(obj, attr)
-
+def _timed(f, label: str):
     def timed(*a, **k):
         t = now()
         r = f(*a, **k)
         acc[label] += now() - t
         return r
+    return timed
 
-    setattr(obj, attr, timed)
+
+def _wrap(obj, attr: str, label: str) -> None:
+    setattr(obj, attr, _timed(getattr(obj, attr), label))
 
 
 def _instrument(sim: Simulation) -> None:
@@ -64,15 +65,7 @@ def _instrument(sim: Simulation) -> None:
 
 
 def _wrap_env(env: dict, name: str, label: str) -> None:
-    f = env[name]
-
-    def timed(*a):
-        t = now()
-        r = f(*a)
-        acc[label] += now() - t
-        return r
-
-    env[name] = timed
+    env[name] = _timed(env[name], label)
 
 
 def main(argv=None) -> int:

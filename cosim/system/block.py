@@ -126,12 +126,6 @@ def choice(field: str, value, allowed: tuple[str, ...]) -> str:
     return value
 
 
-def in_range(field: str, value: float, lo: float, hi: float, rule: str, open_low: bool = False) -> float:
-    if not (lo < value if open_low else lo <= value) or not value <= hi:
-        raise CosimError(f"{field}: must be {rule}, got {value!r}")
-    return value
-
-
 def take(section: dict, known: tuple[str, ...] | set[str]) -> dict:
     """The keys of `section` a block owns (popped from it): a block reads its own keys, and the
     section left over at the end names the unknown ones (`reject_unknown`)."""

@@ -68,7 +68,7 @@ class Context:
     """What the blocks build themselves from (`from_context`): configurations, the FMU parameters in force
     (`pp`, `mp`), the run's generator, the blocks built so far."""
 
-    def __init__(self, scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool):
+    def __init__(self, scenario, fmu_paths, run_inputs, rng, dt: float):
         from cosim.control.allocation import Allocation, AllocationParams
         from cosim.control.design import design as design_controller
 
@@ -109,8 +109,6 @@ class Context:
         self.estimator = eb.EstimatorConfig.from_section(sc.section("estimator"))
         if self.slip_test.slip_source == "observer" and self.estimator.kind != "observer":
             raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
-        self.traction_enabled = self.slip_test.enabled
-        self.logged = logged
         self.blocks: dict[str, Block] = {}
         self.network = None
 
@@ -251,7 +249,7 @@ class System:
 def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) -> tuple[Context, System]:
     """The context (configurations, parameters) and the wired system of a scenario's run. The FMUs
     are instantiated later, by the master's start (`ctx.network.instantiate()`)."""
-    ctx = Context(scenario, fmu_paths, run_inputs, rng, dt, logged)
+    ctx = Context(scenario, fmu_paths, run_inputs, rng, dt)
     rows = system_table(ctx.method if ctx.wheel_method else "report", ctx.estimator.kind, logged)
     for row in rows:
         ctx.blocks[row.name] = row.implementation.from_context(ctx)

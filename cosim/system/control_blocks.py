@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 
 from cosim.errors import CosimError
-from cosim.system.block import Block, Port, in_range, number, take
+from cosim.system.block import Block, Port, number, take
 
 #: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
 OFFSET_NOISE = (0.01, 0.01, 0.02)
@@ -178,13 +178,18 @@ class Controller(Block):
         self._k = mu_per_torque   # 1 / (r_wheel * static load)
         self.out = None
         self.U = [0.0, 0.0, 0.0]
-        self.mu_used = (0.0, 0.0, 0.0)
 
     def step(self, t_ns: int, ref_p, ref_v, a_in, est_p, est_v, w_meas) -> None:
-        out = self.out = self.controller.step(ref_p, ref_v, a_in, est_p, est_v, w_meas)
-        self.U = out.U
-        tau, k = out.tau, self._k
-        self.mu_used = (abs(tau[0]) * k, abs(tau[1]) * k, abs(tau[2]) * k)
+        self.out = self.controller.step(ref_p, ref_v, a_in, est_p, est_v, w_meas)
+        self.U = self.out.U
+
+    @property
+    def mu_used(self) -> tuple[float, float, float]:
+        """Computed when read (the fused observer reads it, except with the wheel method)."""
+        if self.out is None:
+            return (0.0, 0.0, 0.0)
+        tau, k = self.out.tau, self._k
+        return (abs(tau[0]) * k, abs(tau[1]) * k, abs(tau[2]) * k)
 
 
 def check_model_parameters(pp: dict, mp: dict) -> None:
@@ -194,4 +199,5 @@ def check_model_parameters(pp: dict, mp: dict) -> None:
         for name in names:
             if not values[name] > 0:
                 raise CosimError(f"{where}.{name}: must be > 0, got {values[name]!r}")
-    in_range("motor.gear_efficiency", mp["gear_efficiency"], 0.0, 1.0, "in (0, 1]", open_low=True)
+    if not 0 < mp["gear_efficiency"] <= 1:
+        raise CosimError(f"motor.gear_efficiency: must be in (0, 1], got {mp['gear_efficiency']!r}")
