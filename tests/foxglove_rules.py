@@ -67,19 +67,9 @@ def parse_json_schema(schema: dict, root: str) -> dict[str, dict[str, tuple[str,
 
 
 def parse_protobuf_schema(schema_data: bytes, root: str) -> dict[str, dict[str, tuple[str, bool]]]:
-    from google.protobuf import descriptor_pb2, descriptor_pool
+    from cosim.logging.reader import protobuf_pool
 
-    pool = descriptor_pool.DescriptorPool()
-    files = list(descriptor_pb2.FileDescriptorSet.FromString(schema_data).file)
-    while files:
-        left = []
-        for f in files:
-            try:
-                pool.Add(f)
-            except (TypeError, KeyError):
-                left.append(f)
-        assert len(left) < len(files), "unresolvable descriptors"
-        files = left
+    pool = protobuf_pool(schema_data, root)
     datatypes: dict[str, dict[str, tuple[str, bool]]] = {}
 
     def walk(desc) -> None:

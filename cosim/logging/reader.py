@@ -35,12 +35,12 @@ class UnfinalizedLog(CosimError):
     """A log without its footer: the run was killed before the writer closed (`cosim recover`)."""
 
 
-def _protobuf_decoder(schema) -> Callable[[bytes], dict]:
-    """A decoder of one Protobuf schema (a FileDescriptorSet, as MCAP stores it) into plain dicts."""
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+def protobuf_pool(data: bytes, name: str):
+    """A descriptor pool holding a Protobuf schema `name` as MCAP stores it (a FileDescriptorSet)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool
 
     pool = descriptor_pool.DescriptorPool()
-    files = list(descriptor_pb2.FileDescriptorSet.FromString(schema.data).file)
+    files = list(descriptor_pb2.FileDescriptorSet.FromString(data).file)
     while files:  # dependencies first, in whatever order the set lists them
         left = []
         for f in files:
@@ -49,8 +49,16 @@ def _protobuf_decoder(schema) -> Callable[[bytes], dict]:
             except (TypeError, KeyError):
                 left.append(f)
         if len(left) == len(files):
-            raise CosimError(f"log: schema {schema.name}: unresolvable Protobuf descriptors")
+            raise CosimError(f"log: schema {name}: unresolvable Protobuf descriptors")
         files = left
+    return pool
+
+
+def _protobuf_decoder(schema) -> Callable[[bytes], dict]:
+    """A decoder of one Protobuf schema (a FileDescriptorSet, as MCAP stores it) into plain dicts."""
+    from google.protobuf import message_factory
+
+    pool = protobuf_pool(schema.data, schema.name)
     cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
     return lambda data: _proto_dict(cls.FromString(data))
 

@@ -280,13 +280,18 @@ def parse_param(path: str, spec: Any, kinds=KINDS, where_prefix: str = "params")
     return Param(path, kind, lo=float(lo), hi=float(hi), log=log, integer=integer)
 
 
-def parse(d: dict, base_dir: Path, name: str, text: str = "") -> SweepSpec:
-    unknown = set(d) - {"sweep", "params"}
+def main_table(d: dict, table: str, contents: str) -> dict:
+    """The spec's [table] (sweep or tune), with [params] the only other top-level table allowed."""
+    unknown = set(d) - {table, "params"}
     if unknown:
-        raise CosimError(f"sweep spec: unknown top-level table(s) {sorted(unknown)}; allowed: sweep, params")
-    if "sweep" not in d:
-        raise CosimError("sweep: missing table [sweep] (scenarios, seeds, ...)")
-    sec = d["sweep"]
+        raise CosimError(f"{table} spec: unknown top-level table(s) {sorted(unknown)}; allowed: {table}, params")
+    if table not in d:
+        raise CosimError(f"{table}: missing table [{table}] ({contents})")
+    return d[table]
+
+
+def parse(d: dict, base_dir: Path, name: str, text: str = "") -> SweepSpec:
+    sec = main_table(d, "sweep", "scenarios, seeds, ...")
     scen, seeds, overrides = parse_common(sec, "sweep", SWEEP_KEYS)
     params = [parse_param(p, s) for p, s in _param_tables(d.get("params", {}))]
     check_paths(params, overrides, "params")

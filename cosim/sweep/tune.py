@@ -68,12 +68,7 @@ class TuneSpec:
 
 
 def parse_tune(d: dict, base_dir: Path, name: str) -> TuneSpec:
-    unknown = set(d) - {"tune", "params"}
-    if unknown:
-        raise CosimError(f"tune spec: unknown top-level table(s) {sorted(unknown)}; allowed: tune, params")
-    if "tune" not in d:
-        raise CosimError("tune: missing table [tune] (scenarios, seeds, trials, objective)")
-    sec = d["tune"]
+    sec = sp.main_table(d, "tune", "scenarios, seeds, trials, objective")
     scen, seeds, overrides = sp.parse_common(sec, "tune", TUNE_KEYS)
     trials = sp._int("tune.trials", sec.get("trials", 20), 1)
     sampler_seed = sp._int("tune.sampler_seed", sec.get("sampler_seed", 0))
