@@ -1,8 +1,9 @@
 """The sweep table: one row per run, the parameters as columns, written as Parquet and CSV.
 
 Columns, in order: key, scenario, seed, the parameters (named by their dotted path), then
-time_to_target_s (nan: not reached), bound_s and ratio_to_bound (nan where the physical bound is
-unknown), final_error_m, peak_wheel_slip, peak_slip_after_50ms, overshoot_m, max_lateral_m
+time_to_target_s (nan: not reached), bound_s and ratio_to_bound (the causal physical bound of
+cosim.bound; nan where it is unknown), bound_prescient_s and bound_overshoot_m (the prescient bound,
+the causal bound's unavoidable overshoot), final_error_m, peak_wheel_slip, peak_slip_after_50ms, overshoot_m, max_lateral_m
 ("max |y|": distance from the start->target line), heading_excursion_rad (from the reference
 heading), given_back_m, lowest_safety_factor (the Summary's fields, cosim/quality.py), completed,
 sim_time_s, wall_time_s, rtf, error (null: none), log_path.

@@ -45,6 +45,7 @@ TUNE_KEYS = {"scenarios", "seeds", "duration", "set", "trials", "sampler_seed", 
 SPECIAL = {"not_reached", "locked", "error"}
 OBJ_KEYS = {"metric", "penalties", "lock_slip"}
 REACH_METRICS = ("time_to_target_s", "ratio_to_bound")
+BOUND_METRICS = ("ratio_to_bound", "bound_s", "bound_prescient_s", "bound_overshoot_m")
 
 
 @dataclass
@@ -83,7 +84,7 @@ def parse_tune(d: dict, base_dir: Path, name: str) -> TuneSpec:
     metric = obj.get("metric", "ratio_to_bound")
     if metric not in METRICS:
         raise CosimError(f"tune.objective.metric: unknown metric {metric!r}; one of {', '.join(METRICS)}")
-    if metric in ("ratio_to_bound", "bound_s") and not bound_available():
+    if metric in BOUND_METRICS and not bound_available():
         raise CosimError(f"tune.objective.metric: {metric} needs the physical bound (cosim.bound), which this "
                          f"installation lacks; use time_to_target_s")
     pen = obj.get("penalties", {})
@@ -96,7 +97,7 @@ def parse_tune(d: dict, base_dir: Path, name: str) -> TuneSpec:
                              f"{', '.join(sorted(SPECIAL))}")
         if not sp._is_num(w) or w < 0:
             raise CosimError(f"tune.objective.penalties.{k}: expected a weight >= 0, got {w!r}")
-        if k in ("ratio_to_bound", "bound_s") and not bound_available():
+        if k in BOUND_METRICS and not bound_available():
             raise CosimError(f"tune.objective.penalties.{k}: needs the physical bound (cosim.bound), not available")
         penalties[k] = float(w)
     penalties.setdefault("error", 100.0)

@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-METRICS = ("time_to_target_s", "bound_s", "ratio_to_bound", "final_error_m", "peak_wheel_slip",
+METRICS = ("time_to_target_s", "bound_s", "ratio_to_bound", "bound_prescient_s", "bound_overshoot_m",
+           "final_error_m", "peak_wheel_slip",
            "peak_slip_after_50ms", "overshoot_m", "max_lateral_m", "heading_excursion_rad", "given_back_m",
            "lowest_safety_factor")
 #: Summary attributes copied as they are (nan where this version's Summary lacks one).
@@ -72,7 +73,7 @@ def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
     return {k: Path(v) for k, v in _fmu_cache[h].items()}
 
 
-_bound_cache: dict[str, float] = {}
+_bound_cache: dict[str, tuple[float, float, float]] = {}
 
 
 def code_hash() -> str:
@@ -88,13 +89,16 @@ def code_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def physical_bound(scenario) -> float:
-    """The physical lower bound on the time to target (cosim.bound, where it exists), else nan.
-    Cached per worker by the scenario without its seed (the bound does not depend on noise)."""
+def bound_figures(scenario) -> tuple[float, float, float]:
+    """(causal, prescient, unavoidable overshoot of the causal one) of `cosim.bound.bounds`, where it
+    exists, else nan. A cosim.bound without `bounds` (an older one) gives physical_bound as the causal
+    figure and nan for the others. Cached per worker by the scenario without its seed (the bound does
+    not depend on noise): computed once per scenario per worker."""
+    nan3 = (math.nan, math.nan, math.nan)
     try:
-        from cosim.bound import physical_bound as bound
+        import cosim.bound as mod
     except ImportError:
-        return math.nan
+        return nan3
     import json
 
     d = scenario.to_dict()
@@ -102,13 +106,24 @@ def physical_bound(scenario) -> float:
     key = json.dumps(d, sort_keys=True)
     if key not in _bound_cache:
         try:
-            v = float(bound(scenario))
+            if hasattr(mod, "bounds"):
+                b = mod.bounds(scenario)
+                v = (float(b.causal_s), float(b.prescient_s), float(b.overshoot_m))
+            else:
+                v = (float(mod.physical_bound(scenario)), math.nan, math.nan)
         except Exception:  # noqa: BLE001 - "where known": a scenario the bound cannot judge
-            v = math.nan
+            v = nan3
         if len(_bound_cache) > 4096:
             _bound_cache.clear()
-        _bound_cache[key] = v if math.isfinite(v) and v > 0 else math.nan
+        ok = math.isfinite(v[0]) and v[0] > 0
+        _bound_cache[key] = v if ok else nan3
     return _bound_cache[key]
+
+
+def physical_bound(scenario) -> float:
+    """The physical lower bound on the time to target (the causal figure of cosim.bound, where it
+    exists), else nan."""
+    return bound_figures(scenario)[0]
 
 
 def bound_available() -> bool:
@@ -146,9 +161,10 @@ def run_task(task: dict[str, Any], fmus: dict[str, Any]) -> dict[str, Any]:
             row = _empty(str(exc), time.perf_counter() - t0)
         else:
             ttt = math.nan if s.time_to_target_s is None else float(s.time_to_target_s)
-            bound = physical_bound(sc)
+            bound, prescient, over = bound_figures(sc)
             row = {"time_to_target_s": ttt, "bound_s": bound,
-                   "ratio_to_bound": ttt / bound if math.isfinite(bound) else math.nan}
+                   "ratio_to_bound": ttt / bound if math.isfinite(bound) else math.nan,
+                   "bound_prescient_s": prescient, "bound_overshoot_m": over}
             row.update({k: float(getattr(s, k, math.nan)) for k in _SUMMARY})
             row.update({
                 "completed": bool(s.completed), "sim_time_s": float(s.sim_time_s),
