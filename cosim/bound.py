@@ -40,17 +40,16 @@
   `physical_bound(scenario)` returns ``causal_s``: the figure a controller that senses the floor (and
   does not foresee it) is judged by; the sweep's `bound_s` / `ratio_to_bound` use it.
 * **A move that also turns** (the first target sets phi != the start heading): the limits at every
-  speed are the best over all headings of the robot (every local direction of travel: 1 deg grid refined
-  to 0.05 deg around the best),
-  separately for driving and braking, with no force and no rim speed spent on the rotation. That is a
-  relaxation of the real move (a robot that turns visits some headings, pays for its yaw acceleration
-  and yaw rate, and drives and brakes at one heading at a time), so its minimum time is a **lower
-  bound**: it is <= the straight move's bound at any fixed heading, the best heading included.
-  Caveat, checked but not proved in general: a yaw acceleration could in principle widen the
-  translational limit at a heading that is not a symmetry axis of the wheel layout (the projection of
-  the force polytope is wider than its slice at zero yaw); at the best headings (symmetry axes for
-  equal R) it does not, so the envelope still bounds it (tests/test_bound.py checks it with a linear
-  program on the friction limits).
+  speed are the best over all headings of the robot (every local direction of travel: a 1 deg grid
+  refined to 0.05 deg around the best), separately for driving and braking, with the yaw
+  acceleration free (eliminated exactly: the projection of the feasible (a, yaw acceleration)
+  polygon onto a, which is up to ~3 % wider than the zero-yaw slice: 4.97 against 4.84 m/s^2 driving
+  on the default floor) and no rim speed spent on a yaw rate. That relaxes the real move (a robot
+  that turns drives and brakes at one heading at a time, visits the headings in order, and its yaw
+  acceleration integrates into a yaw rate and a heading it has to end at), so its minimum time is a
+  **lower bound**: it is <= the straight move's bound at any fixed heading, the best heading included.
+  What is not relaxed: the motors' limits are taken at the rim speeds of the translation alone (a
+  yaw rate shifts the rim speeds; on the default robot the motors bind only near 3 m/s).
 
 It assumes a force-free floor (a push is not a move to a target; the bound ignores force events). `benchmarks/bench_bound_check.py` checks the figures against an independent dynamic
 programme over (position, velocity).
@@ -213,41 +212,59 @@ class _Motor:
         return lo, hi
 
 
-def _accel_limits(rb: Robot, motor: _Motor, u_local, v, mu_scale):
+def _accel_limits(rb: Robot, motor: _Motor, u_local, v, mu_scale, yaw_free: bool = False):
     """Closed form of _Limits.max_accel on a speed array v (>= 0 along u): (driving, braking) >= 0,
     i.e. the largest a > 0 and the largest b > 0 such that +a and -b are feasible at each v.
-    u_local: (2,) or (H, 2) (then the results are (H, len(v)))."""
+    u_local: (2,) or (H, 2) (then the results are (H, len(v))).
+
+    At a given v every constraint is linear in a: c a <= d. With yaw_free the yaw acceleration al is
+    a second free variable (c a + c_al al <= d: the wheel forces and the wheels' spin-up of a yaw
+    acceleration) and is eliminated exactly (Fourier-Motzkin: every pair of constraints with opposite
+    signs of c_al gives one on a alone), so the result is the projection of the feasible (a, al)
+    polygon onto a: the most a heading can give when the rotation may take any acceleration."""
     u = np.atleast_2d(np.asarray(u_local, float))                  # (H, 2)
     M, Mt = t_in_matrix(rb.R), t_out_matrix(rb.R).T
     fu = rb.m * (u @ Mt[:, :2].T)                                  # (H, 3) N per m/s^2 (wheel force)
     wu = u @ M[:, :2].T                                            # (H, 3) rim per m/s
+    fr = rb.J_z * Mt[:, 2]                                         # (3,) N per rad/s^2 of yaw
     px = [rb.R[i] * DRIVE_DIRECTIONS[i][1] for i in range(3)]
     py = [-rb.R[i] * DRIVE_DIRECTIONS[i][0] for i in range(3)]
     Ainv = np.linalg.inv(np.array([[1.0, 1.0, 1.0], px, py]))
     N0 = Ainv[:, 0] * rb.m * rb.g                                  # (3,)
     Nu = -rb.h_cog * rb.m * (u @ Ainv[:, 1:].T)                    # (H, 3) N per m/s^2
     mu = rb.mu_peak * np.asarray(mu_scale, float)                  # (3,)
-    gu = fu + rb.J_wheel * wu / (rb.r_wheel * rb.r_wheel)          # motor force per m/s^2
+    rr = 1.0 / (rb.r_wheel * rb.r_wheel)
+    gu = fu + rb.J_wheel * wu * rr                                 # motor force per m/s^2
+    gr = fr + rb.J_wheel * M[:, 2] * rr                            # motor force per rad/s^2
     rim = wu[:, None, :] * np.asarray(v, float)[None, :, None]     # (H, V, 3)
     lo, hi = motor.limits(rim)
-    # constraints c * a <= d, per heading, speed and wheel
     shape = rim.shape
-    cs = [np.broadcast_to((fu - mu * Nu)[:, None, :], shape), np.broadcast_to((-fu - mu * Nu)[:, None, :], shape),
-          np.broadcast_to(-Nu[:, None, :], shape), np.broadcast_to(gu[:, None, :], shape),
-          np.broadcast_to(-gu[:, None, :], shape)]
-    ds = [np.broadcast_to(mu * N0, shape), np.broadcast_to(mu * N0, shape), np.broadcast_to(N0, shape), hi, lo]
+
+    def b(x):
+        return np.broadcast_to(x[:, None, :] if np.ndim(x) == 2 else x, shape)
+    # constraints (c_a, c_al, d), each (H, V, 3): friction both ways, load >= 0, motor both ways
+    cons = [(b(fu - mu * Nu), fr, b(mu * N0)), (b(-fu - mu * Nu), -fr, b(mu * N0)),
+            (b(-Nu), np.zeros(3), b(N0)), (b(gu), gr, hi), (b(-gu), -gr, lo)]
+    if not yaw_free:
+        cons = [(ca, np.zeros(3), d) for ca, _, d in cons]
+    # flatten to K constraints of shape (H, V); c_al is a constant per constraint
+    flat = [(ca[..., i], float(cal[i]), d[..., i]) for ca, cal, d in cons for i in range(3)]
+    zero = [(ca, d) for ca, cal, d in flat if cal == 0.0]
+    pos = [(ca, cal, d) for ca, cal, d in flat if cal > 0.0]
+    neg = [(ca, cal, d) for ca, cal, d in flat if cal < 0.0]
+    on_a = zero + [(-cq * cap + cp * caq, -cq * dp + cp * dq) for cap, cp, dp in pos for caq, cq, dq in neg]
     out = []
     for sgn in (1.0, -1.0):
         best = np.full(shape[:2], A_CAP)
         ok = np.ones(shape[:2], bool)
-        for c, d in zip(cs, ds):
+        for c, d in on_a:
             c = sgn * c
-            pos = c > 1e-15
+            up = c > 1e-15
             with np.errstate(divide="ignore", invalid="ignore"):
-                r = np.where(pos, d / np.where(pos, c, 1.0), np.inf)
-            best = np.minimum(best, r.min(axis=-1))
+                r = np.where(up, d / np.where(up, c, 1.0), np.inf)
+            best = np.minimum(best, r)
             # a constraint violated at a = 0+ (d < 0, or d == 0 with c > 0) leaves no acceleration
-            ok &= ~((d < 0.0) | ((d <= 0.0) & pos)).any(axis=-1)
+            ok &= ~((d < 0.0) | ((d <= 0.0) & up))
         out.append(np.where(ok, np.maximum(best, 0.0), 0.0))
     drive, brake = out
     if np.ndim(u_local) == 1:
@@ -424,7 +441,7 @@ class Move:
 
         def run(angles):
             return _accel_limits(self.rb, self.motor, np.column_stack([np.cos(angles), np.sin(angles)]),
-                                 vc, floor)
+                                 vc, floor, yaw_free=True)
 
         d, b = run(th)
         fine = [th[k] + np.radians(np.arange(-20, 21) * 0.05)
@@ -672,6 +689,9 @@ def _bounds(sc) -> Bounds:
         return Bounds(t, t, t, 0.0, mv.turning, 0)
     causal, over = mv.causal()
     prescient = mv.prescient(t_hint=causal)
+    # the causal trajectory is feasible on the true floor, so prescient <= causal; min() only drops
+    # the bisection's rounding (1e-10 s)
+    prescient = min(prescient, causal)
     return Bounds(float(t_ev + nominal), float(t_ev + prescient), float(t_ev + causal), float(max(0.0, over)), mv.turning,
                   len(mv.pieces) - 1)
 
