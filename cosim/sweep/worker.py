@@ -73,7 +73,7 @@ def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
     return {k: Path(v) for k, v in _fmu_cache[h].items()}
 
 
-_bound_cache: dict[str, tuple[float, float, float]] = {}
+_bound_cache: dict[str, tuple] = {}
 
 
 def code_hash() -> str:
@@ -95,15 +95,17 @@ def bound_figures(scenario) -> tuple[float, float, float]:
     figure and nan for the others. Cached per worker by the scenario without its seed (the bound does
     not depend on noise): computed once per scenario per worker."""
     nan3 = (math.nan, math.nan, math.nan)
+    import importlib
+
     try:
-        import cosim.bound as mod
+        mod = importlib.import_module("cosim.bound")   # sys.modules' entry (a test may swap it)
     except ImportError:
         return nan3
     import json
 
     d = scenario.to_dict()
     d.pop("seed", None)
-    key = json.dumps(d, sort_keys=True)
+    key = f"{id(mod)}:" + json.dumps(d, sort_keys=True)   # per implementation (a test may swap it)
     if key not in _bound_cache:
         try:
             if hasattr(mod, "bounds"):
