@@ -40,8 +40,8 @@
   `physical_bound(scenario)` returns ``causal_s``: the figure a controller that senses the floor (and
   does not foresee it) is judged by; the sweep's `bound_s` / `ratio_to_bound` use it.
 * **A move that also turns** (the first target sets phi != the start heading): the limits at every
-  speed are the best over all headings of the robot (every local direction of travel: a 1 deg grid
-  refined to 0.05 deg around the best), separately for driving and braking, with the yaw
+  speed are the best over all headings of the robot (every local direction of travel: a 2 deg grid
+  refined to 0.1 deg around the best), separately for driving and braking, with the yaw
   acceleration free (eliminated exactly: the projection of the feasible (a, yaw acceleration)
   polygon onto a, which is up to ~3 % wider than the zero-yaw slice: 4.97 against 4.84 m/s^2 driving
   on the default floor) and no rim speed spent on a yaw rate. That relaxes the real move (a robot
@@ -71,7 +71,7 @@ DT = 5e-4   # s, time step of the reference (bisection) limits' users, see _Limi
 DS = 5e-4   # m
 DV = 1e-3   # m/s, speed grid of the limit tables
 A_CAP = 20.0  # m/s^2, the largest acceleration considered (far above any friction limit)
-HEADINGS = 360  # heading grid of a turning move's envelope (1 deg; refined where it is best)
+HEADINGS = 180  # heading grid of a turning move's envelope (2 deg; refined where it is best)
 T_GIVE_UP = 120.0  # s: a move that takes longer is "cannot reach"
 
 
@@ -433,10 +433,9 @@ class Move:
 
     def _envelope(self, floor):
         """The best driving and braking limits over every heading (a turning move's relaxation):
-        a 1 deg grid (it holds the symmetry axes of the wheel layout, where the best headings are
-        for equal R), refined to 0.05 deg around each heading that is best at some speed, on a 5 mm/s
-        speed grid interpolated to the 1 mm/s one."""
-        vc = np.unique(np.concatenate((self.vgrid[::5], self.vgrid[-1:])))
+        a 2 deg grid refined to 0.1 deg around each heading that is best at some speed, on a 10 mm/s
+        speed grid interpolated to the 1 mm/s one (the limits are piecewise linear in v)."""
+        vc = np.unique(np.concatenate((self.vgrid[::10], self.vgrid[-1:])))
         th = np.arange(HEADINGS) * (2.0 * math.pi / HEADINGS)
 
         def run(angles):
@@ -444,7 +443,7 @@ class Move:
                                  vc, floor, yaw_free=True)
 
         d, b = run(th)
-        fine = [th[k] + np.radians(np.arange(-20, 21) * 0.05)
+        fine = [th[k] + np.radians(np.arange(-20, 21) * 0.1)
                 for k in sorted(set(d.argmax(axis=0)) | set(b.argmax(axis=0)))[:16]]
         drive, brake = d.max(axis=0), b.max(axis=0)
         if fine:
