@@ -67,8 +67,6 @@ from cosim.control.allocation import Allocation, AllocationParams
 from cosim.errors import CosimError
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, t_in_matrix, t_out_matrix
 
-DT = 5e-4   # s, time step of the reference (bisection) limits' users, see _Limits
-DS = 5e-4   # m
 DV = 1e-3   # m/s, speed grid of the limit tables
 A_CAP = 20.0  # m/s^2, the largest acceleration considered (far above any friction limit)
 HEADINGS = 180  # heading grid of a turning move's envelope (2 deg; refined where it is best)
