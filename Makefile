@@ -19,7 +19,7 @@ venv: $(STAMP)
 fmus: $(STAMP)
 	$(COSIM) build-fmus
 
-# Loads the compiled cores once (numba caches them beside their sources): a fresh clone compiles them
+# Loads the compiled cores once (cached in .numba-cache/, per version of the code: cosim/jit.py): a fresh clone compiles them
 # here, ~20 s, not inside the first run's timed loop. Redone only when a Python source changed.
 JIT := $(VENV)/.jit-warm
 $(JIT): $(STAMP) $(shell find cosim observers -name '*.py')

@@ -3,8 +3,12 @@
 The cores are plain functions on floats and float64/int64 arrays. Each exists once: the class that
 owns the state (observers.fused.FusedObserver, observers.kalman.KalmanObserver, the controller, the
 wheel traction method, the planner, the slip detector) keeps its state in arrays and calls its core
-once per tick. `njit` compiles lazily on first call and caches the machine code beside the source
-(`__pycache__/*.nbi|*.nbc`, git-ignored), so only the first run of a fresh clone compiles.
+once per tick. `njit` compiles lazily on first call and caches the machine code in
+`.numba-cache/CODE_HASH/` (git-ignored; cosim.code_version), so only the first run of a fresh clone
+compiles. The cache is per version of the whole code, not numba's per file: numba checks only the
+file that defines a core, so a core that calls a core of another module (the controller calls the
+wheel method's limiter) kept running the callee's old machine code after the callee's file changed.
+NUMBA_CACHE_DIR set by the user wins.
 
 No fastmath: the compiled cores do the same IEEE operations in the same order as the Python they
 replaced, and the built-in scenarios' results are unchanged (benchmarks/check_same_results.py).
@@ -14,7 +18,15 @@ tests/test_jit_cores.py checks that the closed loop gives the same log either wa
 
 from __future__ import annotations
 
+import os
+
 import numba
+
+from cosim.code_version import ROOT, code_hash
+
+CACHE_ROOT = ROOT / ".numba-cache"
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(CACHE_ROOT / code_hash())
 
 
 def njit(fn):

@@ -27,6 +27,8 @@ class Summary:
     heading_excursion_rad: float = 0.0  # largest |phi - phi_ref|
     peak_slip_after_50ms: float = 0.0   # true wheel slip, after the first 50 ms
     given_back_m: float = 0.0           # largest retreat along the line (e.g. to a push)
+    longest_spin_s: float = 0.0         # longest spin or lock (|true slip| > 0.5), 50 ms after the start
+                                        # and after each change of the floor (cosim.quality)
 
     @property
     def real_time_factor(self) -> float:
@@ -43,6 +45,7 @@ class Summary:
             ("lowest safety factor", f"{self.lowest_safety_factor:.2f}"),
             ("overshoot / max |lateral|", f"{self.overshoot_m * 1000:.1f} mm / {self.max_lateral_m * 1000:.1f} mm"),
             ("heading excursion", f"{math.degrees(self.heading_excursion_rad):.2f} deg"),
+            ("longest spin or lock", f"{self.longest_spin_s * 1000:.0f} ms"),
             ("real-time factor", f"{self.real_time_factor:.3g}x"),
             ("log", self.log_path or "(none)"),
         ]
@@ -63,6 +66,7 @@ class SummaryObserver:
         self.min_safety_factor = 1.0
         self.quality = MotionQuality()
         self.t_target: int | None = None
+        self._mu_scale = tuple(self.inputs.mu_scale)
 
     def observe(self, t_ns: int) -> None:
         p = self.plant
@@ -70,6 +74,10 @@ class SummaryObserver:
         tx, ty = self.inputs.target[0], self.inputs.target[1]
         self.peak_slip = max(self.peak_slip, max(abs(v) for v in slip))
         self.min_safety_factor = min(self.min_safety_factor, self.planner.out.safety_factor)
+        ms = self.inputs.mu_scale
+        if ms[0] != self._mu_scale[0] or ms[1] != self._mu_scale[1] or ms[2] != self._mu_scale[2]:
+            self._mu_scale = tuple(ms)
+            self.quality.surface_changed(t_ns)
         self.quality.update(t_ns, x, y, p.phi, (tx, ty), self.drift.ref_p[2], slip)
         on_target = math.hypot(x - tx, y - ty) < 0.01 and math.hypot(p.vx, p.vy) < 0.05
         if on_target and self.t_target is None:

@@ -5,6 +5,7 @@ compile the cores (~20 s, once; cached on disk, cosim/jit.py) inside its timed l
 
 from __future__ import annotations
 
+import os
 import sys
 
 
@@ -13,12 +14,28 @@ def warm_up(fmu_paths=None) -> None:
     from cosim.master import Simulation
     from cosim.scenario import apply_overrides, load
 
+    _drop_old_caches()
     paths = fmu_paths or ensure_fmus()
     for name in ("x-move", "wet-patch"):   # the report method and the wheel method
         Simulation(apply_overrides(load(name), ["duration=0.002"]), fmu_paths=paths).run()
 
 
+def _drop_old_caches() -> None:
+    """Compiled cores of other versions of the code (cosim.jit) are never loaded again."""
+    import shutil
+
+    import numba
+
+    from cosim.jit import CACHE_ROOT
+
+    current = os.path.realpath(numba.config.CACHE_DIR)
+    if CACHE_ROOT.is_dir() and os.path.dirname(current) == os.path.realpath(CACHE_ROOT):
+        for d in CACHE_ROOT.iterdir():
+            if d.is_dir() and os.path.realpath(d) != current:
+                shutil.rmtree(d, ignore_errors=True)
+
+
 if __name__ == "__main__":
     warm_up()
-    print("cosim: compiled cores loaded (cached beside their sources)")
+    print("cosim: compiled cores loaded (cached in .numba-cache/)")
     sys.exit(0)

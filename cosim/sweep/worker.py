@@ -20,12 +20,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cosim.code_version import code_hash  # noqa: F401 - the executor compares it across workers
+
 METRICS = ("time_to_target_s", "bound_s", "ratio_to_bound", "final_error_m", "peak_wheel_slip",
            "peak_slip_after_50ms", "overshoot_m", "max_lateral_m", "heading_excursion_rad", "given_back_m",
-           "lowest_safety_factor")
+           "lowest_safety_factor", "longest_spin_s")
 #: Summary attributes copied as they are (nan where this version's Summary lacks one).
 _SUMMARY = ("final_error_m", "peak_wheel_slip", "peak_slip_after_50ms", "overshoot_m", "max_lateral_m",
-            "heading_excursion_rad", "given_back_m", "lowest_safety_factor")
+            "heading_excursion_rad", "given_back_m", "lowest_safety_factor", "longest_spin_s")
 #: Columns that depend on the machine's load, not on the run: left out when comparing tables.
 WALL_COLUMNS = ("wall_time_s", "rtf")
 
@@ -75,17 +77,6 @@ def materialize_fmus(fmus: dict[str, Any]) -> dict[str, Path]:
 _bound_cache: dict[str, float] = {}
 
 
-def code_hash() -> str:
-    """sha256 (16 hex) of this installation's Python sources (cosim/, observers/): a Dask worker
-    running other code than the client would give another table, so the executor compares them."""
-    import cosim
-
-    root = Path(cosim.__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for pkg in ("cosim", "observers"):
-        for f in sorted((root / pkg).rglob("*.py")):
-            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def physical_bound(scenario) -> float:
