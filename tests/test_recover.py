@@ -66,3 +66,58 @@ def test_column_reader_decodes_the_sdk_protobuf_topics(full_log):
 
     cols = read_columns(full_log, {"/events": ["level", "line"], "/plant/truth": ["x"]})
     assert cols["/events"]["level"].tolist() == [2] and len(cols["/plant/truth"]["x"]) == 1500
+
+
+def chunk_spans(path) -> list[tuple[int, int]]:
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as f:
+        return [(c.chunk_start_offset, c.chunk_length) for c in SeekingReader(f).get_summary().chunk_indexes]
+
+
+@pytest.fixture(scope="module")
+def big_chunks_log(tmp_path_factory):
+    """The run's own chunk size (1 MiB uncompressed: several 128 KiB zstd blocks a chunk)."""
+    path = tmp_path_factory.mktemp("recover") / "big.mcap"
+    with McapLog(path, {"run": {"seed": "3"}}) as log:
+        log.write_event(0, "info", "run start")
+        for k in range(6000):
+            log.write("/plant/truth", k * MS, example_payload("/plant/truth", float(k)))
+            log.write("/traction", k * MS, example_payload("/traction", float(k)))
+            log.write_tf(k * MS, "world", "robot", 0.001 * k, 0.0, 0.01 * k)
+    return path
+
+
+@pytest.mark.parametrize("where", [0.3, 0.6, 0.95])
+def test_the_cut_off_chunk_gives_its_whole_messages_through_a_streaming_zstd_decoder(big_chunks_log, tmp_path,
+                                                                                       where):
+    # A finalized log cut inside its second chunk (a copy or a disk cut short): the chunk has its real
+    # length, not the streaming writer's placeholder; its complete zstd blocks still decode.
+    spans = chunk_spans(big_chunks_log)
+    assert len(spans) >= 3
+    start, length = spans[1]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(big_chunks_log.read_bytes()[: start + int(length * where)])
+    fixed = tmp_path / "fixed.mcap"
+    result = recover(cut, fixed)
+    got, want = raw(fixed), raw(big_chunks_log)
+    assert result.chunks == 1 and result.partial_messages > 0
+    assert got == want[: len(got)] and len(got) == result.messages
+    print(f"cut at {where:.0%} of chunk 2: {result.partial_messages} whole messages of it recovered")
+
+
+def test_no_whole_message_writes_nothing_and_exits_2(full_log, tmp_path):
+    import subprocess
+    import sys
+
+    start, _ = chunk_spans(full_log)[0]
+    cut = tmp_path / "early.mcap.partial"
+    cut.write_bytes(full_log.read_bytes()[: start + 60])   # inside the first chunk's first block
+    with pytest.raises(CosimError, match="nothing to recover"):
+        recover(cut, tmp_path / "x.mcap")
+    r = subprocess.run([sys.executable, "-m", "cosim", "recover", str(cut)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("cosim: error: recover:") and "nothing written" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["early.mcap.partial"]   # nothing else on disk
+    info = subprocess.run([sys.executable, "-m", "cosim", "info", str(cut)], capture_output=True, text=True)
+    assert info.returncode == 2 and "Foxglove cannot open it" in info.stderr

@@ -45,8 +45,11 @@ def _run(args: argparse.Namespace) -> int:
         from cosim.logging.recover import scan_log
 
         scan = scan_log(args.log)
+        fix = (f"`cosim recover {args.log}` writes them to a finalized log that Foxglove opens"
+               if scan.messages else "nothing in it can be recovered")
         raise CosimError(f"log: {args.log} was not finalized (the run was killed?): {scan.describe()}; "
-                         f"`cosim recover {args.log}` writes them to a finalized log") from None
+                         f"Foxglove cannot open it as it is (no footer, and the chunk being written "
+                         f"has a placeholder length); {fix}") from None
     if getattr(args, "json", False):
         print(json.dumps(summary_dict(summary), indent=2))
     else:

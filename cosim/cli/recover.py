@@ -1,5 +1,6 @@
-"""`cosim recover BROKEN.mcap [--out FIXED.mcap]`: a finalized log from the complete chunks of a log
-left by a run that was killed hard (cosim.logging.recover)."""
+"""`cosim recover BROKEN.mcap [--out FIXED.mcap]`: a finalized log from the complete chunks (and the
+whole messages of the cut-off chunk) of a log left by a run that was killed hard
+(cosim.logging.recover). A file with no whole message: exit 2, nothing written."""
 
 from __future__ import annotations
 
@@ -19,11 +20,12 @@ def cmd_recover(args) -> int:
     # A killed run's file is TARGET.mcap.partial (cosim.output): the default is TARGET.recovered.mcap.
     name = src.name.removesuffix(".partial")
     out = Path(args.out) if args.out else src.with_name(Path(name).stem + ".recovered.mcap")
+    if scan.messages == 0:   # checked before anything is written
+        raise CosimError(f"recover: {src} holds no whole message ({scan.describe()}); nothing to "
+                         f"recover, nothing written")
     if out.exists() and not args.force and out.resolve() != src.resolve():
         raise CosimError(f"recover: {out} exists (use --force to replace it)")
     result = recover(src, out)
-    if result.messages == 0:
-        raise CosimError(f"recover: {src} holds no complete chunk; nothing to recover")
     print(f"cosim recover: {src}: {result.describe()}")
     print(f"  wrote {out} ({out.stat().st_size / 1e6:.2f} MB, finalized and indexed)")
     return 0

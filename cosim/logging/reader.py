@@ -111,7 +111,8 @@ def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
         f = open(path, "rb")
     except FileNotFoundError:
         partial = path.with_name(path.name + ".partial")
-        hint = (f" (a run killed before it finished left {partial}: `cosim recover {partial}`)"
+        hint = (f" (a run killed before it finished left {partial}, which Foxglove cannot open: "
+                f"`cosim recover {partial}`)"
                 if partial.is_file() else "")
         raise CosimError(f"log: no such file: {path}{hint}") from None
     except OSError as exc:

@@ -7,8 +7,10 @@ content), so the complete chunks can be read back in order and written again to 
 indexed log. The foxglove-sdk writer streams the chunk it is filling to the file as zstd blocks,
 behind a placeholder header (length and CRC all 0xff, filled in when the chunk closes): the blocks
 that reached the disk decompress, and every whole record in them is recovered too (with no CRC to
-check them against; zstd decodes only complete blocks). What is lost is what was still in the
-compressor's and the file's buffers.
+check them against; zstd decodes only complete blocks). The same holds for a finalized log cut short
+(a copy, a full disk): the cut-off chunk's whole records are recovered through the streaming decoder.
+What is lost is what was still in the compressor's and the file's buffers. A file with no whole
+message is refused (`NothingToRecover`) and nothing is written.
 
     scan = scan_log("logs/run.mcap")          # what a broken file holds, without writing
     result = recover("logs/run.mcap", "logs/run.fixed.mcap")
@@ -50,9 +52,9 @@ class Recovery:
     def describe(self) -> str:
         span = (f"{self.start_ns * 1e-9:.3f} .. {self.end_ns * 1e-9:.3f} s simulated"
                 if self.messages else "no messages")
-        partial = (f", {self.partial_messages} of them from the chunk being written"
+        partial = (f", {self.partial_messages} of them from the cut-off chunk"
                    if self.partial_messages else "")
-        return (f"{self.chunks} complete chunks and the chunk being written hold {self.messages} messages "
+        return (f"{self.chunks} complete chunks and the cut-off chunk hold {self.messages} messages "
                 f"({span}{partial})" if self.partial_messages else
                 f"{self.chunks} complete chunks hold {self.messages} messages ({span})")
 
@@ -101,8 +103,11 @@ def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_mess
 
 
 def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message) -> None:
-    """The chunk the writer was streaming when the process died: decompress the zstd blocks on disk
-    and hand on every whole Schema, Channel and Message record in them."""
+    """The chunk that was cut off: the one the writer was streaming when the process died (a
+    placeholder header, its length and CRC all 0xff) or a complete chunk of which only the start
+    reached the file (a copy or a disk cut short). Its compressed records go through a streaming zstd
+    decoder, which gives every complete zstd block; every whole Schema, Channel and Message record in
+    them is handed on (no CRC to check them against)."""
     import io
     import struct
 
@@ -113,18 +118,26 @@ def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message)
     with open(path, "rb") as f:
         f.seek(rec.used_bytes)
         data = f.read()
-    if len(data) < 9 + 28 + 4 or data[0] != 0x06 or struct.unpack_from("<Q", data, 1)[0] != _UNSET8:
-        return  # not an open chunk of a streaming writer
+    # Chunk: opcode, record length, start/end time, uncompressed size, CRC, compression, records length
+    if len(data) < 9 + 28 + 4 or data[0] != 0x06:
+        return  # the cut is not inside a chunk (or inside its header)
     pos = 9 + 28
     (clen,) = struct.unpack_from("<I", data, pos)
-    compression = data[pos + 4:pos + 4 + clen]
-    pos += 4 + clen + 8  # the records' length: unset too
-    if compression != b"zstd":
+    if clen > 64 or len(data) < pos + 4 + clen + 8:
         return
-    try:
-        raw = zstandard.ZstdDecompressor().decompressobj().decompress(data[pos:])
-    except zstandard.ZstdError:
-        return
+    compression = bytes(data[pos + 4:pos + 4 + clen])
+    (records_len,) = struct.unpack_from("<Q", data, pos + 4 + clen)
+    pos += 4 + clen + 8
+    body = data[pos:] if records_len == _UNSET8 else data[pos:pos + records_len]
+    if compression == b"zstd":
+        try:
+            raw = zstandard.ZstdDecompressor().decompressobj().decompress(body)
+        except zstandard.ZstdError:
+            return
+    elif compression == b"":
+        raw = body
+    else:
+        return  # lz4: not written by our writer
     stream, end, at = ReadDataStream(io.BytesIO(raw)), len(raw), 0
     found = 0
     while at + 9 <= end:
@@ -193,9 +206,15 @@ def scan_log(path: str | Path) -> Recovery:
     return rec
 
 
+class NothingToRecover(CosimError):
+    """The file holds no whole message (it was cut inside its first chunk's first block)."""
+
+
 def recover(path: str | Path, out: str | Path) -> Recovery:
-    """Rewrite every complete chunk of `path` (messages, schemas, channels, metadata, byte for byte)
-    into a finalized, indexed log at `out` (with the foxglove-sdk writer McapLog uses)."""
+    """Rewrite every complete chunk of `path` and the whole records of the cut-off one (messages,
+    schemas, channels, metadata, byte for byte) into a finalized, indexed log at `out` (with the
+    foxglove-sdk writer McapLog uses). Written to `out`.tmp and renamed once finalized; with no whole
+    message, nothing is left at `out` and NothingToRecover is raised."""
     import foxglove as fg
     from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -203,12 +222,13 @@ def recover(path: str | Path, out: str | Path) -> Recovery:
     if out.resolve() == path.resolve():
         raise CosimError(f"recover: --out must differ from the broken file {path}")
     rec = _new(path)
+    tmp = out.with_name(out.name + ".tmp")
     context = fg.Context()
     schemas: dict[int, object] = {}
     channels: dict[int, object] = {}
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        writer = fg.open_mcap(out, allow_overwrite=True, context=context, writer_options=MCAPWriteOptions(
+        writer = fg.open_mcap(tmp, allow_overwrite=True, context=context, writer_options=MCAPWriteOptions(
             compression=MCAPCompression.Zstd, profile="", compression_threads=0))
     except (OSError, RuntimeError, ValueError) as exc:
         raise CosimError(f"recover: cannot create {out}: {exc}") from None
@@ -241,4 +261,14 @@ def recover(path: str | Path, out: str | Path) -> Recovery:
             wrapper.close()
             if isinstance(registry, dict):
                 registry.pop(wrapper.id(), None)
+        if rec.messages == 0:
+            tmp.unlink(missing_ok=True)
+    if rec.messages == 0:
+        raise NothingToRecover(f"recover: {path} holds no whole message (it ends inside its first "
+                               f"chunk's first compressed block); nothing to recover, nothing written")
+    try:
+        os.replace(tmp, out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise CosimError(f"recover: cannot write {out}: {exc.strerror or exc}") from None
     return rec
