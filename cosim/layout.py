@@ -1,13 +1,17 @@
-"""The Foxglove layout that ships with the project (foxglove/turtle-layout.json), built in code.
+"""The Foxglove layouts that ship with the project, built in code: foxglove/turtle-layout.json (any
+run: every panel has data in every built-in scenario's log) and foxglove/turtle-layout-wheel.json
+(runs of `traction.method = "wheel"`: the same plus the per-wheel traction panel); `cosim layout LOG`
+writes the one whose every panel has data in that log (`for_topics`).
 
 The panels are built with the foxglove-sdk's layout API (`foxglove.layouts`: PlotPanel, PlotConfig,
 PlotSeries, ThreeDeePanel, LogPanel), so every config key is the one Foxglove defines. The file is
 written in the layout format that Foxglove's "Import from file" reads, and so do the open-source
 Foxglove Studio and Lichtblick: {"configById": {"Plot!id": config, ...}, "layout": mosaic tree}, with
-each panel's title as `foxglovePanelTitle` (a Plot panel has no "title" key: the app drops it).
+each panel's title as `foxglovePanelTitle` (Foxglove, Studio) and as `lichtblickPanelTitle`
+(Lichtblick since 1.15 reads only that one); a Plot panel has no "title" key: the app drops it.
 `sdk_layout()` gives the same panels as a `foxglove.layouts.Layout` (the SDK's own format).
 
-    .venv/bin/python -m cosim.layout [--check]   # rewrite (or check) foxglove/turtle-layout.json
+    .venv/bin/python -m cosim.layout [--check]   # rewrite (or check) the layouts in foxglove/
 
 The report's figures: accelerations of planner, parking brake and body (fig. 4.x), planner cases and
 overshoot flags, the traction controller's safety factor and slip flags, velocities, wheel slip, the
@@ -25,7 +29,10 @@ import foxglove.layouts as fl
 
 from cosim.logging.topics import TOPICS
 
-LAYOUT_FILE = Path(__file__).resolve().parent.parent / "foxglove" / "turtle-layout.json"
+LAYOUT_DIR = Path(__file__).resolve().parent.parent / "foxglove"
+#: the shipped layouts: variant -> file
+LAYOUT_FILES = {"any": LAYOUT_DIR / "turtle-layout.json", "wheel": LAYOUT_DIR / "turtle-layout-wheel.json"}
+LAYOUT_FILE = LAYOUT_FILES["any"]
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
 #: panelType of the SDK -> the panel type name of the configById format
 _CLASSIC_TYPE = {"Plot": "Plot", "ThreeDee": "3D", "Log": "RosOut"}
@@ -56,9 +63,10 @@ def _plot(title: str, series: list[tuple[str, str]]) -> fl.PlotPanel:
         x_axis_val="timestamp", sidebar_dimension=240))
 
 
-def panels() -> dict[str, fl.BasePanel]:
-    """The layout's panels by id (the part after "Type!" in the file)."""
-    return {
+def panels(variant: str = "wheel") -> dict[str, fl.BasePanel]:
+    """The layout's panels by id (the part after "Type!" in the file); "any" leaves out the panel of
+    the topic only the wheel method logs (/traction/wheels)."""
+    out = {
         "turtle": fl.ThreeDeePanel(title="Field (robot: truth, outline: estimate)", config=fl.ThreeDeeConfig(
             camera_state=fl.ThreeDeeCameraState(perspective=True, distance=9, phi=55, theta_offset=45, fovy=45,
                                                 near=0.5, far=5000, target=[0, 0, 0], target_offset=[0, 0, 0],
@@ -92,13 +100,47 @@ def panels() -> dict[str, fl.BasePanel]:
             ("/traction.safety_factor", "safety factor"), ("/traction.d_safety_factor", "d safety factor"),
             ("/traction.a_max", "a_max"), ("/traction.slip_x", "slip x"), ("/traction.slip_y", "slip y")]),
     }
+    if variant == "any":
+        del out["wheels"]
+    elif variant != "wheel":
+        raise ValueError(f"layout: unknown variant {variant!r}")
+    return out
+
+
+def panel_topics(panel: fl.BasePanel) -> set[str]:
+    """The topics a panel reads."""
+    config = _dict(panel.config)
+    paths = [p["value"] for p in config.get("paths", [])]
+    topics = {path.rpartition(".")[0] for path in paths}
+    if "topicToRender" in config:
+        topics.add(config["topicToRender"])
+    topics |= set(config.get("topics", {}))
+    if "followTf" in config:
+        topics.add("/tf")
+    return topics
+
+
+def for_topics(topics) -> str:
+    """The shipped layout variant whose every panel reads topics the log has ("wheel" if it has the
+    wheel method's /traction/wheels, else "any"); ValueError if even "any" has a panel without data."""
+    topics = set(topics)
+    for variant in ("wheel", "any"):
+        if all(panel_topics(p) <= topics for p in panels(variant).values()):
+            return variant
+    missing = sorted(set().union(*(panel_topics(p) for p in panels("any").values())) - topics)
+    raise ValueError(f"the log has none of the shipped layouts' topics {', '.join(missing)}")
 
 
 # The arrangement: (direction, percentage of the first part, first, second); strings are panel ids.
-_TREE = ("row", 38, ("column", 72, "turtle", "events"),
-         ("column", 34, ("row", 50, "acc_x", "acc_y"),
-          ("column", 50, ("row", 50, "velocities", ("column", 50, "slip", "wheels")),
-           ("row", 50, "cases", "safety"))))
+_TREES = {
+    "wheel": ("row", 38, ("column", 72, "turtle", "events"),
+              ("column", 34, ("row", 50, "acc_x", "acc_y"),
+               ("column", 50, ("row", 50, "velocities", ("column", 50, "slip", "wheels")),
+                ("row", 50, "cases", "safety")))),
+    "any": ("row", 38, ("column", 72, "turtle", "events"),
+            ("column", 34, ("row", 50, "acc_x", "acc_y"),
+             ("column", 50, ("row", 50, "velocities", "slip"), ("row", 50, "cases", "safety")))),
+}
 
 
 def _dict(model) -> dict:
@@ -109,13 +151,14 @@ def _panel_key(panel_id: str, panel: fl.BasePanel) -> str:
     return f"{_CLASSIC_TYPE[_dict(panel)['panelType']]}!{panel_id}"
 
 
-def studio_layout() -> dict:
+def studio_layout(variant: str = "any") -> dict:
     """The layout in the configById format of Foxglove's "Import from file" (and Studio/Lichtblick)."""
-    by_id = panels()
+    by_id = panels(variant)
     keys = {pid: _panel_key(pid, p) for pid, p in by_id.items()}
     config_by_id = {}
     for pid, panel in by_id.items():
-        config_by_id[keys[pid]] = {**_dict(panel.config), "foxglovePanelTitle": panel.title}
+        config_by_id[keys[pid]] = {**_dict(panel.config), "foxglovePanelTitle": panel.title,
+                                   "lichtblickPanelTitle": panel.title}
 
     def mosaic(node):
         if isinstance(node, str):
@@ -125,12 +168,12 @@ def studio_layout() -> dict:
                 "second": mosaic(second)}
 
     return {"configById": config_by_id, "globalVariables": {}, "userNodes": {}, "linkedGlobalVariables": [],
-            "playbackConfig": {"speed": 1}, "layout": mosaic(_TREE)}
+            "playbackConfig": {"speed": 1}, "layout": mosaic(_TREES[variant])}
 
 
-def sdk_layout() -> fl.Layout:
+def sdk_layout(variant: str = "any") -> fl.Layout:
     """The same panels and arrangement as a `foxglove.layouts.Layout`."""
-    by_id = panels()
+    by_id = panels(variant)
 
     def content(node):
         if isinstance(node, str):
@@ -140,22 +183,25 @@ def sdk_layout() -> fl.Layout:
             fl.SplitItem(proportion=percent, content=content(first)),
             fl.SplitItem(proportion=100 - percent, content=content(second))])
 
-    return fl.Layout(content=content(_TREE))
+    return fl.Layout(content=content(_TREES[variant]))
 
 
-def layout_text() -> str:
-    return json.dumps(studio_layout(), indent=2) + "\n"
+def layout_text(variant: str = "any") -> str:
+    return json.dumps(studio_layout(variant), indent=2) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv == ["--check"]:
-        same = LAYOUT_FILE.read_text() == layout_text()
-        print(f"{LAYOUT_FILE}: {'up to date' if same else 'out of date (run python -m cosim.layout)'}")
-        return 0 if same else 1
-    LAYOUT_FILE.write_text(layout_text())
-    print(f"wrote {LAYOUT_FILE}")
-    return 0
+    stale = 0
+    for variant, path in LAYOUT_FILES.items():
+        if argv == ["--check"]:
+            same = path.exists() and path.read_text() == layout_text(variant)
+            stale += not same
+            print(f"{path}: {'up to date' if same else 'out of date (run python -m cosim.layout)'}")
+        else:
+            path.write_text(layout_text(variant))
+            print(f"wrote {path}")
+    return 1 if stale else 0
 
 
 if __name__ == "__main__":

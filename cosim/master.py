@@ -221,17 +221,22 @@ class Simulation:
                        q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m)
 
     def run(self, on_tick: Callable[[TickState], None] | None = None,
-            progress: Callable[[int, int], None] | None = None) -> Summary:
+            progress: Callable[[int, int], None] | None = None,
+            on_start: Callable[[Simulation], None] | None = None) -> Summary:
         """Run the whole scenario. A CosimError (e.g. an FMU error, a full disk) ends the run early
         with a finalized log; the error is in the summary. SIGINT (Ctrl-C), SIGTERM and SIGHUP stop
         the run between two ticks (cosim.interrupts): the log keeps every tick up to the stop, is
         finalized, and `cosim.signals.Interrupted` (a KeyboardInterrupt carrying the signal and the
-        summary) is raised. Any other exception (from on_tick, say) finalizes the log and is re-raised."""
+        summary) is raised. Any other exception (from on_tick, say) finalizes the log and is re-raised.
+        on_start(sim): called once the run has started (the log open), before the first tick (the
+        live view starts its server there); signals act at once during it."""
         from cosim.signals import Interrupted
 
         self.start()
         error = None
         try:
+            if on_start:
+                on_start(self)
             n = self.n_ticks
             every = max(1, n // 100)
             for _ in range(n):

@@ -29,9 +29,18 @@ class RunLog:
         self.log = McapLog(path, metadata, validate=validate, **_log_options())
         self.log.write_event(0, "info", start_text)
         b = system.blocks
+        self._system = system
         self.messages = system.messages
         self.plant, self.inputs = b["plant"], b["inputs"]
         self.estimator = estimate_block
+
+    def topics(self) -> list[str]:
+        """Every topic this run logs (the blocks' declarations, the frames, the scene, the events)."""
+        seen = {}
+        for blk in self._system.blocks.values():
+            for topic in (*type(blk).topics, *type(blk).extra_topics):
+                seen[topic] = None
+        return [*seen, "/tf", "/scene", "/events"]
 
     def event(self, t_ns: int, text: str) -> None:
         self.log.write_event(t_ns, "info", text)

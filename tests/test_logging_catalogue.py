@@ -16,7 +16,8 @@ from cosim.logging import TOPICS, read_messages
 from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
 
-LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "turtle-layout.json"
+LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "turtle-layout.json"         # any run
+LAYOUT_WHEEL = Path(__file__).resolve().parents[1] / "foxglove" / "turtle-layout-wheel.json"  # wheel method
 
 # design.md section 6 and the issue: topic -> schema name
 EXPECTED = {
@@ -160,51 +161,75 @@ def log_types(path) -> dict[str, tuple[str, dict]]:
     return out
 
 
-def test_layout_file_is_the_one_built_from_code():
-    assert LAYOUT.read_text() == layout_text(), "run: .venv/bin/python -m cosim.layout"
+def test_layout_files_are_the_ones_built_from_code():
+    assert LAYOUT.read_text() == layout_text("any"), "run: .venv/bin/python -m cosim.layout"
+    assert LAYOUT_WHEEL.read_text() == layout_text("wheel"), "run: .venv/bin/python -m cosim.layout"
     # and the SDK's own Layout of the same panels serializes
     sdk = json.loads(sdk_layout().to_json())
     assert sdk["version"] == 1 and sdk["content"]["type"] == "split"
 
 
-def test_plot_panels_are_titled_with_foxglove_panel_title():
-    layout = json.loads(LAYOUT.read_text())
+@pytest.mark.parametrize("path, n_plots", [(LAYOUT, 6), (LAYOUT_WHEEL, 7)])
+def test_panels_are_titled_for_foxglove_and_for_lichtblick(path, n_plots):
+    # Foxglove and Studio read foxglovePanelTitle, Lichtblick (since 1.15) only lichtblickPanelTitle
+    layout = json.loads(path.read_text())
     plots = {k: c for k, c in layout["configById"].items() if k.startswith("Plot!")}
-    assert len(plots) == 7
-    for key, config in plots.items():
+    assert len(plots) == n_plots
+    for key, config in layout["configById"].items():
         assert "title" not in config, key  # not a Plot key: the app drops it
-        assert config["foxglovePanelTitle"], key
+        assert config["foxglovePanelTitle"] and config["lichtblickPanelTitle"] == config["foxglovePanelTitle"], key
     assert sum(len(c["paths"]) for c in plots.values()) >= 30
+    assert sorted(panel_ids(layout["layout"])) == sorted(layout["configById"])
 
 
-def test_every_topic_and_path_of_the_layout_exists_in_the_builtin_logs(builtin_logs):
-    """Every plot line resolves, in every built-in log that has its topic, to a number (or boolean)
-    Foxglove can plot; every topic of the layout is in at least one built-in log (optional topics,
-    such as /traction/wheels, only in the scenarios that log them); the 3D and Log panels' topics
-    and frames exist with the right schemas."""
-    layout = json.loads(LAYOUT.read_text())
-    configs = layout["configById"]
-    paths = layout_paths(layout)
-    resolved = {p: 0 for p in paths}
+def _check_layout_on_log(layout: dict, types: dict, counts: dict, frames: set, scenario: str) -> None:
+    """Every plot line of the layout resolves in the log to a number Foxglove can plot and its topic
+    has messages (no empty panel); the 3D and Log panels' topics and frames exist."""
+    for p in layout_paths(layout):
+        topic = p.rpartition(".")[0]
+        assert counts.get(topic, 0) > 0, (scenario, p)
+        assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
+    for key, config in layout["configById"].items():
+        if key.startswith("3D!"):
+            assert config["followTf"] in frames
+            assert {k.removeprefix("frame:") for k in config["transforms"]} <= frames
+            for topic in config["topics"]:
+                assert types[topic][0] == "foxglove.SceneUpdate" and counts[topic] > 0, topic
+        if key.startswith("RosOut!"):
+            assert types[config["topicToRender"]][0] == "foxglove.Log" and counts[config["topicToRender"]] > 0
+
+
+def test_no_layout_panel_is_empty_in_any_builtin_log(builtin_logs, tmp_path):
+    """turtle-layout.json has data in every panel in every built-in log; turtle-layout-wheel.json in
+    every log of the wheel method; `cosim layout LOG` picks the wheel one exactly for those logs."""
+    import subprocess
+    import sys
+
+    from cosim.logging import log_summary
+
+    any_layout, wheel_layout = json.loads(LAYOUT.read_text()), json.loads(LAYOUT_WHEEL.read_text())
+    picked = {}
     for scenario, path in builtin_logs.items():
         types = log_types(path)
-        for p in paths:
-            if any(p.startswith(topic + ".") for topic in types):
-                assert resolve_path(p, types) in ("float64", "bool"), (scenario, p)
-                resolved[p] += 1
-        for topic in ("/plant/truth", "/planner", "/traction", "/tf", "/scene", "/events"):
-            assert topic in types, (scenario, topic)
+        counts = {t.topic: t.count for t in log_summary(path).topics}
         frames = {m["child_frame_id"] for _, _, m in read_messages(path, ["/tf"])}
-        for key, config in configs.items():
-            if key.startswith("3D!"):
-                assert config["followTf"] in frames
-                assert {k.removeprefix("frame:") for k in config["transforms"]} <= frames
-                for topic in config["topics"]:
-                    assert types[topic][0] == "foxglove.SceneUpdate", topic
-            if key.startswith("RosOut!"):
-                assert types[config["topicToRender"]][0] == "foxglove.Log"
-    assert all(resolved.values()), [p for p, n in resolved.items() if not n]
-    assert min(resolved[p] for p in paths if not p.startswith("/traction/wheels")) == len(builtin_logs)
+        _check_layout_on_log(any_layout, types, counts, frames, scenario)
+        if "/traction/wheels" in counts:
+            _check_layout_on_log(wheel_layout, types, counts, frames, scenario)
+        out = tmp_path / f"{scenario}.layout.json"
+        r = subprocess.run([sys.executable, "-m", "cosim", "layout", str(path), "--out", str(out)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        chosen = json.loads(out.read_text())
+        _check_layout_on_log(chosen, types, counts, frames, scenario)
+        picked[scenario] = chosen == wheel_layout
+        assert chosen in (any_layout, wheel_layout)
+    assert sorted(s for s, w in picked.items() if w) == ["push", "sprint", "wet-patch"]
+    # a log it cannot use: one line, exit 2
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("no log")
+    r = subprocess.run([sys.executable, "-m", "cosim", "layout", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("cosim: error:") and len(r.stderr.splitlines()) == 1
 
 
 @pytest.mark.parametrize("bad", ["/plant/truth.nope", "/nope.x", "/tf.translation.w",
@@ -215,8 +240,9 @@ def test_path_check_catches_bad_paths(builtin_logs, bad):
     assert resolve_path("/tf.translation.x", log_types(builtin_logs["x-move"])) == "float64"
 
 
-def test_layout_panels_cover_the_report_figures():
-    layout = json.loads(LAYOUT.read_text())
+@pytest.mark.parametrize("path", [LAYOUT, LAYOUT_WHEEL])
+def test_layout_panels_cover_the_report_figures(path):
+    layout = json.loads(path.read_text())
     configs = layout["configById"]
     assert sorted(panel_ids(layout["layout"])) == sorted(configs)
     three_d = next(c for k, c in configs.items() if k.startswith("3D!"))

@@ -34,6 +34,7 @@ COMMAND_MODULES = [
     "cosim.cli.build_fmus",
     "cosim.cli.info",
     "cosim.cli.recover",
+    "cosim.cli.layout",
     "cosim.cli.run",
     "cosim.cli.plot",
     "cosim.cli.report_figures",
@@ -88,6 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if entry:
             _signals.quiet()  # a signal during interpreter shutdown (atexit hooks) is only recorded
+            # The interpreter's exit would walk every object of a run (numba's, fmpy's) for cycles:
+            # measured 0.47 s after a run, against 0.05 s with the objects frozen first. Every file
+            # of ours is closed by now (the log is finalized, stdout flushed below); atexit hooks
+            # (the FMUs' temporary folders) still run. A stop signal's exit within ~0.1 s needs it.
+            import gc
+
+            gc.freeze()
         else:
             _signals.restore(previous)
         for stream in (sys.stdout, sys.stderr):

@@ -51,23 +51,52 @@ def _progress(stream):
 
 
 class _Live:
-    """--live: serve the run's log over the Foxglove WebSocket protocol from the first tick on, and
-    pace the loop to wall-clock time times `speed`."""
+    """--live: serve the run's log over the Foxglove WebSocket protocol (cosim.live: the SDK's server
+    behind a relay for both subprotocols) from before the first tick, and pace the loop to wall-clock
+    time times `speed`. The port is bound at construction, before anything is built. With `wait`, the
+    run starts when the first client subscribes. The pacing sleeps in short slices that a stop signal
+    cuts short, so Ctrl-C and SIGTERM act within a few ms at any speed (even 1e-9)."""
 
-    def __init__(self, sim, port: int, speed: float):
-        self.sim, self.port, self.speed = sim, port, speed
+    SLICE_S = 0.01
+
+    def __init__(self, port: int, speed: float, wait: bool):
+        from cosim.live import LiveServer
+
+        self.server = LiveServer(port=port)   # a busy port: one line, exit 2, nothing built
+        self.speed, self.wait = speed, wait
+        self.sim = None
         self.t0 = None
 
+    def on_start(self, sim) -> None:
+        """After the log is opened, before the first tick: every channel advertised, the server on."""
+        self.sim = sim
+        log = sim.log
+        log.declare(sim.run_log.topics())
+        log.serve(live=self.server)
+        from cosim.layout import LAYOUT_FILES, for_topics
+
+        layout = LAYOUT_FILES[for_topics(sim.run_log.topics())].relative_to(LAYOUT_FILES["any"].parent.parent)
+        print(f"cosim run: live on ws://127.0.0.1:{self.server.port} (Foxglove or Lichtblick: Open "
+              f"connection > Foxglove WebSocket; layout {layout}), {self.speed:g}x real time",
+              file=sys.stderr, flush=True)
+        if self.wait:
+            print("cosim run: waiting for a client to subscribe (--wait); Ctrl-C to stop",
+                  file=sys.stderr, flush=True)
+            self.server.wait_for_subscriber()
+        self.t0 = time.perf_counter()
+
+    def close(self) -> None:
+        self.server.stop(flush_s=0.0)
+
     def __call__(self, state) -> None:
-        if self.t0 is None:
-            server = self.sim.log.serve(port=self.port)
-            print(f"cosim run: live on ws://127.0.0.1:{server.port} (Foxglove: Open connection > "
-                  f"Foxglove WebSocket), {self.speed:g}x real time", file=sys.stderr, flush=True)
-            self.t0 = time.perf_counter()
         if state.k % 10 == 0:  # pace every 10 ms of simulated time
-            ahead = self.t0 + state.t_ns * 1e-9 / self.speed - time.perf_counter()
-            if ahead > 0:
-                time.sleep(ahead)
+            intr = self.sim._interrupts
+            end = self.t0 + state.t_ns * 1e-9 / self.speed
+            while intr.pending is None:
+                ahead = end - time.perf_counter()
+                if ahead <= 0:
+                    break
+                time.sleep(min(ahead, self.SLICE_S))
 
 
 def _positive_number(name: str, text: str, low: float, high: float) -> float:
@@ -135,6 +164,10 @@ def cmd_run(args) -> int:
     port = _port(args.port) if args.port is not None else 8765
     if (args.speed is not None or args.port is not None) and not args.live:
         raise CosimError("--speed and --port go with --live")
+    if args.wait and not args.live:
+        raise CosimError("--wait goes with --live")
+    # --live: the port is bound now, before anything is built (a busy port: one line, nothing on disk)
+    live = _Live(port, speed, args.wait) if args.live else None
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
@@ -142,19 +175,26 @@ def cmd_run(args) -> int:
     except (ValueError, TypeError, ArithmeticError) as exc:
         # Safety net: a scenario value that the master's own validation let through (it should
         # raise CosimError naming the field). Bad input must not end in a traceback.
+        if live:
+            live.close()
         raise CosimError(f"scenario {sc.name}: invalid value: {exc}") from None
+    except BaseException:
+        if live:
+            live.close()
+        raise
     show = args.progress or (sc.duration_s >= PROGRESS_MIN_S and sys.stderr.isatty())
     progress = _progress(sys.stderr) if show and not args.quiet else None
-    on_tick = _Live(sim, port, speed) if args.live else None
     interrupted = None
     try:
-        summary = sim.run(on_tick=on_tick, progress=progress)
+        summary = sim.run(on_tick=live, progress=progress, on_start=live.on_start if live else None)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the log is finalized; print what ran
         interrupted = exc
         summary = getattr(sim, "summary", None)
     finally:
         if progress:
             progress.done()
+        if live:
+            live.close()
     if summary is not None:
         if args.json:
             print(json.dumps(_summary_dict(summary, sc), indent=2))
@@ -201,6 +241,8 @@ def register(sub) -> None:
                         "time (Foxglove: Open connection > Foxglove WebSocket > ws://127.0.0.1:PORT)")
     p.add_argument("--port", help="with --live: the port on 127.0.0.1 (default 8765; 0 picks a free one)")
     p.add_argument("--speed", help="with --live: simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--wait", action="store_true",
+                   help="with --live: start the run when the first client subscribes (see it from t = 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show the progress line even without a terminal")
     p.add_argument("--quiet", action="store_true", help="no progress line")

@@ -41,6 +41,7 @@ EPOCH_ISO = "2026-01-01T00:00:00Z"
 SCENE_PERIOD_NS = 100_000_000  # /scene at 10 Hz (and on change of the target)
 
 _DUMPS_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+_LATCH_MAX = 10_000  # latched messages kept for live clients (events: a few a run)
 
 
 def _as_time_ns(t_ns: Any) -> int:
@@ -107,6 +108,9 @@ class McapLog:
         self._last_scene_ns: int | None = None
         self._last_target: tuple | None = None
         self._servers: list = []
+        #: every message of the latched topics (/events), (log_time, data): a live client that
+        #: subscribes later gets them first (cosim.live)
+        self.latched: dict[str, list[tuple[int, bytes]]] = {"/events": []}
         self._wrappers: list = []  # the SDK's Channel objects, released at close
         try:
             for name, record in metadata.items():
@@ -144,7 +148,11 @@ class McapLog:
         channel = self._typed.get(topic)
         if channel is None:
             channel = self._register(topic, typed=True)
-        channel.log(message.encode(), EPOCH_NS + t_ns)
+        data = message.encode()
+        latched = self.latched.get(topic)
+        if latched is not None and len(latched) < _LATCH_MAX:   # for a live client that comes later
+            latched.append((EPOCH_NS + t_ns, data))
+        channel.log(data, EPOCH_NS + t_ns)
         self._last_ns = t_ns
 
     def _backwards(self, topic: str, t_ns: int) -> None:
@@ -234,16 +242,26 @@ class McapLog:
         """Simulated time of the latest message written (0 before any)."""
         return self._last_ns
 
-    def serve(self, host: str = "127.0.0.1", port: int = 8765, name: str = "turtle-cosim"):
-        """Also stream every message of this log live over the Foxglove WebSocket protocol (the SDK's
-        server, on this log's context); returns the server (its `port` is the one bound, useful with
-        port=0). Stopped by `close()`."""
-        try:
-            server = fg.start_server(name=name, host=host, port=port, context=self.context)
-        except (OSError, RuntimeError) as exc:
-            raise CosimError(f"live: cannot serve on {host}:{port}: {exc}") from None
-        self._servers.append(server)
-        return server
+    def declare(self, topics) -> None:
+        """Create the channels of `topics` now, before their first message, so that a live client sees
+        them advertised from the start (and can subscribe before the run's first tick)."""
+        for topic in topics:
+            if topic not in self._channels and topic not in self._typed:
+                self._register(topic, typed=not get_topic(topic).is_custom)
+
+    def serve(self, host: str = "127.0.0.1", port: int = 8765, name: str = "turtle-cosim", live=None):
+        """Also stream every message of this log live over the Foxglove WebSocket protocol: the SDK's
+        server on this log's context, behind the relay of `cosim.live` (both subprotocols, latched
+        /events, counts of what a slow client lost). `live`: a `cosim.live.LiveServer` bound earlier
+        (the CLI binds the port before anything is built); else one is made on host:port. Returns it
+        (its `port` is the one bound, useful with port=0). Stopped by `close()`."""
+        from cosim.live import LiveServer
+
+        if live is None:
+            live = LiveServer(port=port, host=host)
+        self._servers.append(live)
+        live.start(self.context, latched=lambda topic: list(self.latched.get(topic, ())), name=name)
+        return live
 
     def close(self) -> None:
         """Finalize the file (last chunk, summary, footer) and close it. Safe to call twice."""
