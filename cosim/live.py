@@ -265,6 +265,7 @@ class LiveServer:
         self._thread: threading.Thread | None = None
         self._count = 0
         self._stopping = False
+        self._last_rx = 0.0   # when the SDK's server last sent the relay anything
 
     # ------------------------------------------------------------------ life cycle
     def start(self, context, latched: Callable[[str], list] | None = None, name: str = "turtle-cosim") -> None:
@@ -302,6 +303,11 @@ class LiveServer:
         if self._stopping:
             return
         self._stopping = True
+        # The SDK's server drops what it still has queued when it stops: first let it hand the relay
+        # what the run logged last (its connections go quiet), for at most flush_s.
+        t_end = time.monotonic() + flush_s
+        while self.clients and time.monotonic() < t_end and time.monotonic() - self._last_rx < 0.03:
+            time.sleep(0.005)
         if self._sdk is not None:
             try:
                 self._sdk.stop()
@@ -460,7 +466,7 @@ class LiveServer:
             if not data:
                 return
             buf += data
-            now = time.monotonic()
+            now = self._last_rx = time.monotonic()
             end = 0
             for at, fin, opcode, head, size in _split_frames(buf):
                 end = at + size

@@ -237,6 +237,7 @@ class Simulation:
         try:
             if on_start:
                 on_start(self)
+                self._wall0 = time.perf_counter()   # waiting for a viewer is not run time
             n = self.n_ticks
             every = max(1, n // 100)
             for _ in range(n):
