@@ -1,5 +1,5 @@
-"""`cosim run --live` with a real WebSocket client, `cosim recover` after a real kill -9 of a running
-`cosim run`, and the CLI's exit codes, --json and -V (real processes, real FMUs, real logs)."""
+"""`cosim recover` after a real kill -9 of a running `cosim run`, and the CLI's exit codes, --json and
+-V (real processes, real FMUs, real logs). The live view's tests are in test_live.py."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import json
 import os
 import re
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -17,7 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from cosim.api import Simulation, load_scenario, override
-from cosim.logging import TOPICS, log_summary, read_messages
+from cosim.logging import log_summary, read_messages
 from cosim.logging.writer import EPOCH_NS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -103,66 +102,6 @@ def test_recover_bad_input(tmp_path):
     text.write_text("not a log\n")
     r = cosim("recover", text)
     assert r.returncode == 2 and "not an MCAP file" in r.stderr and "Traceback" not in r.stderr
-
-
-def test_live_view_serves_the_run_to_a_websocket_client(tmp_path, fmus):
-    from websockets.exceptions import ConnectionClosed
-    from websockets.sync.client import connect
-
-    out = tmp_path / "live.mcap"
-    proc = start("run", "x-move", "--duration", "1.5", "--live", "--port", "0", "--speed", "1",
-                 "--out", out, "--quiet", "--json")
-    try:
-        line = proc.stderr.readline().decode()
-        m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
-        assert m, line
-        received: dict[str, list] = {}
-        # The SDK's server speaks the Foxglove protocol as "foxglove.sdk.v1" (the Foxglove app's); it
-        # refuses a client that offers only the older "foxglove.websocket.v1".
-        with connect(f"ws://127.0.0.1:{m[1]}", subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"],
-                     open_timeout=10) as ws:
-            assert ws.subprotocol == "foxglove.sdk.v1"
-            channels = {}
-            t_end = time.monotonic() + 20
-            while not channels and time.monotonic() < t_end:  # the server starts after tick 0 is logged,
-                msg = ws.recv(timeout=10)                     # so one advertise has every channel
-                if isinstance(msg, str):
-                    data = json.loads(msg)
-                    if data["op"] == "advertise":
-                        channels.update({c["topic"]: c for c in data["channels"]})
-            assert set(channels) <= set(TOPICS)
-            assert {"/plant/truth", "/traction", "/tf", "/scene", "/events"} <= set(channels)
-            assert channels["/plant/truth"]["encoding"] == "json"
-            assert channels["/plant/truth"]["schemaName"] == "turtle.PlantTruth"
-            assert channels["/tf"]["encoding"] == "protobuf"
-            wanted = {1: "/plant/truth", 2: "/traction"}
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                {"id": sid, "channelId": channels[topic]["id"]} for sid, topic in wanted.items()]}))
-            t_end = time.monotonic() + 20
-            while sum(map(len, received.values())) < 400 and time.monotonic() < t_end:
-                try:
-                    msg = ws.recv(timeout=10)
-                except ConnectionClosed:  # the run ended and the server with it
-                    break
-                if isinstance(msg, bytes) and msg[0] == 1:  # MESSAGE_DATA: sub id, log time, payload
-                    sid, log_time = struct.unpack_from("<IQ", msg, 1)
-                    received.setdefault(wanted[sid], []).append((log_time, json.loads(msg[13:])))
-        for topic, msgs in received.items():
-            assert set(msgs[0][1]) == set(TOPICS[topic].field_names())
-            times = [t for t, _ in msgs]
-            assert times == sorted(times) and times[0] >= EPOCH_NS
-        assert len(received["/plant/truth"]) >= 100 and len(received["/traction"]) >= 100
-        stdout, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 0
-    summary = json.loads(stdout)
-    assert summary["completed"] and summary["simulated_s"] == pytest.approx(1.5)
-    # paced to wall-clock time: 1.5 s simulated took at least ~1.5 s
-    assert summary["wall_s"] >= 1.4
-    assert log_summary(out).duration_s == pytest.approx(1.499, abs=0.002)
 
 
 def test_exit_codes_version_and_json(tmp_path, fmus, monkeypatch, capsys):
