@@ -24,6 +24,8 @@ from cosim.logging import TOPICS, log_summary
 from cosim.logging.reader import protobuf_pool
 from cosim.logging.writer import EPOCH_NS
 
+# websockets' sync client wants a `with` block; these clients are closed by the server at the run's end
+pytestmark = pytest.mark.filterwarnings("ignore:connect\\(\\) must be used as a context manager")
 ROOT = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
 MS = 1_000_000
