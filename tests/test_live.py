@@ -299,6 +299,9 @@ def test_a_busy_port_is_one_line_exit_2_before_anything_is_built(tmp_path):
     assert list(tmp_path.iterdir()) == []   # no log, no .partial, no .lock
     assert took < 5, took
     print(f"busy port: exit 2 after {took:.2f} s")
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", "x-move", "--wait"], cwd=ROOT, env=ENV,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr == "cosim: error: --wait goes with --live\n"
 
 
 # ---------------------------------------------------------------- signals at any speed

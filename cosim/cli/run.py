@@ -75,9 +75,13 @@ class _Live:
         log.serve(live=self.server)
         from cosim.layout import LAYOUT_FILES, for_topics
 
-        layout = LAYOUT_FILES[for_topics(sim.run_log.topics())].relative_to(LAYOUT_FILES["any"].parent.parent)
+        try:
+            layout = LAYOUT_FILES[for_topics(sim.run_log.topics())]
+            layout = f"; layout {layout.relative_to(layout.parent.parent)}"
+        except ValueError:
+            layout = ""
         print(f"cosim run: live on ws://127.0.0.1:{self.server.port} (Foxglove or Lichtblick: Open "
-              f"connection > Foxglove WebSocket; layout {layout}), {self.speed:g}x real time",
+              f"connection > Foxglove WebSocket{layout}), {self.speed:g}x real time",
               file=sys.stderr, flush=True)
         if self.wait:
             print("cosim run: waiting for a client to subscribe (--wait); Ctrl-C to stop",
