@@ -104,6 +104,12 @@ def _frame(opcode: int, payload: bytes) -> bytes:
     return head + payload
 
 
+def _client_close() -> bytes:
+    """A client-to-server close frame (masked, as a client's must be): code 1001, going away."""
+    mask = os.urandom(4)
+    return bytes([0x88, 0x80 | 2]) + mask + _unmask(struct.pack("!H", 1001), mask)
+
+
 def _status(level: int, message: str, sid: str) -> bytes:
     return _frame(0x1, json.dumps({"op": "status", "level": level, "message": message, "id": sid}).encode())
 
@@ -452,6 +458,12 @@ class LiveServer:
                 self._final_report(client)
                 if not self._stopping:
                     self.say(f"{client.name} disconnected")
+            if not tasks[0].done():   # the client left: a closing handshake for the SDK's server
+                try:
+                    up_writer.write(_client_close())
+                    await asyncio.wait_for(up_writer.drain(), 0.1)
+                except Exception:  # noqa: BLE001
+                    pass
             for w in (writer, up_writer):
                 try:
                     w.close()
