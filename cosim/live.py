@@ -26,8 +26,9 @@ relay more than a proxy:
   messages, it is told by a status message (Foxglove shows it in its problems list) and the terminal
   gets a line with the counts, per topic; again when it has caught up or left.
 
-Latency of the relay: a frame is forwarded as soon as it is read (a thread running asyncio); at 1 kHz
-per topic it costs a few us a message of CPU.
+Latency of the relay: a frame is forwarded as soon as it is read (a thread running asyncio). CPU:
+18.5 us a message for the SDK's server and the relay together (measured with every topic subscribed,
+README "Live").
 """
 
 from __future__ import annotations
