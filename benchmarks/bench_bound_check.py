@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim import bound as B  # noqa: E402
-from cosim.scenario import apply_overrides, from_dict, load  # noqa: E402
+from cosim.scenario import variant  # noqa: E402
 
 
 # ------------------------------------------------------------------------------------------------
@@ -210,13 +210,7 @@ def stop_distance(limits: Limits, v: float, floor, h: float = 1e-5) -> float:
 # ------------------------------------------------------------------------------------------------
 # the cases
 
-def _sc(base, sets=(), events=(), target=None):
-    d = load(base).to_dict()
-    d["events"] = d["events"] + list(events)
-    if target is not None:
-        d["events"] = [({"t": e["t"], "target": target} if "target" in e else e) for e in d["events"]]
-    sc = from_dict(d)
-    return apply_overrides(sc, list(sets)) if sets else sc
+_sc = variant
 
 
 def loss(t, scale=0.4, wheels=(1, 2, 3)):

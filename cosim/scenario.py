@@ -290,3 +290,15 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
     end_ns = round(sc.duration_s * 1e9)
     past = shortened or any(e.t_ns >= end_ns and e.t_ns > 0 for e in sc.events)
     return from_dict(d, sc.source, events_past_end=past)
+
+
+def variant(base: str, sets=(), events=(), target: dict | None = None) -> Scenario:
+    """A scenario made from another (a built-in name or a file): `events` (dicts, as in the TOML
+    files) added to its own, its target events' goal replaced by `target` if given, then the
+    `key=value` overrides `sets` (as `--set`). For studies and tests of a scenario's variants."""
+    d = load(base).to_dict()
+    d["events"] = d["events"] + list(events)
+    if target is not None:
+        d["events"] = [({"t": e["t"], "target": target} if "target" in e else e) for e in d["events"]]
+    sc = from_dict(d)
+    return apply_overrides(sc, list(sets)) if sets else sc

@@ -41,16 +41,11 @@ def test_bound_respects_v_max_and_grows_on_a_slippery_floor():
 # turning moves), cross-checked against an independent DP.
 
 from cosim.bound import Move, _accel_limits, _Limits, _Motor, bounds  # noqa: E402
-from cosim.scenario import apply_overrides, from_dict, load  # noqa: E402
+from cosim.scenario import variant  # noqa: E402
 
 
 def scenario(base="sprint", sets=(), events=(), target=None):
-    d = load(base).to_dict()
-    d["events"] = d["events"] + list(events)
-    if target is not None:
-        d["events"] = [({"t": e["t"], "target": target} if "target" in e else e) for e in d["events"]]
-    sc = from_dict(d)
-    return apply_overrides(sc, list(sets)) if sets else sc
+    return variant(base, sets, events, target)
 
 
 def loss(t, scale=0.4, wheels=(1, 2, 3)):
