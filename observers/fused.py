@@ -71,8 +71,10 @@ class FusedParams:
     vision_rate: float = 30.0             # Hz
     buffer_time: float = 0.3              # s of dead-reckoned pose kept for late frames
     rim_filter_s: float = 0.004           # s, low-pass of the rim speeds for the slip ratio
-    slip_v_eps: float = 0.3               # m/s, slip denominator floor: below it slip is measured
-                                          # as a speed difference (quantization, standstill)
+    slip_v_eps: float = 0.05              # m/s, slip denominator floor: below it slip is measured
+                                          # as a speed difference (quantization, standstill); 0.3
+                                          # until issue 17, which hid a spin below 0.3 m/s (true
+                                          # slip 0.6 read as 0.1): the plant's own is 0.02
     yaw_model_gain: float = 1.0           # 1: phidot predicted from the contact-force moment; 0: none
     J_wheel: float = 0.002545             # kg m^2, wheel + reflected rotor (the plant's model)
     J_z: float = 0.5                      # kg m^2

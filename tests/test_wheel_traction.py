@@ -68,8 +68,9 @@ def test_planner_limit_is_the_lower_of_scenario_and_floor():
     assert w.planner_a_max(6.0, (0.0, 0.0), 0.0) == 6.0   # no direction: unchanged
 
 
-def test_a_spinning_wheel_loses_friction_and_grip_comes_back():
-    w = make(slip_target=0.1, kp=3.0, ki=30.0, recover_rate=1.0)
+def test_pi_estimate_a_spinning_wheel_loses_friction_and_grip_comes_back():
+    """The slip controller's integral as the estimate (traction.estimate = "pi", before issue 17)."""
+    w = make(slip_target=0.1, kp=3.0, ki=30.0, recover_rate=1.0, estimate="pi", share_floor=False)
     none = (0.0, 0.0, 0.0)
     w.update(none, (0.0, 0.0), none)
     w.limit([40.0, 0.0, 0.0], none)                      # wheel 2 at its limit, pushing +x
@@ -113,3 +114,123 @@ def test_unknown_option_is_named():
 
 
 import re  # noqa: E402
+
+
+# -- issue 17: the rim-speed loop, the pushed-pi and measured estimates, the braking hold ----------
+def _push_x(w, slip2, force2, rim=None, ground=None, ticks=1):
+    """Wheel 2 (drive direction +x) pushing the robot along +x: its slip and delivered force."""
+    for _ in range(ticks):
+        w.update((0.0, slip2, 0.0), (0.0, 0.0), (0.0, force2, 0.0), rim, ground)
+        w.limit([40.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+
+
+def test_the_rim_loop_drives_a_spinning_wheel_back_to_the_slip_target():
+    w = make(slip_target=0.1, recovery_tau=0.01)
+    _push_x(w, 0.0, 0.0)                                  # wheel 2 pushes: its force sign is +
+    ground = (0.0, 2.0, 0.0)
+    _push_x(w, 0.5, 10.0, rim=(0.0, 4.0, 0.0), ground=ground)
+    # rim target = ground + target x max(|ground|, v_eps) = 2.2 m/s: the rim is 1.8 m/s past it
+    assert w.rim_correction[1] == pytest.approx(-(4.0 - 2.2) / 0.01)
+    assert w.rim_correction[0] == w.rim_correction[2] == 0.0
+    _push_x(w, 0.05, 30.0, rim=(0.0, 2.1, 0.0), ground=ground)   # below the target: no loop
+    assert w.rim_correction == [0.0, 0.0, 0.0]
+    off = make(slip_target=0.1, recovery_tau=0.0)
+    _push_x(off, 0.0, 0.0)
+    _push_x(off, 0.5, 10.0, rim=(0.0, 4.0, 0.0), ground=ground)
+    assert off.rim_correction == [0.0, 0.0, 0.0]
+
+
+def test_the_rim_correction_is_the_torque_of_the_wheels_own_inertia():
+    """tau_i = f_i r + J_wheel (rim acceleration + correction) / r: the correction adds J d / r."""
+    import numpy as np
+
+    from cosim.control.allocation import voltages_core, voltages_dw_core
+
+    alloc = Allocation(AllocationParams(U_max=1e6, I_max=1e6))
+    a, e = (1.0, 0.5, 0.2), (0.3, -0.2, 0.1)
+    base, corr = np.zeros(9), np.zeros(9)
+    voltages_core(alloc.k, *a, *e, base, 0)
+    d = (-50.0, 0.0, 20.0)
+    voltages_dw_core(alloc.k, *a, *e, *d, corr, 0)
+    p = alloc.p
+    for i in range(3):
+        assert corr[3 + i] - base[3 + i] == pytest.approx(p.J_wheel * d[i] / p.r_wheel)
+        assert corr[6 + i] == base[6 + i]                 # the contact force is the allocation's
+
+
+def test_pushed_pi_learns_only_from_a_wheel_that_pushes():
+    """A slip read on a wheel that carries no force (the robot turning, a heading error) is no
+    evidence about the floor; the same slip on a wheel driven at its limit is."""
+    idle = make(slip_target=0.1, estimate="pushed-pi")
+    for _ in range(50):                                   # no force commanded at all
+        idle.update((0.0, 0.4, 0.0), (0.0, 0.0), (0.0, 0.0, 0.0))
+        idle.limit([0.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+    assert idle.mu[1] == pytest.approx(0.8)
+    old = make(slip_target=0.1, estimate="pi")            # the estimate before issue 17 falls
+    for _ in range(50):
+        old.update((0.0, 0.4, 0.0), (0.0, 0.0), (0.0, 0.0, 0.0))
+        old.limit([0.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+    assert old.mu[1] < 0.5
+    pushed = make(slip_target=0.1, estimate="pushed-pi")
+    _push_x(pushed, 0.0, 0.0)                             # commanded to its limit
+    _push_x(pushed, 0.4, 30.0)
+    assert pushed.mu[1] == pytest.approx(0.8 - 30.0 * 0.3 * 1e-3)   # ki (target - slip) dt
+
+
+def test_measured_estimate_falls_to_what_the_wheel_transmits_and_probes_up_below_the_target():
+    w = make(slip_target=0.1, estimate="measured", recover_rate=1.0)
+    _push_x(w, 0.0, 0.0)
+    N = w.N[1]
+    for _ in range(300):                                  # past the target, delivering 0.45 N
+        _push_x(w, 0.15, 0.45 * N)
+    assert w.mu[1] == pytest.approx(0.45, abs=0.01)
+    before = w.mu[1]
+    for _ in range(200):                                  # at its limit, far below the target
+        _push_x(w, 0.02, w._f_lim[1])
+    assert w.mu[1] > before + 0.1                         # up to 4x recover_rate, to the motor's limit
+    assert w.mu[1] <= w.p.mu_max
+
+
+def test_measured_share_caps_a_wheel_without_evidence_at_the_floor_the_others_measured():
+    w = make(slip_target=0.1, estimate="measured", share_floor=True)
+    _push_x(w, 0.0, 0.0)
+    for _ in range(100):
+        _push_x(w, 0.15, 0.3 * w.N[1])
+    assert w.mu[1] == pytest.approx(0.3, abs=0.01)
+    assert w.mu[0] == pytest.approx(0.8) and w.mu_eff[0] == pytest.approx(w.mu[1])   # untested: the floor
+    solo = make(slip_target=0.1, estimate="measured", share_floor=False)
+    _push_x(solo, 0.0, 0.0)
+    for _ in range(100):
+        _push_x(solo, 0.15, 0.3 * solo.N[1])
+    assert solo.mu_eff[0] == pytest.approx(0.8)
+
+
+def test_brake_hold_keeps_the_planned_deceleration_while_the_wheels_can_give_it():
+    for hold in (True, False):
+        w = make(brake_hold=hold, plan_margin=0.9)
+        a0 = w.planner_a_max(6.0, (5.0, 0.0), 0.0, braking=False)
+        avail = min(w.available_accel(1, 0), w.available_accel(-1, 0))
+        assert a0 == pytest.approx(0.9 * avail)
+        # the floor's estimate falls by 5 %: within the margin
+        w._s[3:6] *= 0.95                                 # mu_plan (the planner's friction)
+        a1 = w.planner_a_max(6.0, (5.0, 0.0), 0.0, braking=True)
+        avail1 = min(w.available_accel(1, 0), w.available_accel(-1, 0))
+        assert avail1 < avail and 0.9 * avail1 < a0 < avail1
+        if hold:
+            assert a1 == pytest.approx(a0)                # the plan the braking started with
+        else:
+            assert a1 == pytest.approx(0.9 * avail1)
+        w._s[3:6] *= 0.8                                  # now below the plan: it must fall
+        a2 = w.planner_a_max(6.0, (5.0, 0.0), 0.0, braking=True)
+        assert a2 < a1 and a2 <= min(w.available_accel(1, 0), w.available_accel(-1, 0)) + 1e-12
+
+
+@pytest.mark.parametrize("opt, value, text", [
+    ("estimate", "guess", "traction.estimate: expected one of"),
+    ("share_floor", 1, "traction.share_floor: expected true or false"),
+    ("brake_hold", "yes", "traction.brake_hold: expected true or false"),
+    ("recovery_tau", -0.01, "traction.recovery_tau: must be >= 0"),
+])
+def test_issue_17_options_get_field_named_errors(opt, value, text):
+    with pytest.raises(CosimError, match=re.escape(text)):
+        WheelTractionParams(**{opt: value})

@@ -58,12 +58,20 @@ def wheel_speeds_core(k, v0, v1, v2, out, o):
 @njit
 def voltages_core(k, a0, a1, a2, e0, e1, e2, out, o):
     """`Allocation.voltages` with the back-EMF rim speeds (e0, e1, e2): U, tau, f into out[o:o+9]."""
+    voltages_dw_core(k, a0, a1, a2, e0, e1, e2, 0.0, 0.0, 0.0, out, o)
+
+
+@njit
+def voltages_dw_core(k, a0, a1, a2, e0, e1, e2, d0, d1, d2, out, o):
+    """`voltages_core` with (d0, d1, d2) m/s^2 added to each wheel's rim acceleration: the torque
+    that spins a wheel's own inertia to a rim speed other than the body's (the wheel method's
+    rim-speed loop, cosim.control.wheel_traction)."""
     F0, F1, F2 = k[_M_] * a0, k[_M_] * a1, k[_JZ] * a2
     r, N, eta, kt, R = k[_RW], k[_NG], k[_ETA], k[_KT], k[_RM]
     for i in range(3):
         mi, mt = _MM + 3 * i, _MINVT + 3 * i
         fi = k[mt] * F0 + k[mt + 1] * F1 + k[mt + 2] * F2
-        wdot = k[mi] * a0 + k[mi + 1] * a1 + k[mi + 2] * a2
+        wdot = k[mi] * a0 + k[mi + 1] * a1 + k[mi + 2] * a2 + (d0 if i == 0 else (d1 if i == 1 else d2))
         ti = fi * r + k[_JW] * wdot / r
         w_emf = e0 if i == 0 else (e1 if i == 1 else e2)
         w_motor = N * w_emf / r

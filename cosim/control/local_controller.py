@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.control.allocation import Allocation, voltages_core, wheel_speeds_core
+from cosim.control.allocation import Allocation, voltages_dw_core, wheel_speeds_core
 from cosim.control.design import ControllerGains
-from cosim.control.wheel_traction import WheelTraction, _limit_output, limit_core
+from cosim.control.wheel_traction import _DW, WheelTraction, _limit_output, limit_core
 from cosim.jit import njit
 from cosim.motion.kinematics import wrap_angle_jit
 
@@ -76,10 +76,13 @@ def _control_core(ka, intg, kp, kd, ki, ts, ilim, amax, rp0, rp1, rp2, rv0, rv1,
             intg[0], intg[1], intg[2] = h0, h1, h2   # the wheels give what they can: no windup meanwhile
             out[_O_FB], out[_O_FB + 1], out[_O_FB + 2] = l0 - f0, l1 - f1, l2 - f2
         a0, a1, a2 = l0, l1, l2
+    d0 = d1 = d2 = 0.0
+    if ws.shape[0] > 0:   # the wheel method's rim-speed loop
+        d0, d1, d2 = ws[_DW], ws[_DW + 1], ws[_DW + 2]
     if has_w:
-        voltages_core(ka, a0, a1, a2, wm0, wm1, wm2, out, _O_U)
+        voltages_dw_core(ka, a0, a1, a2, wm0, wm1, wm2, d0, d1, d2, out, _O_U)
     else:
-        voltages_core(ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], out, _O_U)
+        voltages_dw_core(ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], d0, d1, d2, out, _O_U)
 
 
 class LocalController:
@@ -141,8 +144,10 @@ class LocalController:
                 v[_O_FB:_O_FB + 3] = [res.a_cmd[k] - v[_O_FF + k] for k in range(3)]
             a_cmd = res.a_cmd
             e = wm if has_w else v[_O_W:_O_W + 3]
-            voltages_core(self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
-                          float(e[0]), float(e[1]), float(e[2]), out, _O_U)
+            dw = wt.rim_correction if isinstance(wt := getattr(lim, "__self__", None), WheelTraction) else (0.0,) * 3
+            voltages_dw_core(self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
+                             float(e[0]), float(e[1]), float(e[2]), float(dw[0]), float(dw[1]), float(dw[2]),
+                             out, _O_U)
             v[_O_U:_O_TAU + 3] = out[_O_U:_O_TAU + 3].tolist()
         return ControlOutput(v[_O_E:_O_E + 3], v[_O_FF:_O_FF + 3], v[_O_FB:_O_FB + 3], v[_O_W:_O_W + 3],
                              v[_O_U:_O_U + 3], v[_O_TAU:_O_TAU + 3])

@@ -44,6 +44,20 @@ from cosim.motion.kinematics import DRIVE_DIRECTIONS
 PROBE_USAGE = 0.7
 #: Ticks a wheel must deliver its friction limit, below the slip target, before the estimate rises.
 EVIDENCE_TICKS = 20
+#: The friction estimates (traction.estimate).
+ESTIMATES = ("measured", "pi", "pushed-pi")
+#: "measured": above BAND_HI x the slip target a wheel is past its peak (|F| / N is its sliding
+#: friction, not the floor's best).
+BAND_HI = 2.0
+#: "measured": probe up only below this x the target (near it, the limit is right: a probe there
+#: would hold the slip at the target by probing and cutting in turn, a limit above the floor's)
+PROBE_BELOW = 0.8
+#: A wheel is pushed when commanded at least this share of its friction limit (before the cut).
+PUSHED = 0.5
+#: s, the measured estimate's time constant (the force and slip are 4 ms filtered already).
+MEASURE_TAU = 0.02
+#: Ticks a wheel's own friction evidence stays fresh for the shared floor (traction.share_floor).
+FRESH_TICKS = 500
 
 
 @dataclass(frozen=True)
@@ -55,11 +69,14 @@ class WheelTractionParams:
     kp: float = 3.0               # friction cut per unit slip above the target
     ki: float = 30.0              # 1/s per unit slip error: the friction estimate's integral gain
     mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
-    mu_min: float = 0.15          # floor of the estimate and of every force limit: a wheel never
-                                  # loses all authority to one bad slip estimate
+    mu_min: float = 0.05          # floor of the estimate and of every force limit: a wheel never
+                                  # loses all authority to one bad slip estimate (0.15 until issue
+                                  # 17: above the sliding friction of a 0.4 floor, so a spinning
+                                  # wheel there was still driven harder than the floor could hold)
     mu_max: float = 1.5           # the estimate never rises above this
-    recover_rate: float = 1.0     # 1/s: the fastest the friction estimate rises (probing while a
-                                  # wheel pushes hard below the slip target)
+    recover_rate: float = 1.0     # 1/s: the friction estimate's rise while a wheel pushes at its
+                                  # limit below the slip target ("measured": up to 4x that, the
+                                  # further below the target the faster)
     plan_release: float = 0.5     # 1/s: the planner's friction follows a fall at once, a rise at this
                                   # rate (braking is planned on grip the floor has shown lately)
     plan_margin: float = 0.90     # planner a_max = margin x the transmissible acceleration (the
@@ -67,10 +84,31 @@ class WheelTractionParams:
     h_cog: float = 0.20           # m, the software's centre of mass height for the load transfer: the
                                   # top of the robot's range, as under-estimating it unloads a wheel
                                   # the planner counted on (overshoot), over-estimating costs time
+    recovery_tau: float = 0.01    # s, the rim-speed loop: a wheel spinning or locking (slip past 1.5x
+                                  # the target) has its rim driven back there with this time constant
+                                  # (0: off, the force limit alone, as before issue 17)
+    estimate: str = "pushed-pi"   # the friction estimate: "pushed-pi" (the slip controller's integral
+                                  # state, learning only from a wheel that pushes), "pi" (the same
+                                  # from every wheel, as before issue 17) or "measured" (|F_i| / N_i
+                                  # past the target, probing up at the limit below it)
+    brake_hold: bool = True       # while the reference brakes, keep the a_max the braking was planned
+                                  # with as long as the wheels can still give it (the margin is for
+                                  # this); false: margin x what they give, falling (before issue 17)
+    share_floor: bool = True      # a wheel with no recent evidence of its own plans with the lowest
+                                  # friction a wheel measured lately, if lower (the floor is one
+                                  # floor until a wheel shows otherwise); false: each its own
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "estimate":
+                if v not in ESTIMATES:
+                    raise CosimError(f"traction.estimate: expected one of {', '.join(map(repr, ESTIMATES))}, got {v!r}")
+                continue
+            if f.name in ("share_floor", "brake_hold"):
+                if not isinstance(v, bool):
+                    raise CosimError(f"traction.{f.name}: expected true or false, got {v!r}")
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise CosimError(f"traction.{f.name}: expected a number, got {v!r}")
             require_finite(f"traction.{f.name}", v)
@@ -78,7 +116,7 @@ class WheelTractionParams:
             raise CosimError(f"traction.slip_target: must be in (0, 0.5), got {self.slip_target!r}")
         if not self.slip_target < self.slip_flag <= 1.0:
             raise CosimError(f"traction.slip_flag: must be in (slip_target, 1], got {self.slip_flag!r}")
-        for name in ("kp", "ki", "recover_rate", "h_cog"):
+        for name in ("kp", "ki", "recover_rate", "h_cog", "recovery_tau"):
             if getattr(self, name) < 0:
                 raise CosimError(f"traction.{name}: must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 < self.mu_min <= self.mu_prior <= self.mu_max <= 3.0:
@@ -105,10 +143,12 @@ class WheelTractionOutput:
 
 
 # State of the compiled kernels: floats s, ints n, parameters k (one array each).
-_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _NS = 0, 3, 6, 9, 12, 15, 18, 21, 24, 25
-_ENG, _ATL, _ETK, _FLG, _FRUN, _NN = 0, 3, 6, 9, 12, 15
-(_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR, _NK) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32)
+_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _NS = (
+    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34)
+_ENG, _ATL, _ETK, _FLG, _FRUN, _AGE, _NN = 0, 3, 6, 9, 12, 15, 18
+(_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR,
+ _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _NK) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36,
+                                               37)
 
 
 @njit
@@ -121,16 +161,18 @@ def _loads(s, k, ax_l, ay_l):
 
 
 @njit
-def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2):
+def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1, r2, g0, g1, g2):
     """`WheelTraction.update` on the state arrays."""
     dt = k[_DT]
     _loads(s, k, ax_l, ay_l)
     lt = k[_ST]
+    measured = k[_EMODE] == 0.0
     for i in range(3):
         slip = sl0 if i == 0 else (sl1 if i == 1 else sl2)
         force = f0 if i == 0 else (f1 if i == 1 else f2)
         Ni = s[_LOAD + i]
-        s[_MUU + i] = abs(force) / Ni if Ni > 0.0 else 0.0
+        mu_meas = abs(force) / Ni if Ni > 0.0 else 0.0
+        s[_MUU + i] = mu_meas
         # at the friction limit: the force delivered reached last tick's friction bound
         at = n[_ATL + i] != 0 and abs(force) >= 0.95 * s[_FLIM + i]
         # evidence only from a force held in one direction (not a command that flips)
@@ -142,26 +184,78 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2):
         lam = slip * sg if sg != 0.0 else abs(slip)
         s[_SLE + i] = lam
         mu = s[_MU + i]
-        if lam > lt:       # past the target: the floor gives less than this
+        n[_AGE + i] += 1
+        # pushed: commanded a force in the slip's direction near its limit (a slip without a push
+        # is a measurement artefact, or the wheel turning the robot: no evidence). Against the
+        # limit before the slip's own cut: with the cut (floored at mu_min), any slip would count as
+        # pushed, and a wheel whose slip reads high took its estimate down with the force it was
+        # allowed, to nothing (measured: a robot driving 5 m past its target on the -y wet patch)
+        pushed = sg != 0.0 and s[_FCMD + i] * sg >= PUSHED * s[_MUE + i] * Ni
+        if measured:
+            if lam > BAND_HI * lt and pushed:
+                # past the peak: |F| / N is the sliding friction, below the peak; cut as the slip
+                # controller would, but never below what the wheel transmits
+                mu = max(mu + k[_KI] * (lt - lam) * dt, min(mu, mu_meas))
+                n[_AGE + i] = 0
+            elif lt < lam <= BAND_HI * lt and pushed and force * sg > 0.0:
+                # past the target, short of the peak: the floor holds this much at this slip, and
+                # no more at the target
+                if mu_meas < mu:
+                    mu += (mu_meas - mu) * min(1.0, dt / MEASURE_TAU)
+                n[_AGE + i] = 0
+            elif n[_ETK + i] >= EVIDENCE_TICKS and lam < PROBE_BELOW * lt:
+                # held at its limit clearly below the target: the floor gives more; probe up, the
+                # faster the further below (concave curve: mu(target) <= mu(slip) target / slip)
+                mu += k[_REC] * min(4.0, lt / max(lam, 0.25 * lt)) * dt
+                n[_AGE + i] = 0
+            if lam <= lt and force * sg > 0.0 and mu_meas > mu:
+                mu = mu_meas   # below the target the floor gave at least this
+                n[_AGE + i] = 0
+        elif lam > lt and (k[_EMODE] == 1.0 or pushed):
+            # "pi", "pushed-pi": past the target: the floor gives less than this ("pushed-pi":
+            # seen on a wheel that pushes; a wheel that carries no force, whose slip reads high
+            # while the robot turns, has nothing to say about the floor)
             mu += k[_KI] * (lt - lam) * dt
         elif n[_ETK + i] >= EVIDENCE_TICKS and lam < 0.5 * lt:
             # held at its limit for a while and clearly below the target: the floor gives more;
             # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
             # Near the target is no evidence: a motor that cannot quite deliver looks the same.
             mu += min(k[_KI] * (0.5 * lt - lam), k[_REC]) * dt
-        elif mu < k[_MUPR] and s[_MUU + i] >= PROBE_USAGE * mu and lam < 0.5 * lt:
+        elif mu < k[_MUPR] and mu_meas >= PROBE_USAGE * mu and lam < 0.5 * lt:
             # pushing hard and still below the slip target: probe back up toward the prior
             # (after a wet patch the grip is found again); above the prior only with evidence
             mu = min(k[_MUPR], mu + k[_REC] * dt)
         # else: no evidence (cruising, standing): the estimate is kept, not forgotten
         mu = min(k[_MUMAX], max(k[_MUMIN], mu))
         s[_MU + i] = mu
-        s[_MUP + i] = min(mu, s[_MUP + i] + k[_PREL] * dt)
-        cut = k[_KP] * (lam - lt) if lam > lt else 0.0
-        s[_FLIM + i] = max(k[_MUMIN], mu - cut) * Ni
+        # the rim-speed loop: a wheel past its target has its rim driven back to the target's speed
+        dw = 0.0
+        if has_rim and k[_RTAU] > 0.0 and lam > lt:
+            g = g0 if i == 0 else (g1 if i == 1 else g2)
+            rim = r0 if i == 0 else (r1 if i == 1 else r2)
+            d = sg if sg != 0.0 else (1.0 if slip > 0.0 else -1.0)
+            err = rim - (g + d * lt * max(abs(g), k[_VEPS]))
+            if err * d > 0.0:
+                dw = -err / k[_RTAU]
+        s[_DW + i] = dw
         # episode flags, debounced over 2 ticks like the other slip sources
         n[_FRUN + i] = n[_FRUN + i] + 1 if abs(slip) > k[_SF] else 0
         n[_FLG + i] = 1 if n[_FRUN + i] >= 2 else 0
+    # one floor until a wheel shows otherwise: a wheel with no fresh evidence of its own is taken to
+    # stand on the lowest friction a wheel measured lately, if lower than its own estimate (kept
+    # for later): a wheel that brakes may be one that did not push while driving
+    floor = math.inf
+    if k[_SHARE] != 0.0:
+        for i in range(3):
+            if n[_AGE + i] < FRESH_TICKS:
+                floor = min(floor, s[_MU + i])
+    for i in range(3):
+        mu = s[_MU + i] if n[_AGE + i] < FRESH_TICKS else min(s[_MU + i], floor)
+        s[_MUE + i] = mu
+        s[_MUP + i] = min(mu, s[_MUP + i] + k[_PREL] * dt)
+        sle = s[_SLE + i]
+        cut = k[_KP] * (sle - lt) if sle > lt else 0.0
+        s[_FLIM + i] = max(k[_MUMIN], mu - cut) * s[_LOAD + i]
 
 
 @njit
@@ -187,9 +281,12 @@ def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
         return a_max
     c, sn = math.cos(phi), math.sin(phi)
     ux, uy = (c * gx + sn * gy) / n, (-sn * gx + c * gy) / n
-    a = min(_available_core(s, k, ux, uy), _available_core(s, k, -ux, -uy)) * k[_PMARG]
+    avail = min(_available_core(s, k, ux, uy), _available_core(s, k, -ux, -uy))
+    a = avail * k[_PMARG]
     if braking:
-        a = min(a, s[_APLAN])
+        # the braking was planned with s[_APLAN]: kept while the wheels can still give it (the
+        # margin is for this), as a plan finished with less a_max than it started with overshoots
+        a = min(s[_APLAN], avail) if k[_BHOLD] != 0.0 else min(a, s[_APLAN])
     s[_APLAN] = a
     return min(a_max, a)
 
@@ -239,6 +336,7 @@ def limit_core(s, n, k, ka, ax, ay, al, w0, w1, w2, out, o):
         n[_ATL + i] = 1 if at else 0
         out[o + 4 + i] = bound
         out[o + 7 + i] = f
+        s[_FCMD + i] = f
     out[o], out[o + 1], out[o + 2], out[o + 3] = sc * ax, sc * ay, sr * al, sc
 
 
@@ -248,14 +346,19 @@ class WheelTraction:
     controller before the allocation. The state is in arrays, the work in compiled kernels
     (cosim.jit); the attributes below are views of it as lists."""
 
-    def __init__(self, p: WheelTractionParams, alloc: Allocation, g: float = 9.81, dt: float = 1e-3):
+    def __init__(self, p: WheelTractionParams, alloc: Allocation, g: float = 9.81, dt: float = 1e-3,
+                 slip_v_eps: float = 0.05):
+        """slip_v_eps: m/s, the slip's denominator floor of the slips `update` gets (the fused
+        observer's), for the rim-speed loop's target."""
         self.p, self.alloc, self.dt = p, alloc, dt
         ap = alloc.p
         self.m, self.g = ap.m, g
         self._s = st = np.zeros(_NS)
         self._n = np.zeros(_NN, dtype=np.int64)
+        self._n[_AGE:_AGE + 3] = FRESH_TICKS   # no evidence yet
         st[_MU:_MU + 3] = p.mu_prior
         st[_MUP:_MUP + 3] = p.mu_prior
+        st[_MUE:_MUE + 3] = p.mu_prior
         st[_LOAD:_LOAD + 3] = ap.m * g / 3.0
         st[_APLAN] = math.inf
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
@@ -273,17 +376,24 @@ class WheelTraction:
         self._k = np.array([p.slip_target, p.slip_flag, p.kp, p.ki, p.mu_prior, p.mu_min, p.mu_max,
                             p.recover_rate, p.plan_release, p.plan_margin, p.h_cog, ap.m, g, dt]
                            + [v for row in self._Ainv for v in row] + [v for f in self._ft for v in f]
-                           + list(self._fr), dtype=float)
+                           + list(self._fr)
+                           + [p.recovery_tau, float(ESTIMATES.index(p.estimate)), float(p.share_floor), slip_v_eps,
+                              float(p.brake_hold)], dtype=float)
+        assert self._k.shape[0] == _NK
         self._out = np.zeros(10)
 
     # -- views of the state ------------------------------------------------------------------------
     mu = property(lambda self: self._s[_MU:_MU + 3].tolist(), doc="friction estimate per wheel")
+    mu_eff = property(lambda self: self._s[_MUE:_MUE + 3].tolist(),
+                      doc="the friction each wheel's limit uses: its own, or the shared floor's if lower")
     mu_plan = property(lambda self: self._s[_MUP:_MUP + 3].tolist(), doc="the planner's friction per wheel")
     slip_e = property(lambda self: self._s[_SLE:_SLE + 3].tolist(), doc="slip in the direction of the force")
     N = property(lambda self: self._s[_LOAD:_LOAD + 3].tolist(), doc="loads (N) of the last update")
     mu_used = property(lambda self: self._s[_MUU:_MUU + 3].tolist(), doc="|f_i| / N_i delivered")
     _f_lim = property(lambda self: self._s[_FLIM:_FLIM + 3].tolist())
     flags = property(lambda self: [bool(v) for v in self._n[_FLG:_FLG + 3]], doc="slip episode per wheel")
+    rim_correction = property(lambda self: self._s[_DW:_DW + 3].tolist(),
+                              doc="m/s^2, the rim-speed loop's rim acceleration per wheel (0: inactive)")
 
     # -- loads and friction ------------------------------------------------------------------------
     def loads(self, ax_l: float, ay_l: float) -> list[float]:
@@ -291,13 +401,17 @@ class WheelTraction:
         _loads(s, self._k, float(ax_l), float(ay_l))
         return s[_LOAD:_LOAD + 3].tolist()
 
-    def update(self, slip, a_local, force) -> None:
+    def update(self, slip, a_local, force, rim=None, ground=None) -> None:
         """Per tick, before the planner: slips from the fused observer, the measured local
         acceleration (for the loads), the contact forces the wheels delivered (from the motor
-        currents: a wheel the motor cannot drive to its limit shows no grip, only its limit).
-        Updates the friction estimates and this tick's force limits."""
+        currents: a wheel the motor cannot drive to its limit shows no grip, only its limit), and
+        the rim and contact-point speeds (m/s) for the rim-speed loop (None: no loop).
+        Updates the friction estimates, this tick's force limits and rim corrections."""
+        has = rim is not None and ground is not None
+        r, g = (rim, ground) if has else ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         _update_core(self._s, self._n, self._k, float(slip[0]), float(slip[1]), float(slip[2]),
-                     float(a_local[0]), float(a_local[1]), float(force[0]), float(force[1]), float(force[2]))
+                     float(a_local[0]), float(a_local[1]), float(force[0]), float(force[1]), float(force[2]),
+                     has, float(r[0]), float(r[1]), float(r[2]), float(g[0]), float(g[1]), float(g[2]))
 
     def available_accel(self, ux: float, uy: float) -> float:
         """Largest acceleration (m/s^2) along the local unit direction (ux, uy) that every wheel can

@@ -22,7 +22,9 @@ class WheelTractionBlock(Block):
     inputs = (Port("slip", "", "per-wheel slip"), Port("a_local", "m/s^2", "body acceleration, local"),
               Port("force", "N", "contact forces"), Port("target", "m", "goal"),
               Port("ref_p", "m", "reference pose (last tick)"), Port("ref_v", "m/s", "reference velocity (last tick)"),
-              Port("a_ref", "m/s^2", "reference acceleration (last tick)"), Port("estimate", "", "the estimate driving control"))
+              Port("a_ref", "m/s^2", "reference acceleration (last tick)"), Port("estimate", "", "the estimate driving control"),
+              Port("rim", "m/s", "rim speeds (the rim-speed loop)"),
+              Port("ground", "m/s", "contact-point speeds along the drive directions (the rim-speed loop)"))
     outputs = (Port("a_floor", "m/s^2", "what the wheels can transmit along the way"),
                Port("mu_used", "", "friction the delivered forces use"))
     topics = {"/traction/wheels": {"slip": "tc.slip_e", "mu": "tc.mu", "N": "tc.N", "flag": "tc.flags",
@@ -32,19 +34,21 @@ class WheelTractionBlock(Block):
 
     @classmethod
     def from_context(cls, ctx) -> "WheelTractionBlock":
-        return cls(ctx.wheel_params, ctx.alloc, ctx.pp["g"], ctx.dt)
+        # the slip's denominator floor: the fused observer's, or the plant's own (ground truth)
+        eps = ctx.pp.get("v_eps", 0.02) if ctx.estimator.kind == "truth" else ctx.blocks["fused"].observer.p.slip_v_eps
+        return cls(ctx.wheel_params, ctx.alloc, ctx.pp["g"], ctx.dt, eps)
 
-    def __init__(self, params, alloc, g: float, dt: float):
+    def __init__(self, params, alloc, g: float, dt: float, slip_v_eps: float = 0.05):
         from cosim.control.wheel_traction import WheelTraction
 
-        self.tc = WheelTraction(params, alloc, g=g, dt=dt)
+        self.tc = WheelTraction(params, alloc, g=g, dt=dt, slip_v_eps=slip_v_eps)
         self.a_floor = math.inf
 
     mu_used = property(lambda self: self.tc.mu_used)
 
-    def step(self, t_ns: int, slip, a_local, force, target, ref_p, ref_v, a_ref, estimate) -> None:
+    def step(self, t_ns: int, slip, a_local, force, target, ref_p, ref_v, a_ref, estimate, rim, ground) -> None:
         tc = self.tc
-        tc.update(slip, a_local, force)
+        tc.update(slip, a_local, force, rim, ground)
         # braking: the reference's acceleration opposes its velocity (last tick's plan)
         braking = a_ref[0] * ref_v[0] + a_ref[1] * ref_v[1] < 0.0
         self.a_floor = tc.planner_a_max(math.inf, (target[0] - ref_p[0], target[1] - ref_p[1]), estimate.phi, braking)

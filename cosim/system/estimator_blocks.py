@@ -92,14 +92,15 @@ class TruthEstimator(Block):
 
     inputs = (Port("out", "", "the plant's outputs (PLANT_OUTPUTS order)"),)
     outputs = (_ESTIMATE, Port("slip", "", "true slips"), Port("a_local", "m/s^2", "true acceleration, local"),
-               Port("force", "N", "true contact forces"), Port("rim", "m/s", "true rim speeds"))
+               Port("force", "N", "true contact forces"), Port("rim", "m/s", "true rim speeds"),
+               Port("ground", "m/s", "true contact-point speeds along the drive directions"))
 
     @classmethod
     def from_context(cls, ctx) -> "TruthEstimator":
-        return cls(ctx.r_wheel)
+        return cls(ctx.r_wheel, ctx.alloc)
 
-    def __init__(self, r_wheel: float):
-        self.r_wheel = r_wheel
+    def __init__(self, r_wheel: float, alloc):
+        self.r_wheel, self.alloc = r_wheel, alloc
         self.estimate = None
 
     def step(self, t_ns: int, out) -> None:
@@ -108,6 +109,7 @@ class TruthEstimator(Block):
         self.slip, self.force = out[15:18], out[18:21]
         self.a_local = (c * out[6] + s * out[7], -s * out[6] + c * out[7])
         self.rim = [w * self.r_wheel for w in out[12:15]]
+        self.ground = self.alloc.wheel_speeds((c * out[3] + s * out[4], -s * out[3] + c * out[4], out[5]))
 
 
 class Fused(Block):
@@ -123,7 +125,8 @@ class Fused(Block):
     outputs = (Port("estimate", "SI", "the fused estimate (observers.fused.FusedEstimate)"),
                Port("a_local", "m/s^2", "compensated accelerometer, local x, y (, phi)"),
                Port("slip", "", "estimated slips"),
-               Port("force", "N", "contact forces from the motor torques"), Port("rim", "m/s", "rim speeds"))
+               Port("force", "N", "contact forces from the motor torques"), Port("rim", "m/s", "rim speeds"),
+               Port("ground", "m/s", "contact-point speeds along the drive directions"))
     topics = {"/fused": {f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax", "ay",
                                                       "rim", "ground", "slip", "gated", "innovation")}}
 
@@ -161,7 +164,7 @@ class Fused(Block):
         # the amplifiers' measured currents of the last step -> wheel torques (the yaw model)
         tau_w = self.alloc.wheel_torques(current, self.observer._rim_f)
         fe = self.estimate = self.observer.step(t_ns, counts, frames, a_acc, mu_used, tau_w)
-        self.slip, self.force, self.rim = fe.slip, fe.force, [fe.rim[i] for i in range(3)]
+        self.slip, self.force, self.rim, self.ground = fe.slip, fe.force, [fe.rim[i] for i in range(3)], fe.ground
 
 
 #: estimator.kind -> its block (the table's choice)

@@ -61,7 +61,8 @@ def system_table(method: str, kind: str, logged: bool) -> list[Row]:
         *([Row("wheel_traction", cb.WheelTractionBlock, {
             "slip": f"{wheels}.slip", "a_local": f"{wheels}.a_local", "force": f"{wheels}.force",
             "target": "inputs.target", "ref_p": "prev:drift.ref_p", "ref_v": "prev:drift.ref_v",
-            "a_ref": "prev:drift.a_ref", "estimate": f"{control_est}.estimate"})] if wheel else []),
+            "a_ref": "prev:drift.a_ref", "estimate": f"{control_est}.estimate", "rim": f"{wheels}.rim",
+            "ground": f"{wheels}.ground"})] if wheel else []),
         *([Row("slip_test", eb.SlipTest, {"estimate": "estimator.estimate", "f": "accelerometer.f",
                                           "accel_error": "inputs.accel_error", "a_in": "prev:drift.a_in"})]
           if (logged or not wheel) else []),
