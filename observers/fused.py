@@ -54,7 +54,10 @@ class FusedParams:
     counts_per_rev: float = 24000.0
     acc_noise_std: float = 0.05           # m/s^2 per sample
     acc_model_std: float = 0.03           # m/s^2: mount/lever-arm/bias residual, treated as white
-    phiddot_std: float = 0.5              # rad/s^2: error of the yaw model (contact-force moment)
+    phiddot_std: float = 0.1              # rad/s^2: error of the yaw model (contact-force moment); 0.5
+                                          # until issue 17 let the pushing wheels' slip (a bias of
+                                          # ~0.1 m/s, not noise) pull phidot: heading errors of 5-9
+                                          # deg with the control on truth (bench_fused_heading.py)
     gate_sigma: float = 4.0               # innovation gate, in sigmas
     gate_abs: float = 0.01                # m/s added to the gate: tyre micro-slip is not slip
     rejoin_ticks: int = 20                # ticks a gated wheel must stay inside the gate to rejoin
