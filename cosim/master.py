@@ -217,7 +217,7 @@ class Simulation:
         return Summary(self.scenario.name, self.scenario.seed, self.k * TS, wall,
                        None if so.t_target is None else so.t_target * 1e-9, final_err,
                        so.peak_slip, so.min_safety_factor, self.k >= self.n_ticks and error is None,
-                       str(self.log_path) if self.log_path else None, error,
+                       str(self.run_log.written) if self.log_path else None, error,
                        q.overshoot_m, q.max_lateral_m, q.heading_excursion_rad, q.peak_slip, q.given_back_m,
                        q.longest_spin_s)
 

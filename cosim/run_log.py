@@ -21,6 +21,8 @@ class RunLog:
         self.output = OutputFile(path, inputs)   # never an input file, never a directory
         self.output.probe()
         self.log = None
+        #: the file the run left: the target, or the partial log kept when nothing was finalized
+        self.written = path
 
     def open(self, metadata: dict, system, estimate_block, validate: bool, start_text: str) -> None:
         from cosim.logging.writer import McapLog
@@ -54,6 +56,7 @@ class RunLog:
         L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
         tx, ty, tphi, _, _ = self.inputs.target
         L.write_scene(t_ns, (tx, ty, tphi))
+        L.check()   # a write that failed in this tick (a full disk) stops the run here
 
     def abort(self) -> None:
         """The run did not start: close what was opened, remove the partial file."""
@@ -65,30 +68,29 @@ class RunLog:
 
     def close(self, end_text: str, error: str | None) -> str | None:
         """The last event (`end_text`), finalize the log, move it onto its target; returns the run's
-        error, with the log's own added (a full disk). A log that could not be finalized stays as the
-        partial file, for `cosim recover`."""
+        error, with the log's own (a full disk: what fit is finalized, or the partial file kept). A
+        log that could not be finalized stays as the partial file, for `cosim recover`, and the
+        target is left untouched."""
         out, log = self.output, self.log
         try:
             if log is not None:
                 try:
                     if not log.closed:
                         log.write_event(log.last_time_ns, "info" if error is None else "error", end_text)
-                except CosimError:
-                    pass  # the log failed (its own error is raised by close() or was raised already)
-                try:
                     log.close()
-                except CosimError as exc:   # a full disk
-                    if error is None or not error.startswith("log:"):
-                        error = str(exc) if error is None else f"{error}; {exc}"
-                if "nothing readable" in (getattr(log, "error", None) or ""):
+                except CosimError as exc:   # a full disk: its message says what was finalized
+                    error = str(exc) if error is None or error.startswith("log:") else f"{error}; {exc}"
+                if not log.finalized:
                     if out.locked:
-                        out.abandon()   # not finalized: the partial file stays for recovery
+                        kept = self.written = out.abandon()   # not finalized: kept for recovery
+                        error = (f"{error or 'log: not finalized'}; {self.path} left as it was, the "
+                                 f"partial log is kept: cosim recover {kept}")
                 else:
                     out.commit()        # finalized, also with what fit on a full disk
                     if error:           # name the file the user will find
                         error = error.replace(str(out.partial), str(self.path))
         except BaseException:
-            # Not finalized or not moved (a full disk...): the partial file stays for recovery.
+            # Not finalized or not moved: the partial file stays for recovery.
             if out.locked:
                 out.abandon()
             raise

@@ -185,8 +185,6 @@ def test_dev_full_is_one_line_and_exit_1(tmp_path, fmus):
     assert all(ln.startswith(("cosim: error:", "Failed to close MCAP writer")) for ln in lines), r.stderr
 
 
-@pytest.mark.xfail(reason="the salvage lived in the former MCAP writer; the foxglove-sdk writer of issue 9 "
-                          "does not finalize a log on a full disk yet", strict=False)
 def test_disk_that_fills_mid_run_keeps_what_fit(tmp_path, fmus):
     out = tmp_path / "limited.mcap"
     limit = 1_500_000   # bytes: about 1 s of log, then every write fails (EFBIG, like ENOSPC)
@@ -207,3 +205,56 @@ def test_disk_that_fills_mid_run_keeps_what_fit(tmp_path, fmus):
     assert len(msgs) == kept == sum(t.count for t in s.topics) and kept > 1000
     truth = [m for m in msgs if m[0] == "/plant/truth"]
     assert [t for _, t, _ in truth] == [k * 1_000_000 for k in range(len(truth))]   # no gap
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """A real 600 kB filesystem (tmpfs; mounting needs root, else the test is skipped: the
+    RLIMIT_FSIZE test above covers the same writer path for any user)."""
+    where = tmp_path / "small-fs"
+    where.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(where)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def test_filling_tmpfs_stops_at_the_first_failed_write(small_fs, fmus):
+    """The issue's reproducer: one line (not ~21,000), exit 1, OUT a finalized log of what fit."""
+    out = small_fs / "x.mcap"
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", "2", "--out",
+                        str(out), "--quiet"], cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=180)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "No space left on device" in lines[0], r.stderr
+    kept, upto = re.search(r"finalized with what fit: (\d+) messages up to ([0-9.]+) s", lines[0]).groups()
+    stopped = float(re.search(r"run stopped at ([0-9.]+) s", lines[0]).group(1))
+    assert stopped < 1.0   # at the first failed write, not at the end of the 2 s run
+    s = log_summary(out)
+    assert s.message_count == int(kept) == len(list(read_messages(out))) and s.end_ns * 1e-9 == pytest.approx(float(upto))
+    assert not out.with_name(out.name + ".partial").exists()
+
+
+def test_nothing_fits_leaves_out_untouched_and_keeps_the_partial(tmp_path, fmus):
+    """No complete chunk fits (a 100 kB file-size limit): OUT keeps its old content, the partial log
+    stays, and the one line says so and how to recover it."""
+    out = tmp_path / "x.mcap"
+    out.write_bytes(b"the previous log")
+    limit = 100_000
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "x-move", "--duration", "1", "--out",
+                        str(out), "--quiet"], cwd=ROOT, env=_env(), capture_output=True, text=True,
+                       timeout=180, preexec_fn=cap)
+    partial = out.with_name(out.name + ".partial")
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "not finalized" in lines[0] and f"cosim recover {partial}" in lines[0], r.stderr
+    assert out.read_bytes() == b"the previous log"
+    assert partial.exists() and partial.stat().st_size <= limit
+    assert f"log                        {partial}" in r.stdout

@@ -22,6 +22,7 @@ Cost: about 2 us per message (benchmarks/bench_logging.py).
 
 from __future__ import annotations
 
+import logging
 import math
 import numbers
 from pathlib import Path
@@ -74,6 +75,55 @@ def _check_metadata(metadata: dict) -> dict[str, dict[str, str]]:
     return metadata
 
 
+class _FileSink:
+    """The file the SDK's writer writes through (a file-like object: measured ~600 writes for
+    100,000 messages, no cost). The first failed write (ENOSPC, EFBIG past `ulimit -f`) is kept in
+    `error` and every later write fails at once: the SDK only logs its write errors (once a message,
+    ~21,000 lines on a full disk), `McapLog.check()` raises it."""
+
+    def __init__(self, path: Path):
+        self.file = open(path, "wb", buffering=0)   # noqa: SIM115 - closed by close()
+        self.error: BaseException | None = None
+
+    def write(self, data) -> int:
+        if self.error is not None:
+            raise self.error
+        try:
+            return self.file.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self.file.seek(offset, whence)
+
+    def flush(self) -> None:
+        pass   # unbuffered
+
+    def close(self) -> None:
+        try:
+            self.file.close()
+        except OSError as exc:   # a network filesystem reports a failed write at close
+            self.error = self.error or exc
+
+    def reason(self, exc: BaseException) -> str:
+        """The first failed write's reason ("No space left on device"), else the SDK's error."""
+        first = self.error or exc
+        return getattr(first, "strerror", None) or str(first)
+
+
+class _SinkErrors(logging.Filter):
+    """Drops the SDK's log lines about a failed write to the file: McapLog reports it, in one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        return not ("McapError(Io" in text or "MCAP writer" in text)
+
+
+for _name in ("foxglove.log_sink_set", "foxglove_py.mcap"):   # the SDK's Rust log targets
+    logging.getLogger(_name).addFilter(_SinkErrors())
+
+
 class McapLog:
     """A run's MCAP log file; use as a context manager.
 
@@ -96,11 +146,16 @@ class McapLog:
                                    compression_threads=0, compression_level=1)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = fg.open_mcap(self.path, allow_overwrite=True, context=self.context,
-                                        writer_options=options)
+            self._sink = _FileSink(self.path)
+        except OSError as exc:
+            raise CosimError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
+        try:
+            self._writer = fg.open_mcap(self._sink, context=self.context, writer_options=options)
         except (OSError, RuntimeError, ValueError) as exc:
-            text = getattr(exc, "strerror", None) or exc
-            raise CosimError(f"log: cannot create {self.path}: {text}") from None
+            self._sink.close()
+            raise RunError(f"log: cannot write {self.path}: {self._sink.reason(exc)}") from None
+        #: whether close() left a finalized log at `path` (also one of what fit, after a failed write)
+        self.finalized = False
         self._channels: dict[str, Any] = {}  # custom JSON topics (write)
         self._typed: dict[str, Any] = {}     # Foxglove topics (write_tf, write_scene, write_event)
         self._validate = validate
@@ -117,7 +172,7 @@ class McapLog:
                 if record:
                     self._writer.write_metadata(name, record)
         except (OSError, RuntimeError) as exc:   # a full disk (/dev/full): the run failed, exit 1
-            raise RunError(f"log: cannot write {self.path}: {exc}") from None
+            self.close_after_failure(exc)
 
     # ------------------------------------------------------------------ core
     def write(self, topic: str, t_ns: int, payload: dict) -> None:
@@ -135,10 +190,7 @@ class McapLog:
             data = orjson.dumps(payload, option=_DUMPS_OPTIONS)
         except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
             raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
-        try:
-            channel.log(data, EPOCH_NS + t_ns)
-        except (OSError, RuntimeError) as exc:   # a full disk: the run failed, exit 1
-            raise RunError(f"log: cannot write {self.path}: {exc}") from None
+        channel.log(data, EPOCH_NS + t_ns)   # a failed write is kept by the sink: check()
         self._last_ns = t_ns
 
     def _log_typed(self, topic: str, t_ns: int, message) -> None:
@@ -148,6 +200,7 @@ class McapLog:
         channel = self._typed.get(topic)
         if channel is None:
             channel = self._register(topic, typed=True)
+        self.check()
         data = message.encode()
         latched = self.latched.get(topic)
         if latched is not None and len(latched) < _LATCH_MAX:   # for a live client that comes later
@@ -263,18 +316,61 @@ class McapLog:
         live.start(self.context, latched=lambda topic: list(self.latched.get(topic, ())), name=name)
         return live
 
+    def check(self) -> None:
+        """Raise RunError, with the log finalized with what fit, if a write to the file has failed
+        (a full disk): the SDK's writer only logs its write errors, the sink keeps the first one. The
+        master calls it after every tick, so a run stops at the first failed write."""
+        if self._sink.error is not None and self._writer is not None:
+            self.close_after_failure(self._sink.error)
+
     def close(self) -> None:
-        """Finalize the file (last chunk, summary, footer) and close it. Safe to call twice."""
+        """Finalize the file (last chunk, summary, footer) and close it. Safe to call twice. A
+        write that failed (a full disk): RunError, with what fit finalized (`close_after_failure`)."""
         writer, self._writer = self._writer, None
         if writer is None:
             return
         for server in self._servers:
             server.stop()
         self._servers = []
+        failure = self._sink.error
         try:
             writer.close()
-        except (OSError, RuntimeError) as exc:   # a full disk: the run failed, exit 1
-            raise RunError(f"log: cannot finalize {self.path}: {exc}") from None
+        except (OSError, RuntimeError) as exc:
+            failure = failure or exc
+        finally:
+            self._release_channels()
+            self._sink.close()
+        if failure is None:
+            self.finalized = True
+            return
+        raise RunError(self._sealed(failure))
+
+    def close_after_failure(self, exc: BaseException) -> None:
+        """A write failed: stop writing, finalize in place what reached the file, raise RunError."""
+        self._sink.error = self._sink.error or exc
+        self.close()
+
+    def _sealed(self, exc: BaseException) -> str:
+        """The message for a failed write, after finalizing in place what fit (cosim.logging.seal);
+        a device (/dev/full) or a file with no complete chunk stays as it is."""
+        import os
+        import stat
+
+        from cosim.logging.seal import seal
+
+        text = f"log: cannot write {self.path}: {self._sink.reason(exc)}"
+        try:
+            regular = stat.S_ISREG(os.stat(self.path).st_mode)
+            sealed = seal(self.path) if regular else None
+        except OSError:
+            regular, sealed = False, None
+        if sealed is not None:
+            self.finalized = True
+            return (f"{text}; finalized with what fit: {sealed.messages} messages up to "
+                    f"{(sealed.end_time - EPOCH_NS) * 1e-9:.3f} s")
+        return f"{text}; not finalized (no complete chunk fit)" if regular else text
+
+    def _release_channels(self) -> None:
         for channel in (*self._channels.values(), *self._typed.values()):
             channel.close()
         self._channels, self._typed = {}, {}
