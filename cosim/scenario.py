@@ -169,6 +169,11 @@ def _parse_event(i: int, ev: Any) -> Event:
     return Event(round(t * 1e9), kind, out)
 
 
+def _last_tick_ns(duration_s: float) -> int:
+    """The time of a run's last 1 ms tick (ns): the master runs round(duration / 1 ms) ticks."""
+    return (round(duration_s * 1e9) // 1_000_000 - 1) * 1_000_000
+
+
 def from_dict(d: dict[str, Any], source: str = "<code>", events_past_end: bool = False) -> Scenario:
     """Validate a scenario given as plain data; raises CosimError naming the bad field. An event after
     the end of the run is an error, unless events_past_end (a --duration that shortens a scenario:
@@ -201,12 +206,13 @@ def from_dict(d: dict[str, Any], source: str = "<code>", events_past_end: bool =
         raise CosimError(f"events: expected an array of tables, got {events_raw!r}")
     events = sorted((_parse_event(i, e) for i, e in enumerate(events_raw)), key=lambda e: e.t_ns)
     if not events_past_end:
-        end_ns = round(duration * 1e9)
+        # An event acts on the first tick at or after it (ticks at 0, 1, ... ms); the last tick is
+        # at duration - 1 ms, so an event after it (t = 0.9995 in a 1 s run) would never act.
+        last_ns = _last_tick_ns(duration)
         for i, e in enumerate(events_raw):
-            t_ns = round(e["t"] * 1e9)
-            if t_ns >= end_ns and t_ns > 0:
-                raise CosimError(f"events[{i}].t: {e['t']} s is at or after the end of the run "
-                                 f"(duration {duration} s); the event would never happen")
+            if round(e["t"] * 1e9) > last_ns:
+                raise CosimError(f"events[{i}].t: {e['t']} s is after the run's last tick at "
+                                 f"{last_ns / 1e9:g} s (duration {duration} s); the event would never happen")
     return Scenario(name, str(d.get("description", "")), duration, seed, sections, events, source)
 
 
@@ -287,6 +293,5 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
             raise CosimError(f"--set {key!r}: unknown key; use duration, seed, or SECTION.NAME "
                              f"with SECTION one of {', '.join(SECTIONS)}")
     # a scenario shortened before keeps its later events (they never happen)
-    end_ns = round(sc.duration_s * 1e9)
-    past = shortened or any(e.t_ns >= end_ns and e.t_ns > 0 for e in sc.events)
+    past = shortened or any(e.t_ns > _last_tick_ns(sc.duration_s) for e in sc.events)
     return from_dict(d, sc.source, events_past_end=past)

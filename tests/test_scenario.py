@@ -74,3 +74,23 @@ def test_duration_is_whole_ticks_and_builtins_are_recorded_by_name():
     with pytest.raises(CosimError, match="whole number of 1 ms steps"):
         scenario.from_dict({"name": "t", "duration": 1.0005})
     assert scenario.load("x-move").source == "builtin:x-move"   # no checkout path in the logs
+
+
+def test_an_event_in_the_last_tick_acts_or_is_refused(tmp_path, fmus):
+    """Ticks are at 0, 1, ..., 9 ms in a 10 ms run: an event at 9 ms or at 8.5 ms acts on the last
+    tick (the log's /events says so, at 9 ms); one at 9.5 ms would never act and is refused naming it."""
+    from cosim.api import Simulation
+    from cosim.logging.reader import read_messages
+
+    def events(*ts):
+        return {"duration": 0.01, "events": [{"t": t, "target": {"x": 1.0 + i}} for i, t in enumerate(ts)]}
+
+    with pytest.raises(CosimError, match=r"events\[1\]\.t: 0\.0095 s is after the run's last tick at 0\.009 s"):
+        scenario.from_dict(events(0.0, 0.0095))
+    with pytest.raises(CosimError, match=r"events\[0\]\.t: 0\.01 s is after"):
+        scenario.from_dict(events(0.01))
+    out = tmp_path / "last.mcap"
+    assert Simulation(scenario.from_dict(events(0.0085, 0.009)), out, fmu_paths=fmus).run().completed
+    acted = [(t, m["message"]) for _, t, m in read_messages(out, ["/events"]) if m["message"].startswith("target")]
+    assert acted == [(9_000_000, "target x=1 m, y=0 m, phi=0 rad, v=(0, 0) m/s"),
+                     (9_000_000, "target x=2 m, y=0 m, phi=0 rad, v=(0, 0) m/s")]
