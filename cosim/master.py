@@ -132,8 +132,13 @@ class Simulation:
             finally:
                 intr.restore()
             raise
+        from cosim import signals
+
         try:
             intr.check()
+            lost = signals.swallowed()   # a Ctrl-C before the start that library code caught
+            if lost is not None:
+                raise signals.Interrupted(lost)
         except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
             from cosim.signals import Interrupted
 

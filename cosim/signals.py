@@ -52,11 +52,13 @@ def received() -> int | None:
 
 def _in_import(frame) -> bool:
     """Whether the interrupted code runs inside an import (any module's top-level code, importlib's
-    own callbacks). An exception raised there can leave a C extension half-initialized (measured: a
+    own callbacks) or a finalizer (`__del__`). An exception raised there can leave a C extension half-initialized (measured: a
     SIGSEGV at exit after numpy's import was cut) or be printed as "Exception ignored" with a
     traceback by importlib."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib"):
+        code = frame.f_code
+        # a finalizer too: an exception raised in a __del__ is printed with a traceback and dropped
+        if code.co_filename.startswith("<frozen importlib") or code.co_name == "__del__":
             return True
         frame = frame.f_back
     return False
@@ -87,6 +89,14 @@ def _handler(signum, frame):
         _state.raised = True
         raise Interrupted(_state.received)
     # deferred (a run or a finalization is going) or already raised once: recorded, nothing else
+
+
+def swallowed() -> int | None:
+    """A stop signal whose `Interrupted` was raised but never reached the CLI: library code caught
+    it (an exception raised inside a `__del__`, a ctypes callback or a weakref callback is printed
+    as "Exception ignored" and dropped; measured: 3 Ctrl-C in 94 during start-up, the run then went
+    on to exit 0). The master checks it at the end of its start-up, the CLI after every command."""
+    return _state.received if _state.raised else None
 
 
 def install(defer: bool = False, keep: bool = False) -> dict:

@@ -258,3 +258,60 @@ def test_nothing_fits_leaves_out_untouched_and_keeps_the_partial(tmp_path, fmus)
     assert out.read_bytes() == b"the previous log"
     assert partial.exists() and partial.stat().st_size <= limit
     assert f"log                        {partial}" in r.stdout
+
+
+# ---------------------------------------------------------------------------------------------------
+# A Ctrl-C that library code would drop
+
+_DROPPED = r"""
+import ctypes, os, signal, sys
+from cosim import signals
+from cosim.api import Simulation, load_scenario, override
+from cosim.logging.reader import log_summary
+
+signals.install()
+
+class Finalized:
+    def __del__(self):   # a Ctrl-C here would be printed as "Exception ignored" and dropped
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(2_000_000):
+            pass
+
+try:
+    Finalized()
+    for _ in range(10 ** 8):
+        pass
+    print("not interrupted")
+except signals.Interrupted as exc:
+    print("after __del__:", exc)
+signals.reset()
+
+@ctypes.CFUNCTYPE(None)
+def callback():   # as fmpy's logger callback: ctypes prints and drops what it raises
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(2_000_000):
+        pass
+
+callback()
+print("dropped:", signals.swallowed() == signal.SIGINT)
+sim = Simulation(override(load_scenario("x-move"), ["duration=1"]), sys.argv[1])
+try:
+    sim.run()
+    print("run completed")
+except signals.Interrupted as exc:
+    print("run:", exc, exc.summary.sim_time_s, log_summary(sys.argv[1]).message_count)
+"""
+
+
+def test_a_ctrl_c_that_library_code_drops_still_stops_the_run(tmp_path, fmus):
+    """Real SIGINTs: one raised inside a finalizer is sent again outside it (no "Exception
+    ignored"); one that a ctypes callback dropped still stops the run at its start (tick 0), with a
+    finalized log, instead of the run going on to exit 0 (issue 21: 3 in 94 start-ups)."""
+    out = tmp_path / "dropped.mcap"
+    r = subprocess.run([sys.executable, "-c", _DROPPED, str(out)], cwd=ROOT, env=_env(), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0] == "after __del__: SIGINT" and "Exception ignored in: <function Finalized" not in r.stderr
+    assert lines[1] == "dropped: True"
+    assert lines[2].startswith("run: SIGINT 0.0 ") and int(lines[2].split()[-1]) > 0, r.stdout

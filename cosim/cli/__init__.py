@@ -113,7 +113,11 @@ def _main(argv: list[str] | None) -> int:
         _signals.go()   # from here a stop signal raises (once); one that came already raises now
         parser = build_parser()
         args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        lost = _signals.swallowed()   # a stop signal that library code caught and dropped
+        if lost is not None:
+            raise _signals.Interrupted(lost)
+        return code
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else 2
     except RunError as exc:     # the input was fine, the run failed (an FMU error, a full disk)
