@@ -81,8 +81,8 @@ def test_unphysical_events_are_refused(event, fragment):
 
 
 @pytest.mark.parametrize("d, fragment", [
-    ({"duration": 1.0, "events": [{"t": 2.0, "force": {"Fx": 1.0}}]}, "after the end of the run"),
-    ({"duration": 1.0, "events": [{"t": 1.0, "force": {"Fx": 1.0}}]}, "after the end of the run"),
+    ({"duration": 1.0, "events": [{"t": 2.0, "force": {"Fx": 1.0}}]}, "after the run's last tick"),
+    ({"duration": 1.0, "events": [{"t": 1.0, "force": {"Fx": 1.0}}]}, "after the run's last tick"),
     ({"duration": 1.0, "events": [{"t": 1e300, "force": {"Fx": 1.0}}]}, "events[0].t"),
     ({"duration": 1.0, "events": [{"t": 0.5, "surface": {"wheels": [1], "mu_scale": -0.1}}]}, "mu_scale"),
 ])

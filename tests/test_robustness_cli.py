@@ -50,6 +50,11 @@ def test_plot_into_a_folder_or_an_impossible_path(run_log, tmp_path):
     _one_error(*_main("plot", run_log, "--out", "/proc/no-such-dir/x.png"), "cannot write")
 
 
+def test_plot_onto_a_full_device_is_an_error(run_log):
+    """/dev/full takes the open and refuses the write: matplotlib writing there itself lost it."""
+    _one_error(*_main("plot", run_log, "--out", "/dev/full"), "--out: cannot write /dev/full: No space left")
+
+
 @pytest.mark.parametrize("mode, fragments", [
     ("short", ("/plant/wheels", "slip", "log: ")),
     ("ragged", ("/plant/wheels", "slip", "log: ")),
@@ -72,7 +77,7 @@ def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_p
 
 
 def test_event_at_1e300_and_after_the_end_through_the_cli(tmp_path):
-    for t, fragment in (("1e300", "events[0].t: must be in"), ("2.0", "after the end of the run")):
+    for t, fragment in (("1e300", "events[0].t: must be in"), ("2.0", "after the run's last tick")):
         p = tmp_path / "ev.toml"
         p.write_text(f"duration = 1.0\n[[events]]\nt = {t}\nforce = {{ Fx = 1.0 }}\n")
         _one_error(*_main("run", p, "--out", tmp_path / "never.mcap"), fragment)

@@ -184,12 +184,9 @@ class Comparison:
 
     @staticmethod
     def _save(fig, path: Path) -> Path:
-        import matplotlib.pyplot as plt
+        from cosim.figures import save_figure
 
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        return path
+        return save_figure(fig, path, dpi=100)
 
 
 def _param(meta: dict, name: str, default: float) -> float:

@@ -95,16 +95,9 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
     a.legend(loc="upper right", fontsize=8, ncol=3)
     for a in axes:
         a.grid(True, alpha=0.3)
-    out = Path(out)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.tight_layout()
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise CosimError(f"--out: cannot write {out}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
-    return out
+    from cosim.figures import save_figure
+
+    return save_figure(fig, out)
 
 
 def cmd_plot(args) -> int:

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.figures import save_figure
 from cosim.motion.ideal_plant import REPORT_SCENARIOS, SimResult, run_report_scenario
 from cosim.motion.options import MotionOptions, apply_overrides
 
@@ -55,9 +56,7 @@ def plot(results: list[tuple[str, SimResult]], path: Path) -> None:
         axes[0][j].set_title(f"{name} ({label})", fontsize=9)
         axes[-1][j].set_xlabel("time (s)")
     fig.suptitle(results[0][1].scenario.description, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def make_figures(out: Path, names: list[str] | None = None) -> list[Path]:

@@ -122,7 +122,7 @@ def plot_param(table, x: str, metric: str, out: Path) -> Path:
     ax.set_title(f"{_name(table)}: {metric} vs {x}" + (f"  ({missing} rows without a value)" if missing else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, plt, out)
+    return _save(fig, out)
 
 
 def plot_heatmap(table, x: str, y: str, metric: str, out: Path) -> Path:
@@ -154,7 +154,7 @@ def plot_heatmap(table, x: str, y: str, metric: str, out: Path) -> Path:
     fig.colorbar(im, ax=ax, label=LABELS.get(metric, metric) + " (mean)")
     missing = int(np.sum(~np.isfinite(mv)))
     ax.set_title(f"{_name(table)}: {metric}" + (f"  ({missing} rows without a value)" if missing else ""))
-    return _save(fig, plt, out)
+    return _save(fig, out)
 
 
 def plot_pareto(table, out: Path, a: str = "time_to_target_s", b: str = "peak_wheel_slip") -> Path:
@@ -182,15 +182,13 @@ def plot_pareto(table, out: Path, a: str = "time_to_target_s", b: str = "peak_wh
                                                     if missing else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, plt, out)
+    return _save(fig, out)
 
 
-def _save(fig, plt, out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+def _save(fig, out: Path) -> Path:
+    from cosim.figures import save_figure
+
+    return save_figure(fig, out)
 
 
 def plot_table(table, out_dir: Path, stem: str, x: str | None = None, y: str | None = None,
