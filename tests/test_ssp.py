@@ -89,3 +89,22 @@ def test_export_ssp_bad_input(tmp_path, capsys):
     assert cli.main(["export-ssp", str(tmp_path / "x.ssp"), "--set", "plant.bogus=1"]) == 2
     assert "plant.bogus" in capsys.readouterr().err
     assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("setting", ["plant.m=nan", "plant.m=1e9", "plant.mu.c1=-5", "motor.R=0",
+                                     "planner.a_max=-1"])
+def test_export_ssp_validates_set_exactly_as_run(tmp_path, capsys, fmus, setting):
+    """One validation for every command: the same one-line error, exit 2, nothing written."""
+    capsys.readouterr()
+    assert cli.main(["run", "x-move", "--out", str(tmp_path / "x.mcap"), "--set", setting]) == 2
+    run_err = capsys.readouterr().err
+    assert cli.main(["export-ssp", str(tmp_path / "x.ssp"), "--set", setting]) == 2
+    assert capsys.readouterr().err == run_err and run_err.startswith("cosim: error: ")
+    assert not (tmp_path / "x.ssp").exists() and not (tmp_path / "x.mcap").exists()
+    # --allow-unphysical: the blocks' own checks remain (a zero resistance, a negative a_max), the same
+    run_rc = cli.main(["run", "x-move", "--out", str(tmp_path / "x.mcap"), "--duration", "0.01", "--quiet",
+                       "--set", setting, "--allow-unphysical"])
+    run_err = capsys.readouterr().err
+    ssp_rc = cli.main(["export-ssp", str(tmp_path / "x.ssp"), "--set", setting, "--allow-unphysical"])
+    assert (ssp_rc, capsys.readouterr().err) == (run_rc, run_err)
+    assert (tmp_path / "x.ssp").exists() == (run_rc == 0) == (setting == "plant.m=1e9")

@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import math
 
+from cosim.cli.scenario_args import add_options
+
 
 def _s(t: float) -> str:
     return f"{t:.3f} s" if math.isfinite(t) else "unreachable"
 
 
 def cmd_bound(args) -> int:
-    from cosim import scenario as scn
     from cosim.bound import bounds, oracle_run
+    from cosim.cli.scenario_args import checked_scenario
 
-    sc = scn.load(args.scenario)
-    if args.set:
-        sc = scn.apply_overrides(sc, list(args.set))
+    sc = checked_scenario(args)   # the same validation as `cosim run`
     b = bounds(sc)
     t = b.causal_s
     print(f"cosim bound: {sc.name} - {sc.description}")
@@ -51,6 +51,6 @@ def register(sub) -> None:
                                    "bound), and the wheel traction method run on ground truth (the "
                                    "oracle) on the real FMUs.")
     p.add_argument("scenario", help="built-in name or path to a .toml file")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    add_options(p)
     p.add_argument("--no-oracle", action="store_true", help="only the analytic bound (no simulation)")
     p.set_defaults(func=cmd_bound)

@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
+from cosim.cli.scenario_args import add_options, checked_scenario
 from cosim.errors import CosimError
 from cosim.ssp import export_ssp
 
 
 def cmd_export_ssp(args) -> int:
-    from cosim import scenario as scn
     from cosim.build_fmus import ensure_fmus
 
     if not str(args.out).endswith(".ssp"):
         raise CosimError(f"export-ssp: the output file must end in .ssp, got {args.out!r}")
-    sc = scn.load(args.scenario)
-    if args.set:
-        sc = scn.apply_overrides(sc, list(args.set))
+    sc = checked_scenario(args)   # the same validation as `cosim run`
     path = export_ssp(args.out, sc, ensure_fmus())
     print(f"cosim export-ssp: wrote {path} (SSP 1.0: 3 DCMotor + TurtlePlant, scenario {sc.name})")
     return 0
@@ -26,5 +24,5 @@ def register(sub) -> None:
                                    "the scenario's parameters) as an SSP 1.0 archive.")
     p.add_argument("out", help="the .ssp file to write")
     p.add_argument("--scenario", default="wet-patch", help="whose parameters (default wet-patch)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    add_options(p)
     p.set_defaults(func=cmd_export_ssp)

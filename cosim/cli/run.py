@@ -3,17 +3,14 @@
 from __future__ import annotations
 
 import json
-import re
 import sys
 import time
 from pathlib import Path
 
+from cosim.cli.scenario_args import add_options, scenario_from_args, simulation
 from cosim.errors import CosimError
 from cosim.output import default_log_path
 
-
-_DECIMAL_INT = re.compile(r"[0-9]+", re.ASCII)
-_DECIMAL = re.compile(r"([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?", re.ASCII)
 
 PROGRESS_MIN_S = 2.0  # runs at least this long (simulated) show a progress line on a terminal
 
@@ -133,37 +130,7 @@ def _summary_dict(summary, sc) -> dict:
 
 
 def cmd_run(args) -> int:
-    from cosim import scenario as scn
-    from cosim.master import Simulation
-
-    sc = scn.load(args.scenario)
-    overrides = list(args.set or [])
-    # --seed and --duration go through the scenario's validation, as --set seed=... would: one
-    # message naming the field ("seed: expected a non-negative integer, got 'x'") for any bad value.
-    # Both must be plain decimal numbers (not TOML: `--duration 0x10` or `1_0` are refused); given
-    # beside `--set seed=...` they would set the same value twice (refused by apply_overrides).
-    # One value per field on the command line: a key given twice is a mistake, not "the last wins"
-    # (a script composing override lists for `apply_overrides` keeps last-wins).
-    set_keys: dict[str, str] = {}
-    for item in overrides:
-        key, _, text = item.partition("=")
-        key = key.strip()
-        if key in set_keys:
-            raise CosimError(f"--set {key}: given twice ({set_keys[key]!r}, then {text.strip()!r}); give it once")
-        set_keys[key] = text.strip()
-    for option, key in (("--seed", "seed"), ("--duration", "duration")):
-        if getattr(args, key) is not None and key in set_keys:
-            raise CosimError(f"{option}: {key} is also given by --set {key}=...; give it once")
-    if args.seed is not None:
-        if not _DECIMAL_INT.fullmatch(args.seed):
-            raise CosimError(f"--seed: expected a non-negative decimal integer, got {args.seed!r}")
-        overrides.append(f"seed={args.seed}")
-    if args.duration is not None:
-        if not _DECIMAL.fullmatch(args.duration):
-            raise CosimError(f"--duration: expected a decimal number of seconds (e.g. 2.5), got {args.duration!r}")
-        overrides.append(f"duration={float(args.duration)!r}")
-    if overrides:
-        sc = scn.apply_overrides(sc, overrides)
+    sc = scenario_from_args(args)
     speed = _positive_number("--speed", args.speed, 0.0, 1000.0) if args.speed is not None else 1.0
     port = _port(args.port) if args.port is not None else 8765
     if (args.speed is not None or args.port is not None) and not args.live:
@@ -175,13 +142,7 @@ def cmd_run(args) -> int:
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
     try:
-        sim = Simulation(sc, out, allow_unphysical=args.allow_unphysical)
-    except (ValueError, TypeError, ArithmeticError) as exc:
-        # Safety net: a scenario value that the master's own validation let through (it should
-        # raise CosimError naming the field). Bad input must not end in a traceback.
-        if live:
-            live.close()
-        raise CosimError(f"scenario {sc.name}: invalid value: {exc}") from None
+        sim = simulation(sc, out, args.allow_unphysical)
     except BaseException:
         if live:
             live.close()
@@ -237,9 +198,7 @@ def register(sub) -> None:
     p.add_argument("--out", help="MCAP log to write (default logs/NAME.mcap)")
     p.add_argument("--seed", help="override the scenario's seed (a non-negative integer)")
     p.add_argument("--duration", help="override the simulated duration (s)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario value, e.g. planner.a_max=6, traction.enabled=false, "
-                        "plant.mu.c1=0.5 (repeatable)")
+    add_options(p)
     p.add_argument("--live", action="store_true",
                    help="also serve the run live over the Foxglove WebSocket protocol, paced to wall-clock "
                         "time (Foxglove: Open connection > Foxglove WebSocket > ws://127.0.0.1:PORT)")
@@ -250,9 +209,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show the progress line even without a terminal")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.add_argument("--allow-unphysical", action="store_true",
-                   help="run values outside the physical ranges of cosim/plausibility.py (a mass of "
-                        "1e9 kg, a 1 nm wheel); refused otherwise")
     p.set_defaults(func=cmd_run)
     q = sub.add_parser("scenarios", help="list the built-in scenarios")
     q.set_defaults(func=cmd_scenarios)

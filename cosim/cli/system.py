@@ -4,20 +4,16 @@ last tick's value), and the topics it fills; `--code` prints the functions compi
 
 from __future__ import annotations
 
+from cosim.cli.scenario_args import add_options, scenario_from_args, simulation
+
 
 def cmd_system(args) -> int:
-    from cosim import scenario as scn
-    from cosim.master import Simulation
-
-    sc = scn.load(args.scenario)
-    if args.set:
-        sc = scn.apply_overrides(sc, list(args.set))
     import tempfile
     from pathlib import Path
 
+    sc = scenario_from_args(args)
     with tempfile.TemporaryDirectory() as tmp:   # a log target only shapes the table: nothing is written
-        sim = Simulation(sc, None if args.no_log else Path(tmp) / "system.mcap",
-                         allow_unphysical=args.allow_unphysical)
+        sim = simulation(sc, None if args.no_log else Path(tmp) / "system.mcap", args.allow_unphysical)
     system = sim.system
     if args.code:
         for name in ("tick", "communicate", "messages"):
@@ -45,9 +41,8 @@ def register(sub) -> None:
                                    "implementations, inputs and their sources (z^-1: the last tick's "
                                    "value), and the topics each block fills.")
     p.add_argument("scenario", help="built-in name or path to a .toml file")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    add_options(p)
     p.add_argument("--no-log", action="store_true", help="the table of a run without a log")
-    p.add_argument("--allow-unphysical", action="store_true", help="as for `cosim run`")
     p.add_argument("--code", action="store_true", help="print the tick, communicate and messages functions "
                                                        "compiled from the table")
     p.set_defaults(func=cmd_system)
