@@ -121,3 +121,23 @@ def test_no_whole_message_writes_nothing_and_exits_2(full_log, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["early.mcap.partial"]   # nothing else on disk
     info = subprocess.run([sys.executable, "-m", "cosim", "info", str(cut)], capture_output=True, text=True)
     assert info.returncode == 2 and "Foxglove cannot open it" in info.stderr
+
+
+@pytest.mark.parametrize("missing", [1, 4, 8])
+def test_a_log_missing_its_last_bytes_is_not_finalized_for_recover_info_and_plot(full_log, tmp_path, capsys,
+                                                                                missing):
+    """The closing magic cut off (1-8 bytes): recover, info and plot agree it is not finalized, and
+    recover gives a finalized log with every message."""
+    from cosim import cli
+
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(full_log.read_bytes()[:-missing])
+    assert not scan_log(cut).finalized
+    for command in (["info", str(cut)], ["plot", str(cut), "--out", str(tmp_path / "p.png")]):
+        capsys.readouterr()
+        assert cli.main(command) == 2
+        assert "was not finalized" in capsys.readouterr().err and not (tmp_path / "p.png").exists()
+    fixed = tmp_path / "fixed.mcap"
+    assert cli.main(["recover", str(cut), "--out", str(fixed)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert sorted(raw(fixed)) == sorted(raw(full_log))

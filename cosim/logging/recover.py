@@ -94,12 +94,23 @@ def _records(path: Path, rec: Recovery, on_schema=None, on_channel=None, on_mess
             elif isinstance(record, (r.Schema, r.Channel, r.Message)):
                 _dispatch(record, rec, on_schema, on_channel, on_message)
             elif isinstance(record, r.Footer):
-                rec.finalized = True
+                # finalized only with the closing magic bytes too: a file cut 1-8 bytes short is
+                # not (info and plot refuse it; recover rewrites it)
+                rec.finalized = _ends_with_magic(f, rec.file_size)
             rec.used_bytes = f.tell()
             if isinstance(record, r.DataEnd):
                 rec.used_bytes = rec.file_size  # the summary follows: the data section is complete
         if rec.finalized:
             rec.used_bytes = rec.file_size
+
+
+def _ends_with_magic(f, size: int) -> bool:
+    at = f.tell()
+    try:
+        f.seek(size - 8)
+        return size >= 16 and f.read(8) == b"\x89MCAP0\r\n"
+    finally:
+        f.seek(at)
 
 
 def _partial_chunk(path: Path, rec: Recovery, on_schema, on_channel, on_message) -> None:
