@@ -89,6 +89,31 @@ def test_columns_of_other_writers_and_nulls(tmp_path, index, compression):
         read_columns(path, {"/nowhere": ["x"]})
 
 
+@pytest.mark.parametrize("field", ["time", "offset"])
+def test_a_flipped_bit_in_a_message_index_changes_nothing(small_chunk_log, tmp_path, field):
+    """The message index has no CRC: one flipped bit in a message's log time (or its offset) there
+    must not move a point of `cosim plot`'s figures; the times come from the CRC-checked records."""
+    from mcap.reader import make_reader
+
+    from cosim.logging.columns import read_columns
+
+    with open(small_chunk_log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    truth = next(c.id for c in summary.channels.values() if c.topic == "/plant/truth")
+    ci = summary.chunk_indexes[len(summary.chunk_indexes) // 2]
+    # the index record of /plant/truth: opcode, length, channel (u16), entries length (u32), then
+    # (log time, offset) pairs of 8 bytes each; flip a bit of the first entry's time or offset
+    at = ci.message_index_offsets[truth] + 9 + 2 + 4 + (0 if field == "time" else 8)
+    data = bytearray(small_chunk_log.read_bytes())
+    data[at + 2] ^= 0x10
+    flipped = tmp_path / "flipped.mcap"
+    flipped.write_bytes(bytes(data))
+    want = {"/plant/truth": ["x", "vx"]}
+    a, b = read_columns(small_chunk_log, want), read_columns(flipped, want)
+    for k in ("t", "x", "vx"):
+        assert np.array_equal(a["/plant/truth"][k], b["/plant/truth"][k]), k
+
+
 def test_envelope_keeps_every_extreme():
     from cosim.logging.columns import envelope
 

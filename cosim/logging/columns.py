@@ -3,7 +3,7 @@ plotting: what `cosim plot` and `cosim compare` use.
 
 `read_columns(path, {"/plant/truth": ["x", "ax_local"], ...})` makes one pass over the file: each
 chunk is read and decompressed once (its CRC checked), the messages of the wanted channels are found
-through the chunk's message index (a sequential scan of the chunk where a writer left no index), only
+through the chunk's message index, their times read from the records themselves (a sequential scan of the chunk where a writer left no index), only
 they are decoded, and only the wanted fields are kept, in numpy arrays sized from the log's
 statistics. Nothing per message survives the chunk it came from, so memory is the arrays themselves
 (a 10-minute log at 1 kHz: 600 000 rows, 4.8 MB per float column) plus one chunk.
@@ -38,7 +38,7 @@ _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x05, 0x06, 0x07
 _RECORD_HEAD = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")       # start, end, uncompressed size, uncompressed crc
 _MESSAGE_HEAD = struct.Struct("<HIQQ")     # channel, sequence, log time, publish time
-_LEN_BYTES = np.arange(1, 9)              # a record's length: the 8 bytes after its opcode
+_HEAD_BYTES = np.arange(31)               # a message record's head: opcode .. publish time
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -234,30 +234,17 @@ def _load_chunk(fd: int, ci, path) -> tuple[bytes, bytes]:
 
 
 def _decode_chunk(data: bytes, index: bytes, ci, sinks: dict[int, _Sink], path) -> None:
-    """Hand the wanted channels' messages of one chunk to their sinks."""
+    """Hand the wanted channels' messages of one chunk to their sinks. The message index (which has
+    no CRC) only says where the messages are: their times come from the records themselves, inside
+    the CRC-checked chunk, and an index that does not point at messages of its channel (a flipped
+    bit) is ignored for a scan of the chunk."""
     wanted = [c for c in ci.message_index_offsets if c in sinks]
-    view = memoryview(data)
-    raw_bytes = np.frombuffer(data, dtype=np.uint8)
-    if ci.message_index_offsets:
-        base = ci.chunk_start_offset + ci.chunk_length
-        for cid in wanted:
-            at = ci.message_index_offsets[cid] - base
-            op, _ = _RECORD_HEAD.unpack_from(index, at)
-            channel, body_len = struct.unpack_from("<HI", index, at + 9)
-            if op != _OP_MESSAGE_INDEX or channel != cid:
-                raise CosimError(f"log: {path} is corrupt: bad message index for channel {cid}")
-            pairs = np.frombuffer(index, dtype="<u8", count=body_len // 8, offset=at + 15).reshape(-1, 2)
-            # A message record: opcode, length (u64), channel, sequence, log time, publish time, data.
-            # The lengths of all of them at once: the 8 bytes after each opcode, gathered by numpy.
-            offsets = pairs[:, 1].astype(np.int64)
-            if len(offsets) and int(offsets.max()) + 31 > len(data):
-                raise CosimError(f"log: {path} is corrupt: a message index points past its chunk")
-            lengths = raw_bytes[offsets[:, None] + _LEN_BYTES].view("<u8")[:, 0].astype(np.int64)
-            ends = offsets + 9 + lengths
-            payloads = [view[o: e] for o, e in zip((offsets + 31).tolist(), ends.tolist())]
-            sinks[cid].add_block(pairs[:, 0].tolist(), payloads)
+    blocks = _indexed(data, index, ci, wanted) if ci.message_index_offsets else None
+    if blocks is not None:
+        for cid, (times, payloads) in blocks.items():
+            sinks[cid].add_block(times, payloads)
         return
-    # No message index: scan the chunk's records.
+    # No (usable) message index: scan the chunk's records.
     pos, end = 0, len(data)
     while pos + 9 <= end:
         op, rlen = _RECORD_HEAD.unpack_from(data, pos)
@@ -267,6 +254,38 @@ def _decode_chunk(data: bytes, index: bytes, ci, sinks: dict[int, _Sink], path) 
             if sink is not None:
                 sink.add(log_time, data[pos + 31: pos + 9 + rlen])
         pos += 9 + rlen
+
+
+def _indexed(data: bytes, index: bytes, ci, wanted: list[int]) -> dict | None:
+    """{channel: (log times, payloads)} through the message index, or None if the index does not
+    point at whole message records of its channel."""
+    view = memoryview(data)
+    raw_bytes = np.frombuffer(data, dtype=np.uint8)
+    base = ci.chunk_start_offset + ci.chunk_length
+    out = {}
+    for cid in wanted:
+        at = ci.message_index_offsets[cid] - base
+        if at < 0 or at + 15 > len(index):
+            return None
+        op, _ = _RECORD_HEAD.unpack_from(index, at)
+        channel, body_len = struct.unpack_from("<HI", index, at + 9)
+        if op != _OP_MESSAGE_INDEX or channel != cid or at + 15 + body_len > len(index) or body_len % 16:
+            return None
+        pairs = np.frombuffer(index, dtype="<u8", count=body_len // 8, offset=at + 15).reshape(-1, 2)
+        # A message record: opcode, length (u64), channel (u16), sequence (u32), log time (u64),
+        # publish time, data. Gathered by numpy for all of them at once, from the checked chunk.
+        offsets = pairs[:, 1].astype(np.int64)
+        if len(offsets) and (int(offsets.min()) < 0 or int(offsets.max()) + 31 > len(data)):
+            return None
+        head = raw_bytes[offsets[:, None] + _HEAD_BYTES]
+        lengths = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+        ends = offsets + 9 + lengths
+        if (len(offsets) and (np.any(head[:, 0] != _OP_MESSAGE) or np.any(ends > len(data))
+                              or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid))):
+            return None
+        times = head[:, 15:23].copy().view("<u8")[:, 0]
+        out[cid] = (times.tolist(), [view[o: e] for o, e in zip((offsets + 31).tolist(), ends.tolist())])
+    return out
 
 
 def envelope(t: np.ndarray, y: np.ndarray, bins: int = 2000) -> tuple[np.ndarray, np.ndarray]:
