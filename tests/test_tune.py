@@ -122,3 +122,62 @@ def test_ratio_metric_needs_the_bound(tmp_path, fmus, monkeypatch):
 
     if bound_available():
         assert load_tune_spec(p, validate=False).metric == "ratio_to_bound"
+
+
+def _stop_while_running(spec_path, storage, out, sig) -> int:
+    """Start `cosim tune` in a real process, send `sig` once a trial is running, return its exit code."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    from test_cli import ROOT
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "tune", str(spec_path), "--storage", str(storage),
+                             "--out", str(out), "--workers", "1"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 90 and proc.poll() is None:
+        if storage.exists():
+            try:
+                trials = optuna.load_study(study_name="hop-tune", storage=JournalStorage(
+                    JournalFileBackend(str(storage)))).get_trials(deepcopy=False)
+            except KeyError:   # the study is not created yet
+                trials = []
+            if any(t.state == optuna.trial.TrialState.RUNNING for t in trials):
+                time.sleep(0.3)   # inside the trial's run
+                break
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)   # its pool's worker ends with it (PR_SET_PDEATHSIG)
+    assert "Traceback" not in err, err
+    return proc.returncode
+
+
+def test_trials_running_at_a_stop_run_again_when_the_study_resumes(tmp_path, fmus):
+    """Real `cosim tune` processes stopped by Ctrl-C and by SIGKILL while a trial runs: each stopped
+    trial is marked FAIL, does not count, and its point runs again; the resumed study ends with as
+    many COMPLETE trials as asked (issue 21: 28 of 30)."""
+    import signal
+
+    spec_path = write(tmp_path, TUNE.replace("duration = 0.8", "duration = 3.0"))   # a trial of ~1 s
+    storage, out = tmp_path / "study.optuna.log", tmp_path / "study.parquet"
+    assert _stop_while_running(spec_path, storage, out, signal.SIGINT) == 130
+    assert _stop_while_running(spec_path, storage, out, signal.SIGKILL) == -signal.SIGKILL
+    r = cosim("tune", spec_path, "--storage", storage, "--out", out, "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    rows = read_table(out).to_pylist()
+    complete = [t for t in rows if t["state"] == "COMPLETE"]
+    failed = [t for t in rows if t["state"] == "FAIL"]
+    assert len(complete) == 2 and 1 <= len(failed) <= 2 and "2 trials complete" in r.stdout, (
+        [(t["trial"], t["state"], t["runs"]) for t in rows], r.stdout)
+    points = [(t["planner.a_max"], t["traction.enabled"]) for t in rows]
+    for t in failed:   # every stopped point ran again, in a later trial
+        p = (t["planner.a_max"], t["traction.enabled"])
+        assert p in points[t["trial"] + 1:], (p, points)

@@ -32,7 +32,25 @@ def _worker_init() -> None:
     from cosim.sweep.worker import limit_blas_threads
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
     limit_blas_threads()
+
+
+def _die_with_parent() -> None:
+    """Linux: the worker is killed when the process that made the pool ends (PR_SET_PDEATHSIG).
+    Without it a worker whose parent left after Ctrl-C (its pipe's write end still open in the
+    worker itself) waited on its task queue for ever, holding the caller's stdout and stderr open."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:   # the parent already left before the call
+        os._exit(1)
 
 
 class LocalPool:

@@ -24,8 +24,9 @@ target), `locked` (fraction with peak wheel slip >= lock_slip), `error` (fractio
 weight 100 unless given). For time_to_target_s and ratio_to_bound, a run that misses the target
 counts as arriving at the end of the run (duration, or duration / bound). A trial none of whose runs
 gives a value is a failed trial. The study lives in an Optuna journal file: a re-run of the same
-spec resumes it (trials still "running" from a killed process are marked failed; run one `cosim
-tune` per study at a time).
+spec resumes it: the trials that were running when it stopped (Ctrl-C, a killed process) are marked
+failed, do not count, and run again first with the same parameters (run one `cosim tune` per study
+at a time).
 """
 
 from __future__ import annotations
@@ -210,9 +211,15 @@ def _open_study(spec: TuneSpec, storage: Path):
     finished = 0
     if probe is not None:
         for t in probe.get_trials(deepcopy=False):
-            if t.state == optuna.trial.TrialState.RUNNING:   # left by a killed process
-                probe.tell(t.number, state=optuna.trial.TrialState.FAIL)
-        finished = sum(t.state.is_finished() for t in probe.get_trials(deepcopy=False))
+            if t.state != optuna.trial.TrialState.RUNNING:
+                continue
+            if "objective" in t.user_attrs:   # evaluated, stopped before it was told: tell it now
+                value = t.user_attrs["objective"]
+                probe.tell(t.number, value) if value is not None else \
+                    probe.tell(t.number, state=optuna.trial.TrialState.FAIL)
+            else:                             # stopped while its runs ran: run it again
+                _rerun_later(probe, t)
+        finished = sum(map(_done, probe.get_trials(deepcopy=False)))
     # constant_liar: trials asked together (a batch that fills the workers) are told apart while
     # they run, instead of all landing on the same point.
     import warnings
@@ -223,6 +230,24 @@ def _open_study(spec: TuneSpec, storage: Path):
     study = optuna.create_study(study_name=spec.name, storage=store, sampler=sampler, direction="minimize",
                                 load_if_exists=True)
     return study
+
+
+def _done(t) -> bool:
+    """A trial that counts towards `trials`: complete, or failed by its own runs (its objective was
+    evaluated: the "objective" attribute, None, is set before it is told). One stopped while its runs
+    ran (Ctrl-C, a killed process) is marked FAIL and does not count: its point runs again."""
+    from optuna.trial import TrialState
+
+    return t.state == TrialState.COMPLETE or (t.state == TrialState.FAIL and "objective" in t.user_attrs)
+
+
+def _rerun_later(study, trial) -> None:
+    """Mark a trial stopped while running as failed and queue its parameters, so that the resumed
+    study runs that point again, first."""
+    from optuna.trial import TrialState
+
+    study.tell(trial.number, state=TrialState.FAIL)
+    study.enqueue_trial(dict(trial.params), skip_if_exists=False)
 
 
 def run_study(spec: TuneSpec, executor, storage: Path, out: Path, progress: bool = False) -> StudyResult:
@@ -236,7 +261,7 @@ def run_study(spec: TuneSpec, executor, storage: Path, out: Path, progress: bool
     state = optuna.trial.TrialState
 
     def finished() -> int:
-        return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
+        return sum(map(_done, study.get_trials(deepcopy=False)))
 
     done0 = finished()
     batch = max(1, -(-max(1, executor.workers) // spec.runs_per_trial))   # enough runs to fill the workers
@@ -259,14 +284,15 @@ def run_study(spec: TuneSpec, executor, storage: Path, out: Path, progress: bool
                 runs_of[tr.number] = runs
             try:
                 rows = execute([r for rs in runs_of.values() for r in rs], executor)
-            except KeyboardInterrupt:
+            except KeyboardInterrupt:   # stopped: these points run again when the study resumes
                 for tr in trials:
-                    study.tell(tr, state=state.FAIL)
+                    _rerun_later(study, tr)
                 raise
             for tr in trials:
                 value, attrs = objective(spec, [rows[r.key] for r in runs_of[tr.number]])
                 for a, v in attrs.items():
                     tr.set_user_attr(a, v if not (isinstance(v, float) and math.isnan(v)) else None)
+                tr.set_user_attr("objective", value)   # last: a stop before the tell is told on resume
                 if value is None:
                     study.tell(tr, state=state.FAIL)
                 else:
