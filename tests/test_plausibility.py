@@ -113,3 +113,22 @@ def test_ranges_print_as_the_readme_shows():
     assert plausibility.RANGES["plant.m"].text() == "1 to 500 kg (robot mass)"
     assert plausibility.RANGES["plant.phi0"].text().startswith("-2 pi to 2 pi rad")
     assert all(r.lo < r.hi and math.isfinite(r.lo) and math.isfinite(r.hi) for r in plausibility.RANGES.values())
+
+
+@pytest.mark.parametrize("gear_ratio", [100, 1000])
+def test_a_gear_ratio_in_range_runs_with_its_rotor_inertia_reflected(tmp_path, fmus, gear_ratio):
+    """motor.gear_ratio is documented 1-1000: it runs (issue 21: 100 diverged at 0.35 s, the plant's
+    wheel inertia still that of 12:1), with the plant's J_wheel holding gear_ratio^2 * J_rotor."""
+    from cosim.api import Simulation, load_scenario, override
+    from cosim.logging.reader import log_summary
+
+    out = tmp_path / "g.mcap"
+    s = Simulation(override(load_scenario("x-move"), ["duration=0.6", f"motor.gear_ratio={gear_ratio}"]), out,
+                   fmu_paths=fmus).run()
+    assert s.completed and s.error is None
+    from cosim.fmu import FmuInstance
+
+    plant, motor = (FmuInstance.default_parameters(fmus[m]) for m in ("TurtlePlant", "DCMotor"))
+    j_wheel = float(log_summary(out).metadata["parameters.plant"]["J_wheel"])
+    rotor = motor["J_rotor"]
+    assert j_wheel == pytest.approx(plant["J_wheel"] + (gear_ratio**2 - motor["gear_ratio"]**2) * rotor, rel=1e-9)

@@ -61,7 +61,23 @@ def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
                 raise CosimError(f"{where}.{name}: not a {'TurtlePlant' if where == 'plant' else 'DCMotor'} "
                                  f"parameter (known: {', '.join(sorted(known))})")
             given[name] = number(f"{where}.{name}", value)
+    _reflect_rotor_inertia(plant_params, motor_params, plant_defaults, motor_defaults)
     return plant_params, motor_params, plant_defaults, motor_defaults
+
+
+def _reflect_rotor_inertia(plant: dict, motor: dict, plant_defaults: dict, motor_defaults: dict) -> None:
+    """The plant's J_wheel holds the rotor's inertia reflected through the gearbox (gear_ratio^2 *
+    J_rotor: counted once, in the plant; the motor FMU does not integrate it). A scenario that
+    changes motor.gear_ratio or motor.J_rotor but not plant.J_wheel gets J_wheel with the new
+    reflected inertia. (Without it, --set motor.gear_ratio=100 kept the 12:1 wheel inertia while the
+    back-EMF damping grew 70-fold: the explicit coupling diverged at 0.34 s, encoder counts beyond
+    64 bits.) An explicit plant.J_wheel is used as given."""
+    if "J_wheel" in plant or not {"gear_ratio", "J_rotor"} & set(motor):
+        return
+    def reflected(m: dict) -> float:
+        return m.get("gear_ratio", motor_defaults["gear_ratio"]) ** 2 * m.get("J_rotor", motor_defaults["J_rotor"])
+
+    plant["J_wheel"] = plant_defaults["J_wheel"] - reflected({}) + reflected(motor)
 
 
 class Context:
