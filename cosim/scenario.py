@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -220,6 +221,13 @@ def load(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name (`wet-patch`) or a TOML file by path."""
     p = Path(name_or_path)
     source = str(name_or_path)
+    try:
+        os.stat(p)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:   # a name too long, a folder we may not enter: bad input, named shortly
+        shown = source if len(source) <= 80 else f"{source[:60]}...({len(source)} characters)"
+        raise CosimError(f"scenario {shown!r}: cannot read: {exc.strerror or exc}") from None
     if not p.suffix and not p.exists():
         p = BUILTIN_DIR / f"{name_or_path}.toml"
         source = f"builtin:{name_or_path}"   # not the checkout's path: logs stay identical everywhere
@@ -229,7 +237,7 @@ def load(name_or_path: str | Path) -> Scenario:
     if not p.is_file():
         raise CosimError(f"scenario {str(p)!r}: file not found")
     try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
+        d = tomllib.loads(p.read_text(encoding="utf-8-sig"))   # a byte-order mark (Notepad) is fine
     except tomllib.TOMLDecodeError as exc:
         raise CosimError(f"scenario {p.name}: invalid TOML: {exc}") from None
     except UnicodeDecodeError:

@@ -144,3 +144,24 @@ def test_a_bug_is_one_line_and_cosim_debug_shows_it(monkeypatch):
     monkeypatch.setenv("COSIM_DEBUG", "1")
     with pytest.raises(TypeError):
         _main("scenarios")
+
+
+def test_empty_paths_are_errors_not_the_default(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)   # the default logs/x-move.mcap would land here
+    _one_error(*_main("run", "x-move", "--out", "", "--duration", "0.01"), "--out: an empty path")
+    _one_error(*_main("recover", ""), "log: an empty path")
+    assert not (tmp_path / "logs").exists()
+
+
+def test_a_scenario_with_a_byte_order_mark_runs(tmp_path):
+    p = tmp_path / "bom.toml"
+    p.write_bytes("\ufeffduration = 0.01\n[planner]\na_max = 2.0\n".encode("utf-8"))
+    rc, err = _main("run", p, "--out", tmp_path / "bom.mcap", "--quiet")
+    assert rc == 0 and err == "", err
+    assert (tmp_path / "bom.mcap").exists()
+
+
+def test_a_scenario_path_too_long_is_bad_input(tmp_path):
+    rc, err = _main("run", "a" * 100_000 + ".toml", "--out", tmp_path / "x.mcap")
+    _one_error(rc, err, "File name too long", "(100005 characters)")
+    assert len(err) < 300

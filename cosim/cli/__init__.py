@@ -113,6 +113,10 @@ def _main(argv: list[str] | None) -> int:
         _signals.go()   # from here a stop signal raises (once); one that came already raises now
         parser = build_parser()
         args = parser.parse_args(argv)
+        for name in ("out", "log", "storage", "logs"):   # an empty path: never "the default" silently
+            if getattr(args, name, None) == "":
+                raise CosimError(f"{'--' * (name != 'log')}{name}: an empty path; give a file name"
+                                 f"{' or leave the option out for the default' if name != 'log' else ''}")
         code = int(args.func(args) or 0)
         lost = _signals.swallowed()   # a stop signal that library code caught and dropped
         if lost is not None:

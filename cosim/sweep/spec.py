@@ -137,7 +137,7 @@ def load_toml(path: str | Path, kind: str) -> dict:
     if not p.is_file():
         raise CosimError(f"{kind} spec {str(p)!r}: file not found")
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8-sig"))   # a byte-order mark is fine
     except tomllib.TOMLDecodeError as exc:
         raise CosimError(f"{kind} spec {p.name}: invalid TOML: {exc}") from None
     except UnicodeDecodeError:
