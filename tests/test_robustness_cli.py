@@ -50,6 +50,11 @@ def test_plot_into_a_folder_or_an_impossible_path(run_log, tmp_path):
     _one_error(*_main("plot", run_log, "--out", "/proc/no-such-dir/x.png"), "cannot write")
 
 
+def test_plot_onto_a_full_device_is_an_error(run_log):
+    """/dev/full takes the open and refuses the write: matplotlib writing there itself lost it."""
+    _one_error(*_main("plot", run_log, "--out", "/dev/full"), "--out: cannot write /dev/full: No space left")
+
+
 @pytest.mark.parametrize("mode, fragments", [
     ("short", ("/plant/wheels", "slip", "log: ")),
     ("ragged", ("/plant/wheels", "slip", "log: ")),
@@ -72,7 +77,7 @@ def test_plot_and_compare_on_logs_whose_arrays_have_other_lengths(run_log, tmp_p
 
 
 def test_event_at_1e300_and_after_the_end_through_the_cli(tmp_path):
-    for t, fragment in (("1e300", "events[0].t: must be in"), ("2.0", "after the end of the run")):
+    for t, fragment in (("1e300", "events[0].t: must be in"), ("2.0", "after the run's last tick")):
         p = tmp_path / "ev.toml"
         p.write_text(f"duration = 1.0\n[[events]]\nt = {t}\nforce = {{ Fx = 1.0 }}\n")
         _one_error(*_main("run", p, "--out", tmp_path / "never.mcap"), fragment)
@@ -139,3 +144,24 @@ def test_a_bug_is_one_line_and_cosim_debug_shows_it(monkeypatch):
     monkeypatch.setenv("COSIM_DEBUG", "1")
     with pytest.raises(TypeError):
         _main("scenarios")
+
+
+def test_empty_paths_are_errors_not_the_default(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)   # the default logs/x-move.mcap would land here
+    _one_error(*_main("run", "x-move", "--out", "", "--duration", "0.01"), "--out: an empty path")
+    _one_error(*_main("recover", ""), "log: an empty path")
+    assert not (tmp_path / "logs").exists()
+
+
+def test_a_scenario_with_a_byte_order_mark_runs(tmp_path):
+    p = tmp_path / "bom.toml"
+    p.write_bytes("\ufeffduration = 0.01\n[planner]\na_max = 2.0\n".encode("utf-8"))
+    rc, err = _main("run", p, "--out", tmp_path / "bom.mcap", "--quiet")
+    assert rc == 0 and err == "", err
+    assert (tmp_path / "bom.mcap").exists()
+
+
+def test_a_scenario_path_too_long_is_bad_input(tmp_path):
+    rc, err = _main("run", "a" * 100_000 + ".toml", "--out", tmp_path / "x.mcap")
+    _one_error(rc, err, "File name too long", "(100005 characters)")
+    assert len(err) < 300
