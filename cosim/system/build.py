@@ -143,6 +143,7 @@ class Context:
             "parameters.motion": {k: str(v) for k, v in self.motion.options.as_dict().items()},
             "parameters.control": {"design": self.design.summary(),
                                    "drift_deadband_m": repr(self.drift.deadband_m),
+                                   "drift_limited_deadband_m": repr(self.drift.limited_deadband_m),
                                    "drift_tau_s": repr(self.drift.tau_s),
                                    "offset_tau_s": repr(self.drift.offset_tau_s),
                                    "accel_limit": repr(self.controller_cfg.accel_limit)},

@@ -59,15 +59,21 @@ class DriftConfig:
     deadband_m: float = 0.02
     tau_s: float = 0.05
     offset_tau_s: float = 1.0
+    # the dead band while the wheel method's limiter holds the command back (the wheels give all
+    # they can): a reference left ahead by the dead band is Kp x 2 cm ~ 20 m/s^2 of feedback, which
+    # at the switch to braking outweighs the braking feed-forward (issue 17)
+    limited_deadband_m: float = 0.005
 
     @classmethod
     def from_section(cls, ctl: dict) -> "DriftConfig":
-        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s"))
+        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s", "drift_limited_deadband_m"))
         cfg = cls(number("control.drift_deadband_m", c.get("drift_deadband_m", 0.02)),
                   number("control.drift_tau_s", c.get("drift_tau_s", 0.05)),
-                  number("control.offset_tau_s", c.get("offset_tau_s", 1.0)))
-        if cfg.deadband_m < 0 or cfg.tau_s <= 0 or cfg.offset_tau_s <= 0:
-            raise CosimError("control: drift_deadband_m must be >= 0, drift_tau_s and offset_tau_s > 0")
+                  number("control.offset_tau_s", c.get("offset_tau_s", 1.0)),
+                  number("control.drift_limited_deadband_m", c.get("drift_limited_deadband_m", 0.005)))
+        if cfg.deadband_m < 0 or cfg.limited_deadband_m < 0 or cfg.tau_s <= 0 or cfg.offset_tau_s <= 0:
+            raise CosimError("control: drift_deadband_m and drift_limited_deadband_m must be >= 0, "
+                             "drift_tau_s and offset_tau_s > 0")
         return cfg
 
 
@@ -88,7 +94,8 @@ class Drift(Block):
     the estimate's vision steps, so drift control and controller see one and the same error."""
 
     inputs = (Port("estimate", "", "the estimate driving control"), Port("ax", "m/s^2", "parking brake ax"),
-              Port("ay", "m/s^2", "parking brake ay"), Port("phi_plan", "", "phimaker output (phiddot)"))
+              Port("ay", "m/s^2", "parking brake ay"), Port("phi_plan", "", "phimaker output (phiddot)"),
+              Port.optional("limited", False, "", "the wheel method's limiter held the last command back"))
     outputs = (Port("ref_p", "m | rad", "reference pose, integrated this tick"), Port("ref_v", "m/s | rad/s"),
                Port("a_in", "m/s^2 | rad/s^2", "acceleration after drift control (x, y, phi), global"),
                Port("a_ref", "m/s^2 | rad/s^2", "planned acceleration (x, y, phi) before drift control"),
@@ -105,7 +112,7 @@ class Drift(Block):
         self.a_in = [0.0, 0.0, 0.0]
         self.a_ref = (0.0, 0.0, 0.0)
 
-    def step(self, t_ns: int, estimate, ax, ay, phi_plan) -> None:
+    def step(self, t_ns: int, estimate, ax, ay, phi_plan, limited) -> None:
         est, cfg, dt = estimate, self.cfg, self.dt
         a_ref = self.a_ref = (ax, ay, phi_plan.phiddot)
         off, boff = est.offset, self._offset_f
@@ -120,8 +127,9 @@ class Drift(Block):
         self.est_v = (est.vx, est.vy, est.phidot)
         err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
         a_in = list(a_ref)
-        if err > cfg.deadband_m:
-            g = min(1.0, dt / cfg.tau_s) * (1.0 - cfg.deadband_m / err)
+        band = cfg.limited_deadband_m if limited else cfg.deadband_m
+        if err > band:
+            g = min(1.0, dt / cfg.tau_s) * (1.0 - band / err)
             for i in range(2):
                 rp[i] += g * (est_p[i] - rp[i])
                 a_in[i] += g * (self.est_v[i] - rv[i]) / dt
@@ -159,7 +167,8 @@ class Controller(Block):
               Port("est_p", "m | rad"), Port("est_v", "m/s | rad/s"),
               Port.optional("w_meas", None, "m/s", "measured rim speeds for the back-EMF (wheel method)"))
     outputs = (Port("out", "", "cosim.control.local_controller.ControlOutput"), Port("U", "V", "voltages"),
-               Port("mu_used", "", "friction the feed-forward torques use at the static load"))
+               Port("mu_used", "", "friction the feed-forward torques use at the static load"),
+               Port("limited", "", "the wheel method's limiter scaled the command down"))
     topics = {"/control": {"ref_x": "drift:ref_p[0]", "ref_y": "drift:ref_p[1]", "ref_phi": "drift:ref_p[2]",
                            "ref_vx": "drift:ref_v[0]", "ref_vy": "drift:ref_v[1]", "ref_phidot": "drift:ref_v[2]",
                            "err_x": "out.err_local[0]", "err_y": "out.err_local[1]", "err_phi": "out.err_local[2]",
@@ -186,6 +195,12 @@ class Controller(Block):
     def step(self, t_ns: int, ref_p, ref_v, a_in, est_p, est_v, w_meas) -> None:
         self.out = self.controller.step(ref_p, ref_v, a_in, est_p, est_v, w_meas)
         self.U = self.out.U
+
+    @property
+    def limited(self) -> bool:
+        """The wheel method's limiter scaled this tick's command down (False without the method)."""
+        lim = self.controller.last_limit
+        return lim is not None and lim.scale < 1.0
 
     @property
     def mu_used(self) -> tuple[float, float, float]:

@@ -75,7 +75,7 @@ def system_table(method: str, kind: str, logged: bool) -> list[Row]:
         Row("phimaker", mb.Phimaker, {"target": "inputs.target", "ref_p": "prev:drift.ref_p", "ref_v": "prev:drift.ref_v",
                                      "limits": "preprocessor.limits"}),
         Row("drift", cb.Drift, {"estimate": f"{control_est}.estimate", "ax": "parking_brake.ax", "ay": "parking_brake.ay",
-                               "phi_plan": "phimaker.out"}),
+                               "phi_plan": "phimaker.out", **({"limited": "prev:controller.limited"} if wheel else {})}),
         Row("controller", cb.Controller, {"ref_p": "drift.ref_p", "ref_v": "drift.ref_v", "a_in": "drift.a_in",
                                          "est_p": "drift.est_p", "est_v": "drift.est_v",
                                          **({"w_meas": f"{wheels}.rim"} if wheel else {})}),
