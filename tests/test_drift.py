@@ -40,3 +40,24 @@ def test_beyond_the_dead_band_the_reference_comes_back_to_it():
 def test_the_limited_dead_band_is_checked():
     with pytest.raises(CosimError, match="drift_limited_deadband_m"):
         DriftConfig.from_section({"drift_limited_deadband_m": -0.001})
+
+
+def brake_switch(brake_from_estimate: bool, limited: bool):
+    """A reference running 1 m/s ahead of a robot doing 0.8 m/s, 3 mm ahead of it, for 10 ticks of a
+    driving plan, then the plan brakes: the reference's state just after the switch."""
+    d = Drift(DriftConfig(brake_from_estimate=brake_from_estimate), (0.003, 0.0, 0.0), 1e-3)
+    d.ref_v[0] = 1.0
+    phi = SimpleNamespace(phiddot=0.0)
+    for k in range(10):
+        d.step(k * 1_000_000, estimate(0.0, 0.8), 0.0, 0.0, phi, limited)
+    d.step(10_000_000, estimate(0.0, 0.8), -2.0, 0.0, phi, limited)
+    return d.ref_p[0], d.ref_v[0]
+
+
+def test_the_braking_is_planned_from_the_robot_when_the_wheels_limit():
+    x, v = brake_switch(True, limited=True)
+    assert v == pytest.approx(0.8 - 2.0e-3, abs=1e-9)       # the robot's speed, then one tick of braking
+    assert x == pytest.approx(v * 1e-3, abs=1e-9)            # from the robot's position
+    # option off, or the wheels not limiting: the reference keeps its own speed (drift only nudges it)
+    assert brake_switch(False, limited=True)[1] > 0.95
+    assert brake_switch(True, limited=False)[1] > 0.95

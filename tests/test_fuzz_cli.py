@@ -45,7 +45,7 @@ PLANNER = ["mode", "a_max", "v_max", "dribbling", "clamp_accel", "hysteresis", "
            "eps_position", "eps_velocity2", "parking_gain", "rescale_after_snap", "bogus"]
 TRACTION = ["enabled", "slip_source", "filter_s", "one_sided", "eps_slip", "sf_min", "hold", "hold_ticks"]
 CONTROL = ["natural_frequency_hz", "zeta", "drift_deadband_m", "drift_tau_s", "offset_tau_s", "accel_limit",
-           "drift_limited_deadband_m"]
+           "drift_limited_deadband_m", "drift_brake_from_estimate"]
 ROBOT = ["robot_id", "x0", "y0", "phi0"]
 
 # ---------------------------------------------------------------------------------------------------

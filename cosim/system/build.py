@@ -144,6 +144,7 @@ class Context:
             "parameters.control": {"design": self.design.summary(),
                                    "drift_deadband_m": repr(self.drift.deadband_m),
                                    "drift_limited_deadband_m": repr(self.drift.limited_deadband_m),
+                                   "drift_brake_from_estimate": str(self.drift.brake_from_estimate).lower(),
                                    "drift_tau_s": repr(self.drift.tau_s),
                                    "offset_tau_s": repr(self.drift.offset_tau_s),
                                    "accel_limit": repr(self.controller_cfg.accel_limit)},

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 
 from cosim.errors import CosimError
-from cosim.system.block import Block, Port, number, take
+from cosim.system.block import Block, Port, flag, number, take
 
 #: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
 OFFSET_NOISE = (0.01, 0.01, 0.02)
@@ -63,14 +63,20 @@ class DriftConfig:
     # they can): a reference left ahead by the dead band is Kp x 2 cm ~ 20 m/s^2 of feedback, which
     # at the switch to braking outweighs the braking feed-forward (issue 17)
     limited_deadband_m: float = 0.005
+    # when the plan turns to braking while the limiter holds the command back, the reference is set
+    # to the estimate: the braking is planned from where the robot is and how fast it goes, not from
+    # a reference the drift let run ahead or behind (issue 17)
+    brake_from_estimate: bool = True
 
     @classmethod
     def from_section(cls, ctl: dict) -> "DriftConfig":
-        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s", "drift_limited_deadband_m"))
+        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s", "drift_limited_deadband_m",
+                       "drift_brake_from_estimate"))
         cfg = cls(number("control.drift_deadband_m", c.get("drift_deadband_m", 0.02)),
                   number("control.drift_tau_s", c.get("drift_tau_s", 0.05)),
                   number("control.offset_tau_s", c.get("offset_tau_s", 1.0)),
-                  number("control.drift_limited_deadband_m", c.get("drift_limited_deadband_m", 0.005)))
+                  number("control.drift_limited_deadband_m", c.get("drift_limited_deadband_m", 0.005)),
+                  flag("control.drift_brake_from_estimate", c.get("drift_brake_from_estimate", True)))
         if cfg.deadband_m < 0 or cfg.limited_deadband_m < 0 or cfg.tau_s <= 0 or cfg.offset_tau_s <= 0:
             raise CosimError("control: drift_deadband_m and drift_limited_deadband_m must be >= 0, "
                              "drift_tau_s and offset_tau_s > 0")
@@ -111,6 +117,7 @@ class Drift(Block):
         self._offset_f = [0.0, 0.0, 0.0]
         self.a_in = [0.0, 0.0, 0.0]
         self.a_ref = (0.0, 0.0, 0.0)
+        self._braking = False
 
     def step(self, t_ns: int, estimate, ax, ay, phi_plan, limited) -> None:
         est, cfg, dt = estimate, self.cfg, self.dt
@@ -128,6 +135,12 @@ class Drift(Block):
         err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
         a_in = list(a_ref)
         band = cfg.limited_deadband_m if limited else cfg.deadband_m
+        braking = a_ref[0] * rv[0] + a_ref[1] * rv[1] < 0.0
+        if braking and not self._braking and limited and cfg.brake_from_estimate:
+            for i in range(2):
+                rp[i], rv[i] = est_p[i], self.est_v[i]
+            err = 0.0
+        self._braking = braking
         if err > band:
             g = min(1.0, dt / cfg.tau_s) * (1.0 - band / err)
             for i in range(2):
