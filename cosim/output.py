@@ -25,6 +25,7 @@ writer):
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import stat
@@ -94,8 +95,12 @@ class OutputFile:
         if stat.S_ISDIR(st.st_mode):
             raise CosimError(f"{what}: {self.requested} is a directory; give a file name, "
                              f"e.g. {self.requested / 'run.mcap'}")
+        if stat.S_ISFIFO(st.st_mode):
+            # open() would block until a reader comes, deaf to Ctrl-C, and a pipe's reader that
+            # goes away loses the log: refused before it is opened (issue 21)
+            raise CosimError(f"{what}: {self.requested} is a pipe (FIFO); write the log to a regular file")
         if not stat.S_ISREG(st.st_mode):
-            self.direct = True  # /dev/null, /dev/full, a FIFO: written in place, never renamed over
+            self.direct = True  # /dev/null, /dev/full: written in place, never renamed over
 
     # ------------------------------------------------------------------ life cycle
     @property
@@ -128,9 +133,12 @@ class OutputFile:
 
     def _acquire(self, write_pid: bool = True) -> int:
         for _ in range(20):
-            try:
-                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:   # never through a link: a symlinked lock would truncate the file it points to
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o644)
             except OSError as exc:
+                if exc.errno == errno.ELOOP:
+                    raise CosimError(f"{self.what}: the lock file {self.lock_path} is a symbolic link; "
+                                     f"remove it (a run's lock is a plain file)") from None
                 raise CosimError(f"{self.what}: cannot create the lock file {self.lock_path}: "
                                  f"{exc.strerror or exc}") from None
             try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import signal
 
 import numpy as np
@@ -165,3 +166,36 @@ def test_a_scenario_path_too_long_is_bad_input(tmp_path):
     rc, err = _main("run", "a" * 100_000 + ".toml", "--out", tmp_path / "x.mcap")
     _one_error(rc, err, "File name too long", "(100005 characters)")
     assert len(err) < 300
+
+
+def test_a_fifo_is_refused_before_it_is_opened(tmp_path, run_log):
+    # issue 21: open() of a FIFO with no reader blocks, deaf to signals; both commands refuse it
+    # at once (a hang here would stop the test suite, not pass it)
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    _one_error(*_main("run", "x-move", "--duration", "0.01", "--out", str(fifo)), "pipe (FIFO)")
+    _one_error(*_main("recover", str(fifo)), "pipe (FIFO)")
+
+
+def test_recover_of_a_directory_or_an_unreadable_file_is_bad_input(tmp_path, run_log):
+    _one_error(*_main("recover", str(tmp_path)), "directory")
+    locked = tmp_path / "locked.mcap"
+    locked.write_bytes(b"\x89MCAP0\r\n")
+    locked.chmod(0)
+    try:
+        if os.access(locked, os.R_OK):   # root reads anything: nothing to test there
+            pytest.skip("running as root: every file is readable")
+        _one_error(*_main("recover", str(locked)), "cannot read")
+    finally:
+        locked.chmod(0o644)
+
+
+def test_a_symlinked_lock_file_is_refused_and_its_target_untouched(tmp_path, fmus):
+    # issue 21: OUT.lock as a link to a user's file must not truncate that file
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me\n")
+    out = tmp_path / "run.mcap"
+    (tmp_path / "run.mcap.lock").symlink_to(precious)
+    _one_error(*_main("run", "x-move", "--duration", "0.01", "--out", str(out)), "symbolic link")
+    assert precious.read_text() == "keep me\n"
+    assert not out.exists()

@@ -94,20 +94,25 @@ def message_decoder(schema, message_encoding: str) -> Callable[[bytes], dict]:
     raise CosimError(f"log: cannot decode message encoding {message_encoding!r}")
 
 
+def check_log_file(path: str | Path, what: str = "log") -> None:
+    """Refuse, without opening it, a log path that is not a regular file: a FIFO or a pipe (`cosim
+    info /dev/stdin`, `<(cat x.mcap)`) would block open() or fail the readers' seeks, a directory
+    is not a log. FileNotFoundError and other OSErrors of stat() pass to the caller."""
+    st = os.stat(path)
+    if stat.S_ISDIR(st.st_mode):
+        raise CosimError(f"{what}: cannot open {path}: it is a directory, not an MCAP file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else "not a regular file"
+        raise CosimError(f"{what}: {path} is {kind}; logs are read by seeking to their summary, so a "
+                         f"regular file is needed (save the stream to a file first)")
+
+
 @contextmanager
 def _open_log(path: str | Path) -> Iterator[tuple[BinaryIO, SeekingReader]]:
     """Open and check a log file; translate every failure into a one-line CosimError."""
     path = Path(path)
     try:
-        # A FIFO or a pipe (`cosim info /dev/stdin`, `<(cat x.mcap)`) would block open() or fail the
-        # seeks of the indexed reader: refuse it at once, without opening it.
-        st = os.stat(path)
-        if stat.S_ISDIR(st.st_mode):
-            raise CosimError(f"log: cannot open {path}: it is a directory, not an MCAP file")
-        if not stat.S_ISREG(st.st_mode):
-            kind = "a pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else "not a regular file"
-            raise CosimError(f"log: {path} is {kind}; logs are read by seeking to their summary, so a "
-                             f"regular file is needed (save the stream to a file first)")
+        check_log_file(path)
         f = open(path, "rb")
     except FileNotFoundError:
         partial = path.with_name(path.name + ".partial")
