@@ -19,7 +19,7 @@ def cmd_recover(args) -> int:
         with open(src, "rb"):
             pass
     except FileNotFoundError:
-        raise CosimError(f"recover: no such file: {src}") from None
+        pass   # scan_log says so, with the hint for a killed run's .partial
     except OSError as exc:
         raise CosimError(f"recover: cannot read {src}: {exc.strerror or exc}") from None
     scan = scan_log(src)
