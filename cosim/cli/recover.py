@@ -10,18 +10,9 @@ from cosim.errors import CosimError
 
 
 def cmd_recover(args) -> int:
-    from cosim.logging.reader import check_log_file
     from cosim.logging.recover import recover, scan_log
 
     src = Path(args.log)
-    try:   # before anything is opened: a FIFO would block, a directory or unreadable file is bad input
-        check_log_file(src, "recover")
-        with open(src, "rb"):
-            pass
-    except FileNotFoundError:
-        pass   # scan_log says so, with the hint for a killed run's .partial
-    except OSError as exc:
-        raise CosimError(f"recover: cannot read {src}: {exc.strerror or exc}") from None
     scan = scan_log(src)
     if scan.finalized:
         print(f"cosim recover: {src} is finalized; nothing to recover ({scan.messages} messages)")

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.logging.reader import check_log_file
 
 _EPOCH_NS = 1_767_225_600 * 1_000_000_000
 _UNSET8 = 0xFFFF_FFFF_FFFF_FFFF
@@ -198,14 +199,16 @@ def _dispatch(item, rec: Recovery, on_schema, on_channel, on_message) -> None:
 
 def _new(path: Path) -> Recovery:
     try:
-        size = os.path.getsize(path)
+        check_log_file(path)   # a FIFO would block the open below; a directory is not a log
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            head = f.read(8)
     except FileNotFoundError:
         raise CosimError(f"log: no such file: {path}") from None
     except OSError as exc:
-        raise CosimError(f"log: cannot open {path}: {exc.strerror or exc}") from None
-    with open(path, "rb") as f:
-        if f.read(8) != b"\x89MCAP0\r\n":
-            raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
+        raise CosimError(f"log: cannot read {path}: {exc.strerror or exc}") from None
+    if head != b"\x89MCAP0\r\n":
+        raise CosimError(f"log: {path} is not an MCAP file (bad magic bytes)")
     return Recovery(str(path), size)
 
 
