@@ -106,7 +106,7 @@ class LocalController:
         self.last_limit = None
         self._intg = np.zeros(3)
         self._out = np.zeros(_NO)
-        self._lim_seen, self._lim_kind = None, (True, (_NONE, _NONE_I, _NONE))
+        self._lim_seen, self._lim_kind, self._lim_wt = None, (True, (_NONE, _NONE_I, _NONE)), None
 
     @property
     def _int(self) -> list:
@@ -123,6 +123,7 @@ class LocalController:
             native = lim is None or (type(wt) is WheelTraction and getattr(lim, "__func__", None) is WheelTraction.limit)
             arrays = (wt._s, wt._n, wt._k) if lim is not None and native else (_NONE, _NONE_I, _NONE)
             self._lim_seen, self._lim_kind = lim, (native, arrays)
+            self._lim_wt = wt if isinstance(wt, WheelTraction) else None   # its rim-speed loop
         native, (ws, wn, wk) = self._lim_kind
         has_w = w_meas is not None
         wm = w_meas if has_w else (0.0, 0.0, 0.0)
@@ -144,7 +145,7 @@ class LocalController:
                 v[_O_FB:_O_FB + 3] = [res.a_cmd[k] - v[_O_FF + k] for k in range(3)]
             a_cmd = res.a_cmd
             e = wm if has_w else v[_O_W:_O_W + 3]
-            dw = wt.rim_correction if isinstance(wt := getattr(lim, "__self__", None), WheelTraction) else (0.0,) * 3
+            dw = self._lim_wt.rim_correction if self._lim_wt is not None else (0.0, 0.0, 0.0)
             voltages_dw_core(self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
                              float(e[0]), float(e[1]), float(e[2]), float(dw[0]), float(dw[1]), float(dw[2]),
                              out, _O_U)

@@ -84,8 +84,8 @@ class WheelTractionParams:
     h_cog: float = 0.20           # m, the software's centre of mass height for the load transfer: the
                                   # top of the robot's range, as under-estimating it unloads a wheel
                                   # the planner counted on (overshoot), over-estimating costs time
-    recovery_tau: float = 0.01    # s, the rim-speed loop: a wheel spinning or locking (slip past 1.5x
-                                  # the target) has its rim driven back there with this time constant
+    recovery_tau: float = 0.01    # s, the rim-speed loop: a wheel past its slip target has its rim
+                                  # driven back to the target's speed with this time constant
                                   # (0: off, the force limit alone, as before issue 17)
     estimate: str = "pushed-pi"   # the friction estimate: "pushed-pi" (the slip controller's integral
                                   # state, learning only from a wheel that pushes), "pi" (the same

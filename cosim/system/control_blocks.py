@@ -13,6 +13,11 @@ from cosim.system.block import Block, Port, flag, number, take
 OFFSET_NOISE = (0.01, 0.01, 0.02)
 
 
+def is_braking(a, v) -> bool:
+    """The plan brakes: its acceleration (x, y) opposes its velocity."""
+    return a[0] * v[0] + a[1] * v[1] < 0.0
+
+
 class WheelTractionBlock(Block):
     """Per-wheel slip control (cosim/control/wheel_traction.py): each wheel's friction estimate from
     its slip, the force limits the allocation keeps to (its limiter, set at build), and the
@@ -49,8 +54,7 @@ class WheelTractionBlock(Block):
     def step(self, t_ns: int, slip, a_local, force, target, ref_p, ref_v, a_ref, estimate, rim, ground) -> None:
         tc = self.tc
         tc.update(slip, a_local, force, rim, ground)
-        # braking: the reference's acceleration opposes its velocity (last tick's plan)
-        braking = a_ref[0] * ref_v[0] + a_ref[1] * ref_v[1] < 0.0
+        braking = is_braking(a_ref, ref_v)   # last tick's plan
         self.a_floor = tc.planner_a_max(math.inf, (target[0] - ref_p[0], target[1] - ref_p[1]), estimate.phi, braking)
 
 
@@ -135,7 +139,7 @@ class Drift(Block):
         err = math.hypot(rp[0] - est_p[0], rp[1] - est_p[1])
         a_in = list(a_ref)
         band = cfg.limited_deadband_m if limited else cfg.deadband_m
-        braking = a_ref[0] * rv[0] + a_ref[1] * rv[1] < 0.0
+        braking = is_braking(a_ref, rv)
         if braking and not self._braking and limited and cfg.brake_from_estimate:
             for i in range(2):
                 rp[i], rv[i] = est_p[i], self.est_v[i]
