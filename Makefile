@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# Rebuilds only when the C sources change (content hash, see cosim/build_fmus.py).
+# Rebuilds only when the C sources change (content hash, see cosim/fmu/build.py).
 fmus: $(STAMP)
 	$(COSIM) build-fmus
 
@@ -23,7 +23,7 @@ fmus: $(STAMP)
 # here, ~20 s, not inside the first run's timed loop. Redone only when a Python source changed.
 JIT := $(VENV)/.jit-warm
 $(JIT): $(STAMP) $(shell find cosim observers -name '*.py')
-	$(PY) -m cosim.warm_up
+	$(PY) -m cosim.run.warm_up
 	touch $(JIT)
 
 # The main job: the default scenario (a sprint across a wet patch), logged for Foxglove.

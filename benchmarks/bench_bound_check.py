@@ -1,4 +1,4 @@
-"""Cross-check of the physical bound (cosim/bound.py) against an independent time-optimal solution.
+"""Cross-check of the physical bound (cosim/analysis/bound.py) against an independent time-optimal solution.
 
     .venv/bin/python benchmarks/bench_bound_check.py [--dt 0.001] [--dv 0.001] [--cases a,b]
 
@@ -11,7 +11,7 @@ between nodes s_max is linear, and the maximum over the velocities that can reac
 exactly for that piecewise-linear function. The minimum time is the first time the target at rest,
 (D, 0), lies inside the reachable set (linear in time within the last step). It assumes nothing of the
 solution's structure (no bang-bang, no switch, motion either way), and its limits are the direct
-statement of the constraints (cosim.bound._Limits: "is this acceleration feasible?", bisected), not
+statement of the constraints (cosim.analysis.bound._Limits: "is this acceleration feasible?", bisected), not
 the bound's closed-form tables. The floor changes at the surface events' times.
 
 For the causal figure (time-optimal on the nominal floor until the event, then the best continuation)
@@ -34,8 +34,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import bound as B  # noqa: E402
-from cosim.scenario import variant  # noqa: E402
+from cosim.analysis import bound as B  # noqa: E402
+from cosim.config.scenario import variant  # noqa: E402
 
 
 # ------------------------------------------------------------------------------------------------
@@ -43,7 +43,7 @@ from cosim.scenario import variant  # noqa: E402
 
 class Limits:
     """a_plus(v), a_minus(v) >= 0: the largest acceleration along +u and along -u at signed speed v,
-    from cosim.bound._Limits.max_accel (bisection of the feasibility test), on a table of step dv_tab
+    from cosim.analysis.bound._Limits.max_accel (bisection of the feasibility test), on a table of step dv_tab
     over [-v_max, v_max], linear between."""
 
     def __init__(self, rb: B.Robot, u, v_max: float, dv_tab: float = 1e-3, v_min: float | None = None):

@@ -31,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.api import Simulation, load_scenario, override  # noqa: E402
-from cosim.build_fmus import ensure_fmus  # noqa: E402
+from cosim.fmu.build import ensure_fmus  # noqa: E402
 from cosim.fmu import FmuInstance  # noqa: E402
 from cosim.system.fmu_blocks import MOTOR_INPUTS, MOTOR_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUTS  # noqa: E402
 

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import cosim.system.estimator_blocks as eb  # noqa: E402
 from bench_traction_robustness import GRIDS, _scenario, cells  # noqa: E402
 from cosim.master import Simulation  # noqa: E402
-from cosim.scenario import apply_overrides, from_dict  # noqa: E402
+from cosim.config.scenario import apply_overrides, from_dict  # noqa: E402
 from observers.fused import FusedObserver  # noqa: E402
 
 CELLS = ("-y_none_c1-0.85", "-y_wet_c1-0.55", "45deg_none_c1-0.55", "45deg_loss-brake_c1-0.85",

@@ -5,7 +5,7 @@ chunk index, an indexed read, a streaming read and the ticks the run reached agr
 
 --chunk sets COSIM_MCAP_CHUNK_SIZE: small chunks are flushed every few ticks, so that a random
 SIGINT often lands while a chunk is being handed over (with the default 1 MiB chunks it needs
-hundreds of trials to see one). --no-defer runs the CLI with `cosim.interrupts` disabled (the
+hundreds of trials to see one). --no-defer runs the CLI with `cosim.run.interrupts` disabled (the
 handler acts at once, as before the fix) to show what the deferral prevents.
 """
 
@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 from cosim.logging.reader import message_decoder  # noqa: E402
 
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
-NO_DEFER = ("import sys, cosim.interrupts as i\n"
+NO_DEFER = ("import sys, cosim.run.interrupts as i\n"
             "i.DeferredInterrupts._handler = lambda self, s, f: self._act(s, f)\n"
             "from cosim.cli import main\nsys.exit(main())\n")
 
@@ -106,7 +106,7 @@ def main() -> None:
                 verdict += " (+ traceback)"
             verdicts["ok" if verdict == "ok" else "bad"] += 1
             print(f"  {out.name}: exit {p.returncode}: {verdict}", flush=True)
-    mode = "without the deferral" if args.no_defer else "with cosim.interrupts"
+    mode = "without the deferral" if args.no_defer else "with cosim.run.interrupts"
     print(f"{mode}, {args.chunk} B chunks: {verdicts['ok']} of {args.runs} interrupted logs consistent")
 
 

@@ -25,7 +25,7 @@ CHILD = r"""
 import json, sys, tempfile, time
 from pathlib import Path
 from cosim.api import Simulation, load_scenario, override
-from cosim.build_fmus import ensure_fmus
+from cosim.fmu.build import ensure_fmus
 fmus = {k: Path(v) for k, v in json.loads(sys.argv[1]).items()}
 name, dur, log = sys.argv[2], float(sys.argv[3]), sys.argv[4] == "log"
 sc = override(load_scenario(name), [f"duration={dur}"])
@@ -53,7 +53,7 @@ def main() -> int:
     ap.add_argument("--scenarios", nargs="*", default=["wet-patch", "x-move"])
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
-    from cosim.build_fmus import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
 
     fmus = ensure_fmus()
     print(f"us per tick (CPU), median and minimum of {args.repeat} (A = {args.other}, B = {args.this}); "

@@ -5,7 +5,7 @@
 For each scenario (default: sprint, wet-patch, push, x-move, xy-move) and each method (none = traction
 off; report = the report's method as it is, planner.mode "report"; fixed = the safety factor with every
 fix, planner.mode "fixed"; wheel = per-wheel slip control), the mean over seeds 1..N of: time to target
-(over the runs that reached it, k/N), its ratio to the physical bound (`cosim.bound`), peak true wheel
+(over the runs that reached it, k/N), its ratio to the physical bound (`cosim.analysis.bound`), peak true wheel
 slip after the first 50 ms, overshoot past the target, max |lateral| off the line to it, heading
 excursion, ground given back (push), locked/spinning runs (|slip| >= 1 after 50 ms). For the wheel
 method also the slip-episode flags: flag runs that meet no true episode (true |slip| > the tyre peak),
@@ -23,7 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.api import Simulation, load_scenario, override  # noqa: E402
-from cosim.bound import physical_bound, robot_from_scenario  # noqa: E402
+from cosim.analysis.bound import physical_bound, robot_from_scenario  # noqa: E402
 
 METHODS = {
     "none": ["traction.enabled=false"],

@@ -13,8 +13,8 @@ values of each (floors 0.45 / 0.62 / 0.93, moves 30 deg, -120 deg and -y while t
 loss x0.5, a split at x0.5 on wheel 1, mass 33 kg, h_cog 0.12 m), for cells nobody tuned on.
 
 Every run: the sprint's controller (planner fixed, a_max 6, v_max 3, the wheel method), 8 s. Per cell
-(mean over seeds, worst seed for the spin): time / causal bound (cosim.bound, what the sweep's
-`ratio_to_bound` is), the longest spin or lock (ms, cosim.quality), overshoot beyond the one the
+(mean over seeds, worst seed for the spin): time / causal bound (cosim.analysis.bound, what the sweep's
+`ratio_to_bound` is), the longest spin or lock (ms, cosim.analysis.quality), overshoot beyond the one the
 causal bound cannot avoid, max |lateral|, heading excursion; then the worst cells and the verdicts
 against issue 17's targets. The sweep table stays in --out (default sweeps/robustness-GRID/) for
 `cosim sweep --plot` (the heat map: `--x plant.mu.c1`-like columns are in the scenario names, so the
@@ -33,8 +33,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cosim.bound import physical_bound  # noqa: E402
-from cosim.scenario import from_dict, load as load_scenario  # noqa: E402
+from cosim.analysis.bound import physical_bound  # noqa: E402
+from cosim.config.scenario import from_dict, load as load_scenario  # noqa: E402
 
 NOMINAL_C1 = 0.875
 GRIDS = {

@@ -124,7 +124,7 @@ def main(argv=None) -> int:
             results[tag] = {"values": values, "times": times, "summary": {}}
         same = compare({Path(args.other).stem: results["a"]}, {Path(args.other).stem: results["b"]}, args.rtol)
         return 0 if same else 1
-    from cosim.scenario import builtin_names
+    from cosim.config.scenario import builtin_names
 
     names = args.only or list(builtin_names())
     with ProcessPoolExecutor(args.jobs) as ex:

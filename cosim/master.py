@@ -6,7 +6,7 @@ manipulators (the scenario's events) have acted on the run's inputs.
     tick k (t_k = k * 1 ms):  events -> plant outputs at t_k -> software blocks in table order ->
                               observers -> FMUs stepped t_k -> t_k+1 (motors, then plant)
 
-Every FMI status is checked by `cosim.fmu`; signals act only between ticks (`cosim.interrupts`).
+Every FMI status is checked by `cosim.fmu`; signals act only between ticks (`cosim.run.interrupts`).
 """
 
 from __future__ import annotations
@@ -21,11 +21,11 @@ import numpy as np
 
 from cosim import __version__
 from cosim.errors import CosimError
-from cosim.interrupts import DeferredInterrupts
-from cosim.manipulators import Manipulators, RunInputs
-from cosim.run_log import RunLog
-from cosim.scenario import Scenario, scenario_file
-from cosim.summary import Summary, SummaryObserver
+from cosim.run.interrupts import DeferredInterrupts
+from cosim.run.manipulators import Manipulators, RunInputs
+from cosim.logging.run_log import RunLog
+from cosim.config.scenario import Scenario, scenario_file
+from cosim.run.summary import Summary, SummaryObserver
 from cosim.system.fmu_blocks import PLANT_OUTPUTS
 
 TICK_NS = 1_000_000
@@ -50,19 +50,19 @@ class TickState:
 class Simulation:
     """One run of a scenario. Build it, then `run()`; or drive it yourself with `start()`, `step()`
     and `finish()` (what `run()` does), e.g. to change `inputs` from a script between ticks. Ctrl-C,
-    SIGTERM and SIGHUP act only between ticks (cosim.interrupts), also in a loop of your own.
-    allow_unphysical: run values outside the physical ranges of cosim/plausibility.py."""
+    SIGTERM and SIGHUP act only between ticks (cosim.run.interrupts), also in a loop of your own.
+    allow_unphysical: run values outside the physical ranges of cosim/config/plausibility.py."""
 
     def __init__(self, scenario: Scenario, log_path: str | Path | None = None,
                  fmu_paths: dict[str, Path] | None = None, validate_log: bool = False,
                  allow_unphysical: bool = False):
-        from cosim.build_fmus import ensure_fmus, fmu_hashes
+        from cosim.fmu.build import ensure_fmus, fmu_hashes
         from cosim.system.build import build_system
 
         self.scenario = sc = scenario
         self.allow_unphysical = bool(allow_unphysical)
-        if not self.allow_unphysical:  # values no robot like the Turtle has (cosim/plausibility.py)
-            from cosim.plausibility import check as check_plausible
+        if not self.allow_unphysical:  # values no robot like the Turtle has (cosim/config/plausibility.py)
+            from cosim.config.plausibility import check as check_plausible
 
             check_plausible(sc)
         self.log_path = Path(log_path) if log_path else None
@@ -98,7 +98,7 @@ class Simulation:
     @inputs.setter
     def inputs(self, value: RunInputs) -> None:
         if not isinstance(value, RunInputs):
-            raise CosimError(f"inputs: expected a cosim.manipulators.RunInputs, got {type(value).__name__}")
+            raise CosimError(f"inputs: expected a cosim.run.manipulators.RunInputs, got {type(value).__name__}")
         self.blocks["inputs"].run_inputs = self.context.run_inputs = value
 
     # The FMU instances (e.g. for tests that check they are freed), the wheel method's state.
@@ -118,7 +118,7 @@ class Simulation:
             raise CosimError("Simulation: already run; build a new Simulation for another run")
         self._started = True
         self.log = None
-        # Signals wait for the end of the start-up and of each tick (cosim.interrupts): a Ctrl-C never
+        # Signals wait for the end of the start-up and of each tick (cosim.run.interrupts): a Ctrl-C never
         # lands inside the log writer, so every finalized log's statistics, index and content agree.
         intr = self._interrupts.install()
         intr.critical = True
@@ -132,7 +132,7 @@ class Simulation:
             finally:
                 intr.restore()
             raise
-        from cosim import signals
+        from cosim.run import signals
 
         try:
             intr.check()
@@ -140,7 +140,7 @@ class Simulation:
             if lost is not None:
                 raise signals.Interrupted(lost)
         except KeyboardInterrupt as exc:   # the log's last event: "run end at T s: interrupted (SIGINT)"
-            from cosim.signals import Interrupted
+            from cosim.run.signals import Interrupted
 
             summary = self.finish(f"interrupted ({exc})" if str(exc) else "interrupted")
             raise Interrupted(_signum(exc), summary) from None
@@ -197,7 +197,7 @@ class Simulation:
         try:
             intr.check()
         except KeyboardInterrupt as exc:   # a signal during the finalization acts now, with the summary
-            from cosim.signals import Interrupted
+            from cosim.run.signals import Interrupted
 
             raise Interrupted(_signum(exc), summary) from None
         return summary
@@ -231,12 +231,12 @@ class Simulation:
             on_start: Callable[[Simulation], None] | None = None) -> Summary:
         """Run the whole scenario. A CosimError (e.g. an FMU error, a full disk) ends the run early
         with a finalized log; the error is in the summary. SIGINT (Ctrl-C), SIGTERM and SIGHUP stop
-        the run between two ticks (cosim.interrupts): the log keeps every tick up to the stop, is
-        finalized, and `cosim.signals.Interrupted` (a KeyboardInterrupt carrying the signal and the
+        the run between two ticks (cosim.run.interrupts): the log keeps every tick up to the stop, is
+        finalized, and `cosim.run.signals.Interrupted` (a KeyboardInterrupt carrying the signal and the
         summary) is raised. Any other exception (from on_tick, say) finalizes the log and is re-raised.
         on_start(sim): called once the run has started (the log open), before the first tick (the
         live view starts its server there); signals act at once during it."""
-        from cosim.signals import Interrupted
+        from cosim.run.signals import Interrupted
 
         self.start()
         error = None
@@ -263,7 +263,7 @@ class Simulation:
 
 
 def _signum(exc: KeyboardInterrupt) -> int:
-    """The signal a KeyboardInterrupt stands for: its own, the name cosim.interrupts gives it, or
+    """The signal a KeyboardInterrupt stands for: its own, the name cosim.run.interrupts gives it, or
     SIGINT (a plain Ctrl-C or a KeyboardInterrupt raised by a callback)."""
     import signal
 

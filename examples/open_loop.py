@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.build_fmus import ensure_fmus  # noqa: E402
+from cosim.fmu.build import ensure_fmus  # noqa: E402
 from cosim.fmu import FmuInstance  # noqa: E402
 
 H_NS = 1_000_000  # 1 ms macro step, integer time

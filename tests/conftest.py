@@ -6,7 +6,7 @@ import pytest
 @pytest.fixture(scope="session")
 def fmus():
     """{model: path} of the built FMUs; builds once per session, only if their sources changed."""
-    from cosim.build_fmus import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
 
     return ensure_fmus()
 
@@ -26,7 +26,7 @@ def builtin_logs(tmp_path_factory, fmus):
     """{name: path} of a short real log (0.3 s) of every built-in scenario, for the schema and
     layout tests (what Foxglove gets to open)."""
     from cosim.api import Simulation, load_scenario, override
-    from cosim.scenario import builtin_names
+    from cosim.config.scenario import builtin_names
 
     folder = tmp_path_factory.mktemp("builtin-logs")
     logs = {}

@@ -1,4 +1,4 @@
-"""The physical bound (cosim/bound.py): the tyre peak, limits that hold, monotone in friction."""
+"""The physical bound (cosim/analysis/bound.py): the tyre peak, limits that hold, monotone in friction."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.api import load_scenario, override
-from cosim.bound import Robot, min_time, physical_bound
+from cosim.analysis.bound import Robot, min_time, physical_bound
 
 
 def test_mu_peak_is_the_maximum_of_the_burckhardt_curve():
@@ -40,8 +40,8 @@ def test_bound_respects_v_max_and_grows_on_a_slippery_floor():
 # Issue 17: a bound that is a bound everywhere (surface events in braking, prescient / causal,
 # turning moves), cross-checked against an independent DP.
 
-from cosim.bound import Move, _accel_limits, _Limits, _Motor, bounds  # noqa: E402
-from cosim.scenario import variant  # noqa: E402
+from cosim.analysis.bound import Move, _accel_limits, _Limits, _Motor, bounds  # noqa: E402
+from cosim.config.scenario import variant  # noqa: E402
 
 
 def scenario(base="sprint", sets=(), events=(), target=None):

@@ -60,7 +60,7 @@ def test_kill_9_then_recover_gives_the_same_messages_as_a_clean_run(tmp_path, fm
     proc.send_signal(signal.SIGKILL)          # no handler runs: the log is never finalized
     proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
-    # the run writes TARGET.partial and renames it only once finalized (cosim.output)
+    # the run writes TARGET.partial and renames it only once finalized (cosim.run.output)
     missing = cosim("info", broken)
     assert missing.returncode == 2 and f"cosim recover {broken}.partial" in missing.stderr
     broken = broken.with_name(broken.name + ".partial")

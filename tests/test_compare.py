@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cosim import cli
-from cosim.cli.compare import compare_log
+from cosim.analysis.compare import compare_log
 
 
 def _run(tmp_path_factory, name, *args):

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from cosim.estimator import OdometryEstimator
+from observers.odometry_vision import OdometryEstimator
 from cosim.motion.kinematics import Kinematics
 from cosim.sensors import Encoders, Vision, VisionParams
 

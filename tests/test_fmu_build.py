@@ -5,7 +5,7 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.build_fmus import MODELS, _check_tools, ensure_fmus, fmu_hashes
+from cosim.fmu.build import MODELS, _check_tools, ensure_fmus, fmu_hashes
 from cosim.errors import CosimError
 from cosim.fmu import FmuInstance
 
@@ -107,7 +107,7 @@ def test_missing_cmake_or_compiler_is_a_clear_error(tmp_path, monkeypatch):
 def test_the_environments_own_cmake_is_used_when_path_has_none(tmp_path, monkeypatch):
     import sys
 
-    from cosim.build_fmus import _cmake
+    from cosim.fmu.build import _cmake
 
     venv_bin = tmp_path / "bin"
     venv_bin.mkdir()

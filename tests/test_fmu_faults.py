@@ -3,7 +3,7 @@ version, a non-numeric start value, a wrong GUID, a directory; a read-only or un
 Each is one line through the real CLI, exit 2, ending in "rebuild with `cosim build-fmus --force`",
 never a traceback or a crash (a truncated .so SIGBUSes dlopen: it must be caught before).
 
-The CLI runs in a subprocess whose cosim.build_fmus.BUILD_DIR points at a copy of fmus/build/ with
+The CLI runs in a subprocess whose cosim.fmu.build.BUILD_DIR points at a copy of fmus/build/ with
 one FMU broken (the stamps copied too, so the copy counts as current and nothing is rebuilt)."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build_fmus import BUILD_DIR, MODELS
+from cosim.fmu.build import BUILD_DIR, MODELS
 
 ROOT = Path(__file__).resolve().parent.parent
 SO = "binaries/linux64/TurtlePlant.so"
@@ -74,7 +74,7 @@ def _copy_build(tmp_path: Path) -> Path:
 _RUNNER = """
 import contextlib, io, json, sys
 from pathlib import Path
-import cosim.build_fmus as b
+import cosim.fmu.build as b
 from cosim.cli import main
 results = {}
 for name, build, out in json.loads(sys.argv[1]):

@@ -24,7 +24,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim import cli, scenario
+from cosim import cli
+from cosim.config import scenario
 from cosim.logging.reader import log_summary, read_messages
 
 FUZZ = int(os.environ.get("COSIM_FUZZ", "0") or 0)

@@ -185,7 +185,7 @@ def test_a_completed_run_is_consistent_and_atomic(tmp_path, fmus, monkeypatch):
     assert check_log_consistent(out) == 300
     assert sorted(p.name for p in tmp_path.iterdir()) == ["done.mcap"]
     # A second writer in this very process (flock locks are per open file): refused too.
-    from cosim.output import OutputFile
+    from cosim.run.output import OutputFile
 
     holder = OutputFile(out)
     holder.open()
@@ -228,7 +228,7 @@ def test_out_into_a_directory_is_an_error(tmp_path, fmus, capsys):
 
 
 def test_default_log_name_stays_in_logs(tmp_path, fmus, monkeypatch):
-    from cosim.output import default_log_path, safe_log_name
+    from cosim.run.output import default_log_path, safe_log_name
 
     assert safe_log_name("../../x") == "_.._x.mcap"
     assert safe_log_name("/etc/passwd") == "_etc_passwd.mcap"

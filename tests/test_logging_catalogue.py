@@ -11,7 +11,7 @@ import pytest
 from foxglove_rules import Unsupported, parse_json_schema, parse_protobuf_schema, resolve_path
 from mcap.reader import make_reader
 
-from cosim.layout import layout_text, sdk_layout
+from cosim.logging.layout import layout_text, sdk_layout
 from cosim.logging import TOPICS, read_messages
 from cosim.logging.reader import message_decoder
 from cosim.logging.topics import example_payload
@@ -162,8 +162,8 @@ def log_types(path) -> dict[str, tuple[str, dict]]:
 
 
 def test_layout_files_are_the_ones_built_from_code():
-    assert LAYOUT.read_text() == layout_text("any"), "run: .venv/bin/python -m cosim.layout"
-    assert LAYOUT_WHEEL.read_text() == layout_text("wheel"), "run: .venv/bin/python -m cosim.layout"
+    assert LAYOUT.read_text() == layout_text("any"), "run: .venv/bin/python -m cosim.logging.layout"
+    assert LAYOUT_WHEEL.read_text() == layout_text("wheel"), "run: .venv/bin/python -m cosim.logging.layout"
     # and the SDK's own Layout of the same panels serializes
     sdk = json.loads(sdk_layout().to_json())
     assert sdk["version"] == 1 and sdk["content"]["type"] == "split"

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def small_chunk_log(tmp_path_factory, fmus):
     """A real 0.6 s wet-patch run whose 16 KB chunks give ~100 chunks."""
     from cosim.master import Simulation
-    from cosim.scenario import apply_overrides, load
+    from cosim.config.scenario import apply_overrides, load
 
     out = tmp_path_factory.mktemp("long") / "wp.mcap"
     os.environ["COSIM_MCAP_CHUNK_SIZE"] = "16384"

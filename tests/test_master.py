@@ -171,7 +171,7 @@ def test_every_logged_payload_matches_its_json_schema(recorded):
 
 
 def test_metadata(recorded, fmus):
-    from cosim.build_fmus import fmu_hashes
+    from cosim.fmu.build import fmu_hashes
 
     md = log_summary(recorded["path"]).metadata
     sc = recorded["scenario"]

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from cosim import plausibility, scenario
+from cosim.config import plausibility, scenario
 from cosim.errors import CosimError
 from cosim.master import Simulation
 

@@ -89,9 +89,9 @@ def test_a_real_sigint_in_a_scripted_run_stops_it_between_ticks(tmp_path, fmus):
     # A script's run (no CLI): the signal only sets a flag; the loop stops before the next tick, the
     # log keeps ticks 0..100, and Interrupted (a KeyboardInterrupt with the summary) is raised; the
     # caller's handler is back afterwards.
-    from cosim import scenario
+    from cosim.config import scenario
     from cosim.master import Simulation
-    from cosim.signals import Interrupted
+    from cosim.run.signals import Interrupted
 
     before = signal.getsignal(signal.SIGINT)
     path = tmp_path / "scripted.mcap"

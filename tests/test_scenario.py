@@ -2,7 +2,7 @@
 
 import pytest
 
-from cosim import scenario
+from cosim.config import scenario
 from cosim.errors import CosimError
 
 

@@ -56,7 +56,7 @@ def _start(out: Path, duration: float = 30.0, **kw) -> subprocess.Popen:
 
 
 def _handlers_installed(pid: int) -> bool:
-    """cosim.signals.install() has run in the process: SIGTERM is caught (Linux /proc)."""
+    """cosim.run.signals.install() has run in the process: SIGTERM is caught (Linux /proc)."""
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
             if line.startswith("SigCgt:"):
@@ -265,7 +265,7 @@ def test_nothing_fits_leaves_out_untouched_and_keeps_the_partial(tmp_path, fmus)
 
 _DROPPED = r"""
 import ctypes, os, signal, sys
-from cosim import signals
+from cosim.run import signals
 from cosim.api import Simulation, load_scenario, override
 from cosim.logging.reader import log_summary
 

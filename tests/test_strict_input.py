@@ -65,7 +65,7 @@ def test_toml_strings_are_not_numbers_but_toml_integers_are(capsys, fmus, tmp_pa
     bad.write_text('duration = 0.05\n[sensors]\n"vision.latency_s" = 0.05\nvision = {latency_s = 0.07}\n')
     _refused(capsys, ["run", str(bad), "--out", str(tmp_path / "b.mcap")], "sensors.vision.latency_s: given twice")
     # A TOML integer written in hex is an integer (TOML's own syntax), in a file and in --set.
-    from cosim import scenario
+    from cosim.config import scenario
 
     good = tmp_path / "good.toml"
     good.write_text('duration = 0.05\nseed = 0x10\n[planner]\na_max = 0x2\n')
@@ -78,7 +78,7 @@ def test_the_start_pose_has_one_source(fmus, tmp_path):
     """robot.x0/y0/phi0 start the plant and the estimator at the same pose."""
     from cosim.logging.reader import read_topics_arrays
     from cosim.master import Simulation
-    from cosim.scenario import apply_overrides, load
+    from cosim.config.scenario import apply_overrides, load
 
     sc = apply_overrides(load("x-move"), ["duration=0.05", "robot.x0=1.0", "robot.y0=-0.5", "robot.phi0=0.3"])
     sim = Simulation(sc, tmp_path / "pose.mcap")

@@ -1,4 +1,4 @@
-"""The Summary's motion-quality metrics (cosim/quality.py), recomputed independently with numpy from
+"""The Summary's motion-quality metrics (cosim/analysis/quality.py), recomputed independently with numpy from
 the run's own MCAP log (/plant/truth, /planner, /phimaker): the sweep table's columns rest on them."""
 
 from __future__ import annotations

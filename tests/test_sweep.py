@@ -113,14 +113,14 @@ def test_local_sweep_writes_one_row_per_run(local_sweep, fmus):
     assert all(r["time_to_target_s"] < min(x["time_to_target_s"] for x in by_a[1.5]) for r in by_a[3.0])
     assert all(math.isnan(r["time_to_target_s"]) and r["peak_wheel_slip"] > 1.5 and r["overshoot_m"] > 0.01
                for r in by_a[6.0])
-    # The bound column is optional: nan unless cosim.bound exists.
+    # The bound column is optional: nan unless cosim.analysis.bound exists.
     from cosim.sweep.worker import bound_available
 
     if not bound_available():
         assert all(math.isnan(r["bound_s"]) and math.isnan(r["ratio_to_bound"]) for r in rows)
     else:
-        from cosim.bound import physical_bound
-        from cosim.scenario import from_dict
+        from cosim.analysis.bound import physical_bound
+        from cosim.config.scenario import from_dict
 
         for r in good:
             run = next(x for x in runs if x.key == r["key"])
@@ -132,7 +132,7 @@ def test_local_sweep_writes_one_row_per_run(local_sweep, fmus):
 
 def test_a_row_equals_the_same_run_done_directly(local_sweep, fmus):
     from cosim.master import Simulation
-    from cosim.scenario import from_dict
+    from cosim.config.scenario import from_dict
 
     spec, runs, out, _ = local_sweep
     row = read_table(out).to_pylist()[3]                 # hop.toml, a_max 3.0, seed 2
@@ -312,9 +312,9 @@ def test_physical_bound_column_filled_when_cosim_bound_exists(tmp_path, fmus, mo
 
     from cosim.sweep.worker import run_task
 
-    fake = types.ModuleType("cosim.bound")
+    fake = types.ModuleType("cosim.analysis.bound")
     fake.physical_bound = lambda sc: 0.25
-    monkeypatch.setitem(sys.modules, "cosim.bound", fake)
+    monkeypatch.setitem(sys.modules, "cosim.analysis.bound", fake)
     spec = load_spec(write_spec(tmp_path, '[sweep]\nscenarios = ["hop.toml"]\nduration = 0.8\n'))
     run = expand(spec, validate=False)[0]
     row = run_task({"key": run.key, "scenario": run.scenario}, fmus)

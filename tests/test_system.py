@@ -152,7 +152,7 @@ def test_the_wiring_refuses_a_bad_table():
 
 
 def test_the_fmu_part_is_the_table_the_ssp_export_writes():
-    from cosim import ssp
+    from cosim.fmu import ssp
 
     src = inspect.getsource(ssp)
     assert "from cosim.system.fmu_blocks import CONNECTIONS" in src
@@ -183,7 +183,7 @@ def test_imports_flow_one_way():
         if not rel.startswith("cosim/cli/") and rel != "cosim/__main__.py":   # `python -m cosim`
             assert not {m for m in imported if m == "cosim.cli" or m.startswith("cosim.cli.")}, rel
         if rel.split("/")[0] == "observers" or rel.split("/")[1] in ("motion", "control", "sensors", "logging"):
-            bad = {m for m in imported if m.split(".")[0] == "fmpy" or m in ("cosim.master", "cosim.fmu")
+            bad = {m for m in imported if m.split(".")[0] == "fmpy" or m in ("cosim.master", "cosim.fmu") or m.startswith("cosim.fmu.")
                    or m.startswith("cosim.system")}
             assert not bad, (rel, bad)
 
@@ -205,7 +205,7 @@ def test_cosim_system_prints_the_table(capsys, fmus):
 
 def test_a_script_may_replace_the_inputs_between_ticks(fmus):
     """sim.inputs, changed in place or replaced by a new RunInputs, is what the blocks see."""
-    from cosim.manipulators import RunInputs
+    from cosim.run.manipulators import RunInputs
 
     sims = []
     for replace in (False, True):
@@ -222,5 +222,5 @@ def test_a_script_may_replace_the_inputs_between_ticks(fmus):
         sims.append((sim.blocks["plant"].x, sim.blocks["plant"].y, sim.finish().final_error_m))
     assert sims[0] == sims[1]
     assert sims[0][1] > 0.05 and abs(sims[0][0]) < 0.01   # it went for (0, 0.5), not for x = 2
-    with pytest.raises(Exception, match="inputs: expected a cosim.manipulators.RunInputs"):
+    with pytest.raises(Exception, match="inputs: expected a cosim.run.manipulators.RunInputs"):
         Simulation(override(load_scenario("x-move"), ["duration=1"]), fmu_paths=fmus).inputs = (1, 2)

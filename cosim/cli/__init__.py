@@ -4,7 +4,7 @@ Each subcommand lives in its own module here, which provides
 
 Exit codes: 0 done; 2 bad input (a CosimError: one line `cosim: error: ...` naming the field);
 1 the run failed (a RunError: an FMU error, a full disk; the log is finalized with what it kept);
-128 + signal for a stop signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (`cosim.signals`).
+128 + signal for a stop signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (`cosim.run.signals`).
 No traceback reaches the user.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 # Stop signals first, before any heavy import: Ctrl-C during start-up gives the one-line message.
 import sys
 
-from cosim import signals as _signals
+from cosim.run import signals as _signals
 
 # the process's entry point: the `cosim` script, or `python -m cosim.cli` (argv[0] is "-m" while the
 # package is located and imported)

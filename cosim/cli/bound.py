@@ -1,4 +1,4 @@
-"""`cosim bound SCENARIO`: the physical minimum time to target of a scenario (cosim.bound)."""
+"""`cosim bound SCENARIO`: the physical minimum time to target of a scenario (cosim.analysis.bound)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ def _s(t: float) -> str:
 
 
 def cmd_bound(args) -> int:
-    from cosim.bound import bounds, oracle_run
+    from cosim.analysis.bound import bounds, oracle_run
     from cosim.cli.scenario_args import checked_scenario
 
     sc = checked_scenario(args)   # the same validation as `cosim run`

@@ -1,8 +1,8 @@
-"""`cosim build-fmus`: build fmus/build/*.fmu from the C sources (cosim.build_fmus), only if changed."""
+"""`cosim build-fmus`: build fmus/build/*.fmu from the C sources (cosim.fmu.build), only if changed."""
 
 from __future__ import annotations
 
-from cosim.build_fmus import MODELS, ROOT, _ensure, fmu_hashes
+from cosim.fmu.build import MODELS, ROOT, _ensure, fmu_hashes
 
 
 def _main(args) -> int:

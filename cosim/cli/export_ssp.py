@@ -1,14 +1,14 @@
-"""`cosim export-ssp`: the FMU system and a scenario's parameters as an SSP 1.0 archive (cosim.ssp)."""
+"""`cosim export-ssp`: the FMU system and a scenario's parameters as an SSP 1.0 archive (cosim.fmu.ssp)."""
 
 from __future__ import annotations
 
 from cosim.cli.scenario_args import add_options, checked_scenario
 from cosim.errors import CosimError
-from cosim.ssp import export_ssp
+from cosim.fmu.ssp import export_ssp
 
 
 def cmd_export_ssp(args) -> int:
-    from cosim.build_fmus import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
 
     if not str(args.out).endswith(".ssp"):
         raise CosimError(f"export-ssp: the output file must end in .ssp, got {args.out!r}")

@@ -1,5 +1,5 @@
 """`cosim layout LOG [--out FILE]`: the Foxglove layout for a log, chosen by its content so that no
-panel is empty (cosim.layout.for_topics: the wheel method's layout when the log has
+panel is empty (cosim.logging.layout.for_topics: the wheel method's layout when the log has
 /traction/wheels, else the one every run fills)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from cosim.errors import CosimError
 
 
 def cmd_layout(args) -> int:
-    from cosim import layout
+    from cosim.logging import layout
     from cosim.logging.reader import log_summary
 
     summary = log_summary(args.log)

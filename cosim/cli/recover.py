@@ -17,7 +17,7 @@ def cmd_recover(args) -> int:
     if scan.finalized:
         print(f"cosim recover: {src} is finalized; nothing to recover ({scan.messages} messages)")
         return 0
-    # A killed run's file is TARGET.mcap.partial (cosim.output): the default is TARGET.recovered.mcap.
+    # A killed run's file is TARGET.mcap.partial (cosim.run.output): the default is TARGET.recovered.mcap.
     name = src.name.removesuffix(".partial")
     out = Path(args.out) if args.out else src.with_name(Path(name).stem + ".recovered.mcap")
     if scan.messages == 0:   # checked before anything is written

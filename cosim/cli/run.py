@@ -9,7 +9,7 @@ from pathlib import Path
 
 from cosim.cli.scenario_args import add_options, scenario_from_args, simulation
 from cosim.errors import CosimError
-from cosim.output import default_log_path
+from cosim.run.output import default_log_path
 
 
 PROGRESS_MIN_S = 2.0  # runs at least this long (simulated) show a progress line on a terminal
@@ -48,7 +48,7 @@ def _progress(stream):
 
 
 class _Live:
-    """--live: serve the run's log over the Foxglove WebSocket protocol (cosim.live: the SDK's server
+    """--live: serve the run's log over the Foxglove WebSocket protocol (cosim.run.live: the SDK's server
     behind a relay for both subprotocols) from before the first tick, and pace the loop to wall-clock
     time times `speed`. The port is bound at construction, before anything is built. With `wait`, the
     run starts when the first client subscribes. The pacing sleeps in short slices that a stop signal
@@ -57,7 +57,7 @@ class _Live:
     SLICE_S = 0.01
 
     def __init__(self, port: int, speed: float, wait: bool):
-        from cosim.live import LiveServer
+        from cosim.run.live import LiveServer
 
         self.server = LiveServer(port=port)   # a busy port: one line, exit 2, nothing built
         self.speed, self.wait = speed, wait
@@ -70,7 +70,7 @@ class _Live:
         log = sim.log
         log.declare(sim.run_log.topics())
         log.serve(live=self.server)
-        from cosim.layout import LAYOUT_FILES, for_topics
+        from cosim.logging.layout import LAYOUT_FILES, for_topics
 
         try:
             layout = LAYOUT_FILES[for_topics(sim.run_log.topics())]
@@ -179,7 +179,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from cosim import scenario as scn
+    from cosim.config import scenario as scn
 
     names = scn.builtin_names()
     width = max(len(n) for n in names)

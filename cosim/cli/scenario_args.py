@@ -22,14 +22,14 @@ def add_options(p, allow_unphysical: bool = True) -> None:
                         "plant.mu.c1=0.5 (repeatable)")
     if allow_unphysical:
         p.add_argument("--allow-unphysical", action="store_true",
-                       help="accept values outside the physical ranges of cosim/plausibility.py (a mass "
+                       help="accept values outside the physical ranges of cosim/config/plausibility.py (a mass "
                             "of 1e9 kg, a 1 nm wheel); refused otherwise")
 
 
 def scenario_from_args(args):
     """The scenario named by args.scenario with args.set (and args.seed / args.duration, when the
     command has them) applied."""
-    from cosim import scenario as scn
+    from cosim.config import scenario as scn
 
     sc = scn.load(args.scenario)
     overrides = list(getattr(args, "set", None) or [])

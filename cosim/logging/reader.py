@@ -22,7 +22,7 @@ import numpy as np
 import orjson
 from mcap.reader import SeekingReader
 
-from cosim.dotted import flatten as _flatten  # nested objects (/tf translation) -> "translation.x"
+from cosim.config.dotted import flatten as _flatten  # nested objects (/tf translation) -> "translation.x"
 from cosim.errors import CosimError
 from cosim.logging.topics import TOPICS
 from cosim.logging.writer import EPOCH_NS

@@ -164,7 +164,7 @@ class McapLog:
         self._last_target: tuple | None = None
         self._servers: list = []
         #: every message of the latched topics (/events), (log_time, data): a live client that
-        #: subscribes later gets them first (cosim.live)
+        #: subscribes later gets them first (cosim.run.live)
         self.latched: dict[str, list[tuple[int, bytes]]] = {"/events": []}
         self._wrappers: list = []  # the SDK's Channel objects, released at close
         try:
@@ -304,11 +304,11 @@ class McapLog:
 
     def serve(self, host: str = "127.0.0.1", port: int = 8765, name: str = "turtle-cosim", live=None):
         """Also stream every message of this log live over the Foxglove WebSocket protocol: the SDK's
-        server on this log's context, behind the relay of `cosim.live` (both subprotocols, latched
-        /events, counts of what a slow client lost). `live`: a `cosim.live.LiveServer` bound earlier
+        server on this log's context, behind the relay of `cosim.run.live` (both subprotocols, latched
+        /events, counts of what a slow client lost). `live`: a `cosim.run.live.LiveServer` bound earlier
         (the CLI binds the port before anything is built); else one is made on host:port. Returns it
         (its `port` is the one bound, useful with port=0). Stopped by `close()`."""
-        from cosim.live import LiveServer
+        from cosim.run.live import LiveServer
 
         if live is None:
             live = LiveServer(port=port, host=host)

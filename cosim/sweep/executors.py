@@ -57,13 +57,13 @@ class LocalPool:
     """A process pool on this machine; `workers` defaults to the number of cores."""
 
     def __init__(self, workers: int | None = None):
-        from cosim.build_fmus import ensure_fmus
+        from cosim.fmu.build import ensure_fmus
 
         import cosim.sweep.worker  # noqa: F401 - imported once here, inherited by the forked workers
 
         self.workers = workers or os.cpu_count() or 1
         self._fmus = {k: str(v) for k, v in ensure_fmus().items()}
-        from cosim.warm_up import warm_up
+        from cosim.run.warm_up import warm_up
 
         warm_up({k: Path(v) for k, v in self._fmus.items()})   # before the fork: the workers inherit it all
         self._pool = self._make()
@@ -107,7 +107,7 @@ class DaskExecutor:
     """Runs tasks on a Dask distributed cluster reached at `address` (tcp://host:8786, ...)."""
 
     def __init__(self, address: str, timeout_s: float = 10.0):
-        from cosim.build_fmus import ensure_fmus
+        from cosim.fmu.build import ensure_fmus
 
         try:
             from distributed import Client

@@ -186,7 +186,7 @@ def plot_pareto(table, out: Path, a: str = "time_to_target_s", b: str = "peak_wh
 
 
 def _save(fig, out: Path) -> Path:
-    from cosim.figures import save_figure
+    from cosim.analysis.figures import save_figure
 
     return save_figure(fig, out)
 

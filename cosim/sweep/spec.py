@@ -312,8 +312,8 @@ def parse(d: dict, base_dir: Path, name: str, text: str = "") -> SweepSpec:
 
 
 def check_paths(params: list[Param], overrides: list[str], where: str) -> None:
-    """Paths: the `--set` grammar (cosim.scenario.apply_overrides), each once, not also fixed in set."""
-    from cosim.scenario import SECTIONS
+    """Paths: the `--set` grammar (cosim.config.scenario.apply_overrides), each once, not also fixed in set."""
+    from cosim.config.scenario import SECTIONS
 
     fixed = {o.split("=", 1)[0].strip() for o in overrides}
     seen = set()
@@ -378,7 +378,7 @@ def _points(spec: SweepSpec) -> list[dict[str, Any]]:
 
 def _resolve_base(label: str, base_dir: Path):
     """A scenario named in a spec: a built-in name, or a file relative to the spec's folder."""
-    from cosim import scenario as scn
+    from cosim.config import scenario as scn
 
     p = Path(label)
     if p.suffix or p.exists() or (base_dir / p).exists():
@@ -394,7 +394,7 @@ def run_key(label: str, scenario: dict) -> str:
 
 def apply_point(base, overrides: list[str], point: dict[str, Any], seed: int | None):
     """The base scenario with the fixed overrides, a parameter point and a seed applied."""
-    from cosim.scenario import apply_overrides
+    from cosim.config.scenario import apply_overrides
 
     items = list(overrides) + [f"{k}={toml_literal(v)}" for k, v in point.items()]
     if seed is not None:
@@ -404,7 +404,7 @@ def apply_point(base, overrides: list[str], point: dict[str, Any], seed: int | N
 
 def bases(scenarios: list[str], overrides: list[str], base_dir: Path, where: str) -> dict:
     """Each named scenario loaded, with the fixed overrides checked on it."""
-    from cosim.scenario import apply_overrides
+    from cosim.config.scenario import apply_overrides
 
     out = {}
     for i, label in enumerate(scenarios):
@@ -426,7 +426,7 @@ def dry_run(base_scenarios: dict, overrides: list[str], params: list[Param], whe
     """Build (not run) Simulations on every scenario: with the fixed overrides alone, then with
     each parameter alone at each of its extreme values, then with every parameter at its first
     value. The master's own checks name a bad path or value; the message says which entry."""
-    from cosim.build_fmus import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
     from cosim.master import Simulation
 
     fmu_paths = fmu_paths or ensure_fmus()

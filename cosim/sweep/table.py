@@ -2,11 +2,11 @@
 
 Columns, in order: key, scenario, seed, the parameters (named by their dotted path), then
 time_to_target_s (nan: not reached), bound_s and ratio_to_bound (the causal physical bound of
-cosim.bound; nan where it is unknown), bound_prescient_s and bound_overshoot_m (the prescient bound,
+cosim.analysis.bound; nan where it is unknown), bound_prescient_s and bound_overshoot_m (the prescient bound,
 the causal bound's unavoidable overshoot), final_error_m, peak_wheel_slip, peak_slip_after_50ms,
 overshoot_m, max_lateral_m ("max |y|": distance from the start->target line), heading_excursion_rad
 (from the reference heading), given_back_m, lowest_safety_factor, longest_spin_s (the Summary's
-fields, cosim/quality.py), completed, sim_time_s, wall_time_s, rtf, error (null: none), log_path.
+fields, cosim/analysis/quality.py), completed, sim_time_s, wall_time_s, rtf, error (null: none), log_path.
 
 While a sweep runs, every finished row is appended (and flushed) to a journal beside the table,
 TABLE.rows.jsonl; a re-run reads it (and the table) and skips the keys already there, so an

@@ -86,7 +86,7 @@ def parse_tune(d: dict, base_dir: Path, name: str) -> TuneSpec:
     if metric not in METRICS:
         raise CosimError(f"tune.objective.metric: unknown metric {metric!r}; one of {', '.join(METRICS)}")
     if metric in BOUND_METRICS and not bound_available():
-        raise CosimError(f"tune.objective.metric: {metric} needs the physical bound (cosim.bound), which this "
+        raise CosimError(f"tune.objective.metric: {metric} needs the physical bound (cosim.analysis.bound), which this "
                          f"installation lacks; use time_to_target_s")
     pen = obj.get("penalties", {})
     if not isinstance(pen, dict):
@@ -99,7 +99,7 @@ def parse_tune(d: dict, base_dir: Path, name: str) -> TuneSpec:
         if not sp._is_num(w) or w < 0:
             raise CosimError(f"tune.objective.penalties.{k}: expected a weight >= 0, got {w!r}")
         if k in BOUND_METRICS and not bound_available():
-            raise CosimError(f"tune.objective.penalties.{k}: needs the physical bound (cosim.bound), not available")
+            raise CosimError(f"tune.objective.penalties.{k}: needs the physical bound (cosim.analysis.bound), not available")
         penalties[k] = float(w)
     penalties.setdefault("error", 100.0)
     lock = obj.get("lock_slip", 0.95)

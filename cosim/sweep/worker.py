@@ -81,15 +81,15 @@ _bound_cache: dict[str, tuple] = {}
 
 
 def bound_figures(scenario) -> tuple[float, float, float]:
-    """(causal, prescient, unavoidable overshoot of the causal one) of `cosim.bound.bounds`, where it
-    exists, else nan. A cosim.bound without `bounds` (an older one) gives physical_bound as the causal
+    """(causal, prescient, unavoidable overshoot of the causal one) of `cosim.analysis.bound.bounds`, where it
+    exists, else nan. A cosim.analysis.bound without `bounds` (an older one) gives physical_bound as the causal
     figure and nan for the others. Cached per worker by the scenario without its seed (the bound does
     not depend on noise): computed once per scenario per worker."""
     nan3 = (math.nan, math.nan, math.nan)
     import importlib
 
     try:
-        mod = importlib.import_module("cosim.bound")   # sys.modules' entry (a test may swap it)
+        mod = importlib.import_module("cosim.analysis.bound")   # sys.modules' entry (a test may swap it)
     except ImportError:
         return nan3
     import json
@@ -114,14 +114,14 @@ def bound_figures(scenario) -> tuple[float, float, float]:
 
 
 def physical_bound(scenario) -> float:
-    """The physical lower bound on the time to target (the causal figure of cosim.bound, where it
+    """The physical lower bound on the time to target (the causal figure of cosim.analysis.bound, where it
     exists), else nan."""
     return bound_figures(scenario)[0]
 
 
 def bound_available() -> bool:
     try:
-        import cosim.bound  # noqa: F401
+        import cosim.analysis.bound  # noqa: F401
     except ImportError:
         return False
     return True
@@ -141,7 +141,7 @@ def run_task(task: dict[str, Any], fmus: dict[str, Any]) -> dict[str, Any]:
     try:
         from cosim.errors import CosimError
         from cosim.master import Simulation
-        from cosim.scenario import from_dict
+        from cosim.config.scenario import from_dict
 
         sc = from_dict(task["scenario"], task.get("source", "<sweep>"))
         log = task.get("log")

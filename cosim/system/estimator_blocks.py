@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from cosim.errors import CosimError
-from cosim.estimator import OdometryEstimator, StateEstimate
+from observers.odometry_vision import OdometryEstimator, StateEstimate
 from cosim.motion.traction import detect_slip
 from cosim.system.block import Block, Port, choice, flag, number, take
 
@@ -67,7 +67,7 @@ class KalmanEstimator(Block):
 
 
 class OdometryEstimatorBlock(Block):
-    """estimator.kind = "odometry": encoder odometry corrected by vision (cosim.estimator)."""
+    """estimator.kind = "odometry": encoder odometry corrected by vision (observers.odometry_vision)."""
 
     inputs = KalmanEstimator.inputs
     outputs = (_ESTIMATE,)

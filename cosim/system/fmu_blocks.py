@@ -3,7 +3,7 @@ communication phase of a tick, Gauss-Seidel: the motors first (voltage, wheel sp
 plant with the motors' torques, both to t_k+1.
 
 The FMU-to-FMU part of the system is `CONNECTIONS`, the same table the SSP export writes
-(cosim/ssp.py); the exchange between the FMUs is derived from it (`FmuNetwork`).
+(cosim/fmu/ssp.py); the exchange between the FMUs is derived from it (`FmuNetwork`).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ TRACTION_METHODS = ("report", "fixed", "wheel")
 
 
 class Inputs(Block):
-    """The inputs of a run that the scenario's events change (through cosim.manipulators): the
+    """The inputs of a run that the scenario's events change (through cosim.run.manipulators): the
     planner's goal, the surface under each wheel, the external force, the imposed "error + 1"."""
 
     passive = True   # the manipulators (and scripts, between ticks) change `run_inputs`

@@ -1,6 +1,6 @@
 """Load every block's modules and compiled cores once: two ticks of each traction method without a
 log. The sweep pool runs it before it forks its workers (they inherit everything loaded); `make` runs
-it after building the FMUs (`python -m cosim.warm_up`), so that the first run of a fresh clone does not
+it after building the FMUs (`python -m cosim.run.warm_up`), so that the first run of a fresh clone does not
 compile the cores (~20 s, once; cached on disk, cosim/jit.py) inside its timed loop."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import sys
 
 
 def warm_up(fmu_paths=None) -> None:
-    from cosim.build_fmus import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
     from cosim.master import Simulation
-    from cosim.scenario import apply_overrides, load
+    from cosim.config.scenario import apply_overrides, load
 
     _drop_old_caches()
     paths = fmu_paths or ensure_fmus()

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.quality import MotionQuality
+from cosim.analysis.quality import MotionQuality
 
 
 @dataclass
@@ -22,13 +22,13 @@ class Summary:
     completed: bool
     log_path: str | None
     error: str | None = None
-    overshoot_m: float = 0.0            # past the target along the line to it (cosim.quality)
+    overshoot_m: float = 0.0            # past the target along the line to it (cosim.analysis.quality)
     max_lateral_m: float = 0.0          # off that line
     heading_excursion_rad: float = 0.0  # largest |phi - phi_ref|
     peak_slip_after_50ms: float = 0.0   # true wheel slip, after the first 50 ms
     given_back_m: float = 0.0           # largest retreat along the line (e.g. to a push)
     longest_spin_s: float = 0.0         # longest spin or lock (|true slip| > 0.5), 50 ms after the start
-                                        # and after each change of the floor (cosim.quality)
+                                        # and after each change of the floor (cosim.analysis.quality)
 
     @property
     def real_time_factor(self) -> float:
@@ -56,7 +56,7 @@ class Summary:
 
 
 class SummaryObserver:
-    """Per tick: peak wheel slip, lowest safety factor, motion quality (cosim.quality), and the time
+    """Per tick: peak wheel slip, lowest safety factor, motion quality (cosim.analysis.quality), and the time
     the robot reached its target (within 1 cm and 5 cm/s, and stayed)."""
 
     def __init__(self, blocks):

@@ -11,7 +11,7 @@ each panel's title as `foxglovePanelTitle` (Foxglove, Studio) and as `lichtblick
 (Lichtblick since 1.15 reads only that one); a Plot panel has no "title" key: the app drops it.
 `sdk_layout()` gives the same panels as a `foxglove.layouts.Layout` (the SDK's own format).
 
-    .venv/bin/python -m cosim.layout [--check]   # rewrite (or check) the layouts in foxglove/
+    .venv/bin/python -m cosim.logging.layout [--check]   # rewrite (or check) the layouts in foxglove/
 
 The report's figures: accelerations of planner, parking brake and body (fig. 4.x), planner cases and
 overshoot flags, the traction controller's safety factor and slip flags, velocities, wheel slip, the
@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import foxglove.layouts as fl
 
+from cosim.code_version import ROOT
 from cosim.logging.topics import TOPICS
 
-LAYOUT_DIR = Path(__file__).resolve().parent.parent / "foxglove"
+LAYOUT_DIR = ROOT / "foxglove"
 #: the shipped layouts: variant -> file
 LAYOUT_FILES = {"any": LAYOUT_DIR / "turtle-layout.json", "wheel": LAYOUT_DIR / "turtle-layout-wheel.json"}
 LAYOUT_FILE = LAYOUT_FILES["any"]
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         if argv == ["--check"]:
             same = path.exists() and path.read_text() == layout_text(variant)
             stale += not same
-            print(f"{path}: {'up to date' if same else 'out of date (run python -m cosim.layout)'}")
+            print(f"{path}: {'up to date' if same else 'out of date (run python -m cosim.logging.layout)'}")
         else:
             path.write_text(layout_text(variant))
             print(f"wrote {path}")

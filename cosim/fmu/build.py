@@ -29,9 +29,9 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from cosim.code_version import ROOT
 from cosim.errors import CosimError
 
-ROOT = Path(__file__).resolve().parents[1]
 FMUS_DIR = ROOT / "fmus"
 FRAMEWORK_DIR = FMUS_DIR / "framework"
 BUILD_DIR = FMUS_DIR / "build"

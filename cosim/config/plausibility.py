@@ -7,7 +7,7 @@ the range in the message, unless `--allow-unphysical` (`Simulation(..., allow_un
 The hard validity limits (a mass > 0, a probability < 1) stay where they are checked, in the
 FMUs and the master; this table is the narrower, physical one. The README lists it.
 
-Keys are the scenario's dotted names: `plant.NAME` and `motor.NAME` (FMU parameters, cosim/scenario.py),
+Keys are the scenario's dotted names: `plant.NAME` and `motor.NAME` (FMU parameters, cosim/config/scenario.py),
 `sensors.vision.*` / `sensors.accelerometer.*`, `robot.*`, `planner.a_max` / `planner.v_max`, and
 `events.KIND.FIELD` for every field of every event.
 """

@@ -1,7 +1,7 @@
 """Stop signals (Ctrl-C = SIGINT, SIGTERM, SIGHUP) at the level of the `cosim` program: one line and
 the exit code 128 + signal (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), never a traceback.
 
-Inside a run, `cosim.interrupts` holds a signal until the end of the tick (or of the start-up, or
+Inside a run, `cosim.run.interrupts` holds a signal until the end of the tick (or of the start-up, or
 of the log's finalization) and the master then raises `Interrupted`, which carries the signal and
 the run's summary. This module is the handler underneath (`install()`, from the CLI's entry point
 on): the first stop signal raises `Interrupted` once; later ones are only recorded, so a second

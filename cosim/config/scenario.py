@@ -35,10 +35,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.dotted import flatten as _flatten
+from cosim.code_version import ROOT
+from cosim.config.dotted import flatten as _flatten
 from cosim.errors import CosimError
 
-BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+BUILTIN_DIR = ROOT / "scenarios"
 
 SECTIONS = ("robot", "planner", "traction", "estimator", "control", "plant", "motor", "sensors")
 EVENT_KINDS = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from cosim.scenario import Event
+from cosim.config.scenario import Event
 
 
 @dataclass

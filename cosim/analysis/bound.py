@@ -59,7 +59,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -711,6 +710,6 @@ def oracle_overrides(sc) -> list[str]:
 def oracle_run(sc):
     """Run the oracle on the real FMUs; returns its Summary (time to target, given back, ...)."""
     from cosim.master import Simulation
-    from cosim.scenario import apply_overrides
+    from cosim.config.scenario import apply_overrides
 
     return Simulation(apply_overrides(sc, oracle_overrides(sc)), None).run()

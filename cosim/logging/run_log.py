@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 
 from cosim.errors import CosimError
-from cosim.output import OutputFile
+from cosim.run.output import OutputFile
 
 
 class RunLog:

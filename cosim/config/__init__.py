@@ -1,0 +1,1 @@
+"""Configuration: scenarios (what a run does), the plausibility ranges of their values, dotted names."""
