@@ -34,12 +34,13 @@ Per tick: one compiled core on the state arrays (cosim.jit); the filter has 3 st
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 
 import numpy as np
 
 from cosim.errors import CosimError, require_finite
+from cosim.config.physical import PLANT, plant_vec3
 from cosim.jit import njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, wrap_angle_jit
 
@@ -49,8 +50,8 @@ class FusedParams:
     """Tuning of the fused observer. Noise figures are the sensors' (design.md 5); the rest chosen."""
 
     dt: float = 1e-3                      # s
-    r_wheel: float = 0.05                 # m
-    R: tuple[float, float, float] = (0.20, 0.20, 0.20)
+    r_wheel: float = PLANT["r_wheel"]     # m
+    R: tuple[float, float, float] = plant_vec3("R")
     counts_per_rev: float = 24000.0
     acc_noise_std: float = 0.05           # m/s^2 per sample
     acc_model_std: float = 0.03           # m/s^2: mount/lever-arm/bias residual, treated as white
@@ -79,8 +80,8 @@ class FusedParams:
                                           # until issue 17, which hid a spin below 0.3 m/s (true
                                           # slip 0.6 read as 0.1): the plant's own is 0.02
     yaw_model_gain: float = 1.0           # 1: phidot predicted from the contact-force moment; 0: none
-    J_wheel: float = 0.002545             # kg m^2, wheel + reflected rotor (the plant's model)
-    J_z: float = 0.5                      # kg m^2
+    J_wheel: float = PLANT["J_wheel"]     # kg m^2, wheel + reflected rotor (the plant's model)
+    J_z: float = PLANT["J_z"]             # kg m^2
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):

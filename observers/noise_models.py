@@ -19,14 +19,16 @@ import numpy as np
 from filterpy.common import Q_continuous_white_noise
 
 from cosim.errors import CosimError, require_finite
+from cosim.config.physical import PLANT, plant_vec3
 from cosim.motion.kinematics import Kinematics
 
-#: Default accelerometer mount: 0.12 m forward, 0.05 m right, 0.10 m up. As on the real robot
-#: (report ch. 3) the sensor's x axis points along the body's z axis: pitch = -90 deg puts sensor x on
-#: body +z; the 30 deg yaw then turns the sensor's y/z axes about body z. At pitch = -90 deg roll and
-#: yaw are not separable (gimbal lock), so compare mounts by their DCM, not by rpy.
-DEFAULT_ACC_R = (0.12, -0.05, 0.10)
-DEFAULT_ACC_RPY = (0.0, -math.pi / 2.0, math.radians(30.0))
+#: Default accelerometer mount, the plant FMU's acc.r and acc.rpy: 0.12 m forward, 0.05 m right,
+#: 0.10 m up. As on the real robot (report ch. 3) the sensor's x axis points along the body's z axis:
+#: pitch = -90 deg puts sensor x on body +z; the 0.3 rad roll then turns the sensor's y/z axes about
+#: body z. At pitch = -90 deg roll and yaw are not separable (gimbal lock), so compare mounts by their
+#: DCM, not by rpy.
+DEFAULT_ACC_R = plant_vec3("acc.r")
+DEFAULT_ACC_RPY = plant_vec3("acc.rpy")
 
 
 def _positive(name: str, value) -> float:
@@ -59,8 +61,8 @@ class SensorModel:
 
     dt: float = 1e-3                        # s, encoder / accelerometer / observer period
     counts_per_rev: float = 24000.0         # encoder counts per wheel turn (2000 per motor turn x 12)
-    r_wheel: float = 0.05                   # m
-    R: tuple[float, float, float] = (0.20, 0.20, 0.20)   # m, wheel distances to the centre
+    r_wheel: float = PLANT["r_wheel"]       # m
+    R: tuple[float, float, float] = plant_vec3("R")   # m, wheel distances to the centre
     vision_std_xy: float = 0.010            # m
     vision_std_phi: float = math.radians(0.5)   # rad
     vision_latency: float = 0.070           # s (nominal; each sample carries its own t_taken)
@@ -69,7 +71,7 @@ class SensorModel:
     acc_bias_std: float = 0.10              # m/s^2, std of the constant per-axis bias
     acc_r: tuple[float, float, float] = DEFAULT_ACC_R      # m, mount position in the local frame
     acc_rpy: tuple[float, float, float] = DEFAULT_ACC_RPY  # rad, mount rotation (roll, pitch, yaw)
-    g: float = 9.81                         # m/s^2
+    g: float = PLANT["g"]                   # m/s^2
 
     def __post_init__(self):
         for name in ("dt", "counts_per_rev", "r_wheel", "vision_std_xy", "vision_std_phi",

@@ -15,12 +15,13 @@ from typing import Callable
 
 import numpy as np
 
+from cosim.config.physical import PLANT, burckhardt_peak
 from observers.accel_compensation import specific_force_sensor
 from observers.kalman import VisionSample
 from observers.noise_models import SensorModel
 
 #: Peak of the default friction curve mu(lambda) (Burckhardt, design.md 4): beyond it slip is unstable.
-STABLE_SLIP = math.log(0.875 * 23.99 / 0.355) / 23.99
+STABLE_SLIP = burckhardt_peak(PLANT["mu.c1"], PLANT["mu.c2"], PLANT["mu.c3"])[0]
 
 
 @dataclass(frozen=True)

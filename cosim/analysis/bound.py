@@ -63,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.control.allocation import Allocation, AllocationParams
+from cosim.config.physical import MOTOR, PLANT, burckhardt_peak, plant_vec3
 from cosim.errors import CosimError
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, t_in_matrix, t_out_matrix
 
@@ -76,35 +77,32 @@ T_GIVE_UP = 120.0  # s: a move that takes longer is "cannot reach"
 class Robot:
     """The plant parameters the bound needs (defaults: the FMUs' start values)."""
 
-    m: float = 30.0
-    J_z: float = 0.5
-    r_wheel: float = 0.05
-    R: tuple = (0.2, 0.2, 0.2)
-    J_wheel: float = 0.002545
-    h_cog: float = 0.12
-    c1: float = 0.875
-    c2: float = 23.99
-    c3: float = 0.355
-    g: float = 9.81
-    R_motor: float = 0.299
-    k_t: float = 30.2e-3
-    gear_ratio: float = 12.0
-    gear_efficiency: float = 0.81
-    U_max: float = 24.0
-    I_max: float = 15.0
+    m: float = PLANT["m"]
+    J_z: float = PLANT["J_z"]
+    r_wheel: float = PLANT["r_wheel"]
+    R: tuple = plant_vec3("R")
+    J_wheel: float = PLANT["J_wheel"]
+    h_cog: float = PLANT["h_cog"]
+    c1: float = PLANT["mu.c1"]
+    c2: float = PLANT["mu.c2"]
+    c3: float = PLANT["mu.c3"]
+    g: float = PLANT["g"]
+    R_motor: float = MOTOR["R"]
+    k_t: float = MOTOR["k_t"]
+    gear_ratio: float = MOTOR["gear_ratio"]
+    gear_efficiency: float = MOTOR["gear_efficiency"]
+    U_max: float = MOTOR["U_max"]
+    I_max: float = MOTOR["I_max"]
 
     @property
     def peak_slip(self) -> float:
         """Slip at the peak of mu(l) = c1 (1 - exp(-c2 l)) - c3 l on l in [0, 1]."""
-        c1, c2, c3 = self.c1, self.c2, self.c3
-        lam = math.log(c1 * c2 / c3) / c2 if c3 > 0 and c1 * c2 > c3 else 1.0
-        return min(max(lam, 0.0), 1.0)
+        return burckhardt_peak(self.c1, self.c2, self.c3)[0]
 
     @property
     def mu_peak(self) -> float:
         """Peak of mu(l) = c1 (1 - exp(-c2 l)) - c3 l on l in [0, 1]."""
-        lam = self.peak_slip
-        return self.c1 * (1.0 - math.exp(-self.c2 * lam)) - self.c3 * lam
+        return burckhardt_peak(self.c1, self.c2, self.c3)[1]
 
     def allocation(self) -> Allocation:
         return Allocation(AllocationParams(
@@ -614,7 +612,7 @@ def robot_from_scenario(sc) -> Robot:
             kw[k] = float(v)
         elif k in ("mu.c1", "mu.c2", "mu.c3"):
             kw[k[3:]] = float(v)
-    R = [float(plant.get(f"R[{i}]", 0.2)) for i in (1, 2, 3)]
+    R = [float(plant.get(f"R[{i}]", PLANT[f"R[{i}]"])) for i in (1, 2, 3)]
     kw["R"] = tuple(R)
     for k, dst in (("R", "R_motor"), ("k_t", "k_t"), ("gear_ratio", "gear_ratio"),
                    ("gear_efficiency", "gear_efficiency"), ("U_max", "U_max"), ("I_max", "I_max")):

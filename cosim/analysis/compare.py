@@ -21,13 +21,13 @@ false alarm.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from cosim.errors import CosimError
+from cosim.config.physical import PLANT, burckhardt_peak
 
 NEEDED = ("/plant/truth", "/plant/wheels", "/sensors/encoders", "/sensors/accelerometer", "/observer")
 SKIP_S = 0.1          # start-up excluded from the error figures (double differencing needs 2 ticks)
@@ -297,13 +297,12 @@ def compare_log(log: str | Path) -> Comparison:
         if col.dtype == object or not np.isfinite(col).all():
             raise CosimError(f"log: {name} has missing or non-numeric values")
     meta = summary.metadata
-    r_wheel = _param(meta, "r_wheel", 0.05)
-    R = tuple(_param(meta, f"R[{i}]", 0.2) for i in (1, 2, 3))
-    g = _param(meta, "g", 9.81)
-    c1, c2, c3 = (_param(meta, f"mu.c{i}", v) for i, v in ((1, 0.875), (2, 23.99), (3, 0.355)))
+    r_wheel, g = _param(meta, "r_wheel", PLANT["r_wheel"]), _param(meta, "g", PLANT["g"])
+    R = tuple(_param(meta, f"R[{i}]", PLANT[f"R[{i}]"]) for i in (1, 2, 3))
+    c1, c2, c3 = (_param(meta, f"mu.c{i}", PLANT[f"mu.c{i}"]) for i in (1, 2, 3))
     if not (c1 > 0 and c2 > 0 and c3 > 0 and c1 * c2 > c3):
         raise CosimError(f"log metadata: mu.c1..3 = {c1}, {c2}, {c3} has no peak (need c1 c2 > c3 > 0)")
-    stable = math.log(c1 * c2 / c3) / c2
+    stable = burckhardt_peak(c1, c2, c3)[0]
     dt = float(np.median(np.diff(t_ns))) * 1e-9
     model = SensorModel(dt=dt, r_wheel=r_wheel, R=R, g=g)
 

@@ -18,28 +18,41 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.physical import MOTOR, PLANT, plant_vec3
 from cosim.jit import njit
 from cosim.motion.kinematics import t_in_matrix, t_out_matrix
 
 
 @dataclass(frozen=True)
 class AllocationParams:
-    m: float = 30.0
-    J_z: float = 0.5
-    r_wheel: float = 0.05
-    R: tuple[float, float, float] = (0.20, 0.20, 0.20)
-    J_wheel: float = 2.5e-3
-    R_motor: float = 0.299
-    k_t: float = 30.2e-3
-    gear_ratio: float = 12.0
-    gear_efficiency: float = 0.81
-    U_max: float = 24.0
-    I_max: float = 10.0
-    # motor friction (datasheet; DCMotor's b_visc, tau_coul, w_coul): used where torque is inferred
-    # from current (`wheel_torques`); the allocation's feed-forward leaves it to the feedback
-    b_visc: float = 2.6e-6
-    tau_coul: float = 2.07e-3
-    w_coul: float = 1.0
+    """The plant's and the motors' parameters the allocation uses (defaults: the FMUs' start values,
+    cosim.config.physical)."""
+
+    m: float = PLANT["m"]
+    J_z: float = PLANT["J_z"]
+    r_wheel: float = PLANT["r_wheel"]
+    R: tuple[float, float, float] = plant_vec3("R")
+    J_wheel: float = PLANT["J_wheel"]
+    R_motor: float = MOTOR["R"]
+    k_t: float = MOTOR["k_t"]
+    gear_ratio: float = MOTOR["gear_ratio"]
+    gear_efficiency: float = MOTOR["gear_efficiency"]
+    U_max: float = MOTOR["U_max"]
+    I_max: float = MOTOR["I_max"]
+    # motor friction (DCMotor's b_visc, tau_coul, w_coul): used where torque is inferred from current
+    # (`wheel_torques`); the allocation's feed-forward leaves it to the feedback
+    b_visc: float = MOTOR["b_visc"]
+    tau_coul: float = MOTOR["tau_coul"]
+    w_coul: float = MOTOR["w_coul"]
+
+    @classmethod
+    def from_fmu(cls, plant, motor) -> "AllocationParams":
+        """From the plant's and the motor's parameters by their FMU names (a run's values in force)."""
+        return cls(m=plant["m"], J_z=plant["J_z"], r_wheel=plant["r_wheel"],
+                   R=(plant["R[1]"], plant["R[2]"], plant["R[3]"]), J_wheel=plant["J_wheel"],
+                   R_motor=motor["R"], k_t=motor["k_t"], gear_ratio=motor["gear_ratio"],
+                   gear_efficiency=motor["gear_efficiency"], U_max=motor["U_max"], I_max=motor["I_max"],
+                   b_visc=motor["b_visc"], tau_coul=motor["tau_coul"], w_coul=motor["w_coul"])
 
 
 # Parameters of the compiled kernels, one float64 array (`Allocation.k`).

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.physical import MOTOR
+
 
 @dataclass(frozen=True)
 class ControllerGains:
@@ -71,7 +73,7 @@ def loop_transfer(gains: ControllerGains, tau_e: float):
 # ~0.15 s, as much as a 1 s run without log, for every Simulation of a sweep with the same gains.
 @functools.lru_cache(maxsize=64)
 def design(natural_frequency_hz: float = 5.0, zeta: float = 0.8, ki_ratio: float = 0.2,
-           velocity_window: int = 4, tau_e: float = 0.082e-3 / 0.299, ts: float = 1e-3) -> ControllerDesign:
+           velocity_window: int = 4, tau_e: float = MOTOR["L"] / MOTOR["R"], ts: float = 1e-3) -> ControllerDesign:
     """Gains for the given natural frequency and damping, with the discrete loop's margins.
     Cached (the result is frozen): the margins cost ~0.25 s, and every run of a process designs the
     same controller."""

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from cosim.config.physical import plant_vec3
 from cosim.jit import njit
 
 SQRT3 = math.sqrt(3.0)
@@ -75,7 +76,7 @@ class Kinematics:
     Works on a single vector of shape (3,) or on stacked rows of shape (n, 3).
     """
 
-    def __init__(self, R=(0.20, 0.20, 0.20)):
+    def __init__(self, R=plant_vec3("R")):
         self.R = _check_radii(R)
         self.M = t_in_matrix(self.R)
         self.M_inv = t_out_matrix(self.R)

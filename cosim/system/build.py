@@ -117,11 +117,7 @@ class Context:
         cb.check_model_parameters(pp, mp)
         self.design = design_controller(self.controller_cfg.natural_frequency_hz, self.controller_cfg.zeta,
                                         tau_e=mp["L"] / mp["R"])
-        self.alloc = Allocation(AllocationParams(
-            m=pp["m"], J_z=pp["J_z"], r_wheel=pp["r_wheel"], R=self.R, J_wheel=pp["J_wheel"],
-            R_motor=mp["R"], k_t=mp["k_t"], gear_ratio=mp["gear_ratio"],
-            gear_efficiency=mp["gear_efficiency"], U_max=mp["U_max"], I_max=mp["I_max"],
-            b_visc=mp["b_visc"], tau_coul=mp["tau_coul"], w_coul=mp["w_coul"]))
+        self.alloc = Allocation(AllocationParams.from_fmu(pp, mp))
         self.estimator = eb.EstimatorConfig.from_section(sc.section("estimator"))
         if self.slip_test.slip_source == "observer" and self.estimator.kind != "observer":
             raise CosimError("traction.slip_source: 'observer' needs estimator.kind = 'observer'")
