@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from observers.accel_compensation import AccelCompensator, AccelMount
-from observers.kalman import KalmanObserver, ObserverParams, run_observer, steady_state_design
+from observers.kalman import KalmanObserver, ObserverParams, frames_per_tick, run_observer, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
 from observers.odometry import double_difference
 from observers.slip_detection import SlipDetector
@@ -39,15 +39,10 @@ def timed_loop(run, params, detector=None, compensator=None):
     costs = np.empty(len(run.t_ns))
     vis = np.zeros(len(run.t_ns), dtype=bool)
     f_list = run.f_sensor.tolist()          # the master's sample is a list of floats
-    vi = 0
-    for k, t in enumerate(run.t_ns):
-        batch = []
-        while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
-            batch.append(run.vision[vi])
-            vi += 1
-        vis[k] = bool(batch)
+    for k, (t, batch) in enumerate(zip(run.t_ns, frames_per_tick(run.t_ns, run.vision, run.vision_arrival_ns))):
+        vis[k] = batch is not None
         t0 = time.perf_counter()
-        e = obs.step(int(t), run.counts[k], batch or None)
+        e = obs.step(int(t), run.counts[k], batch)
         if compensator is not None:
             compensator(e, f_list[k])
         if detector is not None:
@@ -103,13 +98,9 @@ def main():
         for cal, mount in (("calibrated bias", AccelMount(bias=tuple(run.acc_bias), bias_std=0.005)),
                            ("unknown bias", AccelMount(bias_std=0.1))):
             det, obs = SlipDetector(M, mount=mount), KalmanObserver()
-            flags, vi = [], 0
-            for k, t in enumerate(run.t_ns):
-                batch = []
-                while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
-                    batch.append(run.vision[vi])
-                    vi += 1
-                flags.append(det.step(obs.step(int(t), run.counts[k], batch or None), run.f_sensor[k]).flags)
+            flags = []
+            for k, (t, batch) in enumerate(zip(run.t_ns, frames_per_tick(run.t_ns, run.vision, run.vision_arrival_ns))):
+                flags.append(det.step(obs.step(int(t), run.counts[k], batch), run.f_sensor[k]).flags)
             flags = np.array(flags)
             k_true = int(np.argmax(np.abs(run.slip).max(axis=1) > STABLE_SLIP))
             k_det = int(np.argmax(flags[:, 0]))
@@ -118,13 +109,9 @@ def main():
                   f"y flags {int(flags[:, 1].sum())}")
     for name, run in runs.items():
         det, obs = SlipDetector(M, mount=AccelMount(bias_std=0.1)), KalmanObserver()
-        n_fa, vi, worst = 0, 0, 0.0
-        for k, t in enumerate(run.t_ns):
-            batch = []
-            while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
-                batch.append(run.vision[vi])
-                vi += 1
-            r = det.step(obs.step(int(t), run.counts[k], batch or None), run.f_sensor[k])
+        n_fa, worst = 0, 0.0
+        for k, (t, batch) in enumerate(zip(run.t_ns, frames_per_tick(run.t_ns, run.vision, run.vision_arrival_ns))):
+            r = det.step(obs.step(int(t), run.counts[k], batch), run.f_sensor[k])
             n_fa += int(r.flags.any())
             worst = max(worst, float(np.abs(r.residual).max() / r.threshold[0]))
         print(f"  no slip, {name:22s}: false alarms {n_fa}, worst |residual| / threshold {worst:.2f}")

@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/check_same_results.py compare BASE.pkl   # after: prints differences
     .venv/bin/python benchmarks/check_same_results.py logs A.mcap B.mcap [--rtol 0]   # two logs
 
-Each scenario runs twice: with the full MCAP log (every message decoded and kept, numbers flattened
+Each scenario (every built-in one and the guard runs `GUARDS`: the odometry and truth estimators, the
+report's traction method, a low-friction floor) runs twice: with the full MCAP log (every message decoded and kept, numbers flattened
 per topic and field) and without a log (the summary). `compare` runs them again and prints, per
 scenario, the largest relative difference over the summaries and every logged number
 (|a - b| / max(|a|, |b|, 1e-12); booleans, strings, counts must be equal), and exits 1 if any exceeds
@@ -24,6 +25,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 SKIP_SUMMARY = {"wall_time_s", "log_path"}
+#: Guard runs beside the built-in scenarios: the paths no built-in scenario takes (name -> base, --set).
+GUARDS = {
+    "x-move:odometry": ("x-move", ["estimator.kind=odometry"]),
+    "push:truth": ("push", ["estimator.kind=truth"]),
+    "wet-patch:report": ("wet-patch", ["traction.method=report", "planner.mode=report"]),
+    "sprint:mu0.4": ("sprint", ["plant.mu.c1=0.4"]),
+}
 
 
 def _flatten(prefix, value, out):
@@ -54,13 +62,15 @@ def log_values(path) -> tuple[dict, dict]:
 def run_one(name: str) -> dict:
     import dataclasses
 
-    from cosim.api import Simulation, load_scenario
+    from cosim.api import Simulation
+    from cosim.config.scenario import variant
 
+    base, sets = GUARDS.get(name, (name, []))
     with tempfile.TemporaryDirectory(prefix="same-") as tmp:
-        path = Path(tmp) / f"{name}.mcap"
-        s_log = Simulation(load_scenario(name), path).run()
+        path = Path(tmp) / "run.mcap"
+        s_log = Simulation(variant(base, sets), path).run()
         values, times = log_values(path)
-    s_nolog = Simulation(load_scenario(name), None).run()
+    s_nolog = Simulation(variant(base, sets), None).run()
     summ = {}
     for tag, s in (("log", s_log), ("nolog", s_nolog)):
         for k, v in dataclasses.asdict(s).items():
@@ -112,7 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("file")
     ap.add_argument("other", nargs="?", help="logs: the second log")
     ap.add_argument("--rtol", type=float, default=1e-9)
-    ap.add_argument("--only", nargs="*", help="scenario names (default: all built-in)")
+    ap.add_argument("--only", nargs="*", help="scenario names (default: all built-in and the guard runs)")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
     if args.action == "logs":   # two logs of the same scenario and seed, e.g. from two checkouts
@@ -126,7 +136,7 @@ def main(argv=None) -> int:
         return 0 if same else 1
     from cosim.config.scenario import builtin_names
 
-    names = args.only or list(builtin_names())
+    names = args.only or list(builtin_names()) + list(GUARDS)
     with ProcessPoolExecutor(args.jobs) as ex:
         results = dict(zip(names, ex.map(run_one, names)))
     if args.action == "save":

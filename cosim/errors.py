@@ -21,5 +21,19 @@ def require_finite(name: str, value: float) -> float:
     return v
 
 
+def require_vec3(name: str, value, positive: str = "") -> tuple[float, float, float]:
+    """Three finite numbers as a tuple of floats, else CosimError naming the field (each element as
+    name[i], 1-based). positive: if given, every element must be > 0 and the message says why, e.g.
+    "stds > 0"."""
+    try:
+        items = list(value)
+    except TypeError:
+        raise CosimError(f"{name}: expected three numbers, got {value!r}") from None
+    vals = tuple(require_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(items))
+    if len(vals) != 3 or (positive and min(vals) <= 0.0):
+        raise CosimError(f"{name}: expected three numbers{f' ({positive})' if positive else ''}, got {value!r}")
+    return vals
+
+
 class RunError(CosimError):
     """The input was fine but the run failed (an FMU error, a full disk): exit code 1, not 2."""

@@ -32,3 +32,40 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 def njit(fn):
     """Compile `fn` (lazily, cached on disk) with the project's options."""
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def layout(doc: str, **sizes: int):
+    """The layout of one state or parameter array of a compiled core, declared once as names and
+    sizes in order: layout("fused observer floats", X=3, P=9) gives a named tuple of the offsets
+    (X=0, P=3) and `size` (12), the array's length. The cores index with it (`s[L.P + i]`); numba
+    freezes a global named tuple as constants, so it costs what hand-numbered offsets did, and adding
+    a field cannot shift another one by mistake."""
+    from collections import namedtuple
+
+    offsets, n = [], 0
+    for name, size in sizes.items():
+        if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+            raise ValueError(f"layout {doc!r}: field {name} needs a size >= 1, got {size!r}")
+        offsets.append(n)
+        n += size
+    return namedtuple("Layout", [*sizes, "size"])(*offsets, n)
+
+
+def pack(lay, **values):
+    """A float64 array of layout `lay` from every field by name (a number, or a sequence of the
+    field's size): a field missing, unknown or of the wrong size is a ValueError, never a shifted
+    array."""
+    import numpy as np
+
+    names = lay._fields[:-1]
+    missing, unknown = [n for n in names if n not in values], [n for n in values if n not in names]
+    if missing or unknown:
+        raise ValueError(f"pack: missing {missing}, unknown {unknown}")
+    out = np.zeros(lay.size)
+    ends = [*lay[1:-1], lay.size]
+    for name, start, end in zip(names, lay[:-1], ends):
+        v = np.asarray(values[name], dtype=float).ravel()
+        if v.size != end - start:
+            raise ValueError(f"pack: {name} has {v.size} values, its field {end - start}")
+        out[start:end] = v
+    return out

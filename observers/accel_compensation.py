@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.errors import CosimError
-from observers.noise_models import DEFAULT_ACC_R, DEFAULT_ACC_RPY, _vec3
+from cosim.errors import CosimError, require_vec3
+from cosim.jit import layout, njit, pack
+from observers.noise_models import DEFAULT_ACC_R, DEFAULT_ACC_RPY
 
 
 def mount_dcm(rpy) -> np.ndarray:
     """C = Rz(yaw) Ry(pitch) Rx(roll), sensor frame -> body frame, rpy = (roll, pitch, yaw) in rad."""
-    roll, pitch, yaw = _vec3("rpy", rpy)
+    roll, pitch, yaw = require_vec3("rpy", rpy)
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -86,11 +87,31 @@ class AccelMount:
     bias_std: float = 0.10
 
     def __post_init__(self):
-        object.__setattr__(self, "r", _vec3("r", self.r))
-        object.__setattr__(self, "rpy", _vec3("rpy", self.rpy))
-        object.__setattr__(self, "bias", _vec3("bias", self.bias))
+        object.__setattr__(self, "r", require_vec3("r", self.r))
+        object.__setattr__(self, "rpy", require_vec3("rpy", self.rpy))
+        object.__setattr__(self, "bias", require_vec3("bias", self.bias))
         if not (math.isfinite(self.bias_std) and self.bias_std >= 0.0):
             raise CosimError(f"bias_std: expected a finite value >= 0, got {self.bias_std!r}")
+
+
+#: The mount as a compiled kernel reads it (the first fields of any array passed to `compensate_core`):
+#: C row-major, bias, r.
+MOUNT_FIELDS = {"C": 9, "BIAS": 3, "R": 3}
+MOUNT = layout("accelerometer mount", **MOUNT_FIELDS)
+
+
+@njit
+def compensate_core(k, f0, f1, f2, phidot, phiddot):
+    """The compensation of one raw sample, the one implementation (`AccelCompensator.compensate_one`,
+    the slip detector's kernel); k starts with the fields of `MOUNT`. Returns the local (ax, ay) at
+    the centre and the vertical (C (f - bias))_z."""
+    c, b = MOUNT.C, MOUNT.BIAS
+    f0, f1, f2 = f0 - k[b], f1 - k[b + 1], f2 - k[b + 2]
+    rx, ry = k[MOUNT.R], k[MOUNT.R + 1]
+    w2 = phidot * phidot
+    return (k[c] * f0 + k[c + 1] * f1 + k[c + 2] * f2 - (-phiddot * ry - w2 * rx),
+            k[c + 3] * f0 + k[c + 4] * f1 + k[c + 5] * f2 - (phiddot * rx - w2 * ry),
+            k[c + 6] * f0 + k[c + 7] * f1 + k[c + 8] * f2)
 
 
 class AccelCompensator:
@@ -106,28 +127,21 @@ class AccelCompensator:
         self.bias = np.array(self.mount.bias)
         self.r = np.array(self.mount.r)
         self.g = g
-        # The same numbers as floats for `compensate_one`: numpy costs ~1 us a call on 3-vectors.
-        self._Cf = tuple(tuple(float(v) for v in row) for row in self.C)
-        self._bf = tuple(float(v) for v in self.bias)
-        self._rf = tuple(float(v) for v in self.r)
+        #: The mount as the compiled kernel's parameters (`compensate_core`, layout `MOUNT`).
+        self.k = pack(MOUNT, C=self.C, BIAS=self.bias, R=self.r)
 
     def compensate_one(self, f_sensor, phidot: float, phiddot: float) -> tuple[float, float, float]:
         """One sample (three numbers) -> (ax_l, ay_l, vertical residual) as floats: the per-tick path,
         the same arithmetic as `compensate` without numpy."""
         try:
-            f0, f1, f2 = (float(f_sensor[0]) - self._bf[0], float(f_sensor[1]) - self._bf[1],
-                          float(f_sensor[2]) - self._bf[2])
+            f0, f1, f2 = float(f_sensor[0]), float(f_sensor[1]), float(f_sensor[2])
             ok = len(f_sensor) == 3 and math.isfinite(f0 + f1 + f2)
         except (TypeError, ValueError, IndexError):
             ok = False
         if not ok:
             raise CosimError(f"f_sensor: expected three finite values, got {f_sensor!r}")
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self._Cf
-        rx, ry, _ = self._rf
-        w2 = phidot * phidot
-        return (c00 * f0 + c01 * f1 + c02 * f2 - (-phiddot * ry - w2 * rx),
-                c10 * f0 + c11 * f1 + c12 * f2 - (phiddot * rx - w2 * ry),
-                c20 * f0 + c21 * f1 + c22 * f2 - self.g)
+        ax, ay, fz = compensate_core(self.k, f0, f1, f2, float(phidot), float(phiddot))
+        return ax, ay, fz - self.g
 
     def compensate(self, f_sensor, phidot, phiddot) -> np.ndarray:
         """(..., 3) raw samples -> (..., 3): ax_l, ay_l at the centre and the vertical residual."""

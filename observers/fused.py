@@ -39,9 +39,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cosim.errors import CosimError, require_finite
+from cosim.errors import CosimError, require_finite, require_vec3
 from cosim.config.physical import PLANT, plant_vec3
-from cosim.jit import njit
+from cosim.jit import layout, njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, wrap_angle_jit
 
 
@@ -88,12 +88,7 @@ class FusedParams:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("R", "initial_pose"):
-                try:
-                    vals = tuple(require_finite(f"fused.{f.name}[{i + 1}]", x) for i, x in enumerate(v))
-                except TypeError:
-                    raise CosimError(f"fused.{f.name}: expected three numbers, got {v!r}") from None
-                if len(vals) != 3 or (f.name == "R" and min(vals) <= 0):
-                    raise CosimError(f"fused.{f.name}: expected three numbers (R > 0), got {v!r}")
+                vals = require_vec3(f"fused.{f.name}", v, "R > 0" if f.name == "R" else "")
                 object.__setattr__(self, f.name, vals)
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -141,13 +136,12 @@ class FusedEstimate:
 
 
 # State layout of the compiled core (`_fused_step`, `_fused_vision`): one float64 and one int64 array.
-_X, _P, _DR, _OFF, _CNT, _RIMF, _GNDF, _RIMA, _FORCE = 0, 3, 12, 15, 18, 21, 24, 27, 30
-_WPREV, _WDD, _AG, _NF = 33, 34, 35, 37
-_TICK, _T0, _GATED, _INSIDE, _OUT, _GTICKS, _VUSED, _VREJ, _NI = 0, 1, 2, 5, 8, 11, 14, 15, 16
+_FS = layout("fused observer floats", X=3, P=9, DR=3, OFF=3, CNT=3, RIMF=3, GNDF=3, RIMA=3, FORCE=3,
+             WPREV=1, WDD=1, AG=2)
+_NS = layout("fused observer ints", TICK=1, T0=1, GATED=3, INSIDE=3, OUT=3, GTICKS=3, VUSED=1, VREJ=1)
 # parameters (float64 array)
-(_K_DT, _K_RW, _K_R, _K_Q, _K_RMEAS, _K_QV, _K_QW, _K_MU0, _K_SPM, _K_GS, _K_GA, _K_GG, _K_REJ, _K_GRIM,
- _K_YAW, _K_JW, _K_JZ, _K_D, _K_VG, _K_VVG, _K_VRATE, _K_EPS, _K_DTNS, _K_VAR, _NK) = (
-    0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 25, 26, 27, 28, 29, 30, 33)
+_K = layout("fused observer parameters", DT=1, RW=1, R=3, Q=1, RMEAS=1, QV=1, QW=1, MU0=1, SPM=1, GS=1,
+            GA=1, GG=1, REJ=1, GRIM=1, YAW=1, JW=1, JZ=1, D=6, VG=1, VVG=1, VRATE=1, EPS=1, DTNS=1, VAR=3)
 
 
 @njit
@@ -156,94 +150,94 @@ def _fused_step(f, n, hist, k, t_ns, c0, c1, c2, ax_l, ay_l, mu0, mu1, mu2, has_
     """One tick of the fused observer on its state (f floats, n ints, hist the dead-reckoning ring);
     writes this tick's innovations and, if `estimate` (no vision frame to apply first), the estimate
     into out (`_fused_estimate`'s layout). See the module docstring for the equations."""
-    dt = k[_K_DT]
-    if n[_TICK] < 0:
-        n[_T0], n[_TICK] = t_ns, 0
-        f[_CNT], f[_CNT + 1], f[_CNT + 2] = c0, c1, c2
+    dt = k[_K.DT]
+    if n[_NS.TICK] < 0:
+        n[_NS.T0], n[_NS.TICK] = t_ns, 0
+        f[_FS.CNT], f[_FS.CNT + 1], f[_FS.CNT + 2] = c0, c1, c2
         innov0 = innov1 = innov2 = 0.0
     else:
-        n[_TICK] += 1
-        phi = f[_DR + 2] - f[_OFF + 2]
+        n[_NS.TICK] += 1
+        phi = f[_FS.DR + 2] - f[_FS.OFF + 2]
         c, s = math.cos(phi), math.sin(phi)
         agx, agy = c * ax_l - s * ay_l, s * ax_l + c * ay_l
         # predict
-        f[_X] += agx * dt
-        f[_X + 1] += agy * dt
+        f[_FS.X] += agx * dt
+        f[_FS.X + 1] += agy * dt
         if has_tau:
-            r, Jw = k[_K_RW], k[_K_JW]
+            r, Jw = k[_K.RW], k[_K.JW]
             alpha = 0.0
             for i in range(3):
                 tau = tau0 if i == 0 else (tau1 if i == 1 else tau2)
-                F = (tau - Jw * f[_RIMA + i] / r) / r
-                f[_FORCE + i] = F
-                alpha += k[_K_R + i] * F
-            f[_X + 2] += k[_K_YAW] * alpha / k[_K_JZ] * dt
-        f[_P] += k[_K_QV]
-        f[_P + 4] += k[_K_QV]
-        f[_P + 8] += k[_K_QW]
+                F = (tau - Jw * f[_FS.RIMA + i] / r) / r
+                f[_FS.FORCE + i] = F
+                alpha += k[_K.R + i] * F
+            f[_FS.X + 2] += k[_K.YAW] * alpha / k[_K.JZ] * dt
+        f[_FS.P] += k[_K.QV]
+        f[_FS.P + 4] += k[_K.QV]
+        f[_FS.P + 8] += k[_K.QW]
         # rim speeds over the tick, compared at mid-tick
-        qd = k[_K_Q] / dt
-        z0, z1, z2 = (c0 - f[_CNT]) * qd, (c1 - f[_CNT + 1]) * qd, (c2 - f[_CNT + 2]) * qd
-        f[_CNT], f[_CNT + 1], f[_CNT + 2] = c0, c1, c2
+        qd = k[_K.Q] / dt
+        z0, z1, z2 = (c0 - f[_FS.CNT]) * qd, (c1 - f[_FS.CNT + 1]) * qd, (c2 - f[_FS.CNT + 2]) * qd
+        f[_FS.CNT], f[_FS.CNT + 1], f[_FS.CNT + 2] = c0, c1, c2
         half = 0.5 * dt
-        vmx, vmy = f[_X] - agx * half, f[_X + 1] - agy * half
+        vmx, vmy = f[_FS.X] - agx * half, f[_FS.X + 1] - agy * half
         innov0 = innov1 = innov2 = 0.0
-        g = k[_K_GRIM]
+        g = k[_K.GRIM]
         for i in range(3):
             zi = z0 if i == 0 else (z1 if i == 1 else z2)
             mu = mu0 if i == 0 else (mu1 if i == 1 else mu2)
-            dx, dy = k[_K_D + 2 * i], k[_K_D + 2 * i + 1]
-            h0, h1, h2 = dx * c - dy * s, dx * s + dy * c, k[_K_R + i]
-            nu = zi - (h0 * vmx + h1 * vmy + h2 * f[_X + 2])
-            Ph0 = f[_P] * h0 + f[_P + 1] * h1 + f[_P + 2] * h2
-            Ph1 = f[_P + 3] * h0 + f[_P + 4] * h1 + f[_P + 5] * h2
-            Ph2 = f[_P + 6] * h0 + f[_P + 7] * h1 + f[_P + 8] * h2
-            u = mu - k[_K_MU0]
-            ls = k[_K_SPM] * u * zi if u > 0.0 else 0.0
-            S = h0 * Ph0 + h1 * Ph1 + h2 * Ph2 + k[_K_RMEAS] + ls * ls
+            dx, dy = k[_K.D + 2 * i], k[_K.D + 2 * i + 1]
+            h0, h1, h2 = dx * c - dy * s, dx * s + dy * c, k[_K.R + i]
+            nu = zi - (h0 * vmx + h1 * vmy + h2 * f[_FS.X + 2])
+            Ph0 = f[_FS.P] * h0 + f[_FS.P + 1] * h1 + f[_FS.P + 2] * h2
+            Ph1 = f[_FS.P + 3] * h0 + f[_FS.P + 4] * h1 + f[_FS.P + 5] * h2
+            Ph2 = f[_FS.P + 6] * h0 + f[_FS.P + 7] * h1 + f[_FS.P + 8] * h2
+            u = mu - k[_K.MU0]
+            ls = k[_K.SPM] * u * zi if u > 0.0 else 0.0
+            S = h0 * Ph0 + h1 * Ph1 + h2 * Ph2 + k[_K.RMEAS] + ls * ls
             if i == 0:
                 innov0 = nu
             elif i == 1:
                 innov1 = nu
             else:
                 innov2 = nu
-            rf = f[_RIMF + i] + g * (zi - f[_RIMF + i])
-            f[_RIMA + i] += g * ((rf - f[_RIMF + i]) / dt - f[_RIMA + i])
-            f[_RIMF + i] = rf
-            gate = k[_K_GS] * math.sqrt(S) + k[_K_GA] + k[_K_GG] * n[_OUT + i] * dt
+            rf = f[_FS.RIMF + i] + g * (zi - f[_FS.RIMF + i])
+            f[_FS.RIMA + i] += g * ((rf - f[_FS.RIMF + i]) / dt - f[_FS.RIMA + i])
+            f[_FS.RIMF + i] = rf
+            gate = k[_K.GS] * math.sqrt(S) + k[_K.GA] + k[_K.GG] * n[_NS.OUT + i] * dt
             if abs(nu) <= gate:
-                n[_INSIDE + i] += 1
-                if n[_GATED + i] != 0 and n[_INSIDE + i] >= k[_K_REJ]:
-                    n[_GATED + i] = 0
+                n[_NS.INSIDE + i] += 1
+                if n[_NS.GATED + i] != 0 and n[_NS.INSIDE + i] >= k[_K.REJ]:
+                    n[_NS.GATED + i] = 0
             else:
-                n[_INSIDE + i] = 0
-                n[_GATED + i] = 1
-            if n[_GATED + i] != 0:
-                n[_GTICKS + i] += 1
-                n[_OUT + i] += 1
+                n[_NS.INSIDE + i] = 0
+                n[_NS.GATED + i] = 1
+            if n[_NS.GATED + i] != 0:
+                n[_NS.GTICKS + i] += 1
+                n[_NS.OUT + i] += 1
                 continue
-            n[_OUT + i] = 0
+            n[_NS.OUT + i] = 0
             K0, K1, K2 = Ph0 / S, Ph1 / S, Ph2 / S
-            f[_X] += K0 * nu
-            f[_X + 1] += K1 * nu
-            f[_X + 2] += K2 * nu
+            f[_FS.X] += K0 * nu
+            f[_FS.X + 1] += K1 * nu
+            f[_FS.X + 2] += K2 * nu
             vmx += K0 * nu
             vmy += K1 * nu
             for a in range(3):
                 Ka = K0 if a == 0 else (K1 if a == 1 else K2)
-                f[_P + 3 * a] -= Ka * Ph0
-                f[_P + 3 * a + 1] -= Ka * Ph1
-                f[_P + 3 * a + 2] -= Ka * Ph2
+                f[_FS.P + 3 * a] -= Ka * Ph0
+                f[_FS.P + 3 * a + 1] -= Ka * Ph1
+                f[_FS.P + 3 * a + 2] -= Ka * Ph2
         # dead reckoning
-        f[_DR] += f[_X] * dt
-        f[_DR + 1] += f[_X + 1] * dt
-        f[_DR + 2] += f[_X + 2] * dt
-        f[_WDD] += 0.02 * ((f[_X + 2] - f[_WPREV]) / dt - f[_WDD])
-        f[_WPREV] = f[_X + 2]
-        f[_AG], f[_AG + 1] = agx, agy
-    j = n[_TICK] % hist.shape[0]
-    hist[j, 0], hist[j, 1], hist[j, 2] = f[_DR], f[_DR + 1], f[_DR + 2]
-    out[_E_INNOV], out[_E_INNOV + 1], out[_E_INNOV + 2] = innov0, innov1, innov2
+        f[_FS.DR] += f[_FS.X] * dt
+        f[_FS.DR + 1] += f[_FS.X + 1] * dt
+        f[_FS.DR + 2] += f[_FS.X + 2] * dt
+        f[_FS.WDD] += 0.02 * ((f[_FS.X + 2] - f[_FS.WPREV]) / dt - f[_FS.WDD])
+        f[_FS.WPREV] = f[_FS.X + 2]
+        f[_FS.AG], f[_FS.AG + 1] = agx, agy
+    j = n[_NS.TICK] % hist.shape[0]
+    hist[j, 0], hist[j, 1], hist[j, 2] = f[_FS.DR], f[_FS.DR + 1], f[_FS.DR + 2]
+    out[_E.INNOV], out[_E.INNOV + 1], out[_E.INNOV + 2] = innov0, innov1, innov2
     if estimate:
         _fused_estimate(f, n, k, out)
 
@@ -251,63 +245,63 @@ def _fused_step(f, n, hist, k, t_ns, c0, c1, c2, ax_l, ay_l, mu0, mu1, mu2, has_
 # Output layout of `_fused_estimate` (float64): x y phi vx vy phidot ax ay phiddot, var (9),
 # a_local (2), var_a_local (2), offset (3), rim (3), ground (3), slip (3), gated (3), innovation (3),
 # force (3).
-_E_VAR, _E_AL, _E_VAL, _E_OFF, _E_RIM, _E_GND, _E_SLIP, _E_GATED, _E_INNOV, _E_FORCE, _NE = (
-    9, 18, 20, 22, 25, 28, 31, 34, 37, 40, 43)
+_E = layout("fused estimate", STATE=9, VAR=9, AL=2, VAL=2, OFF=3, RIM=3, GND=3, SLIP=3, GATED=3, INNOV=3,
+            FORCE=3)
 
 
 @njit
 def _fused_estimate(f, n, k, out):
     """The estimate from the state into out (also steps the contact-point speeds' low-pass)."""
-    phi = f[_DR + 2] - f[_OFF + 2]
+    phi = f[_FS.DR + 2] - f[_FS.OFF + 2]
     c, s = math.cos(phi), math.sin(phi)
-    g = k[_K_GRIM]
+    g = k[_K.GRIM]
     for i in range(3):
-        dx, dy = k[_K_D + 2 * i], k[_K_D + 2 * i + 1]
-        vi = (dx * c - dy * s) * f[_X] + (dx * s + dy * c) * f[_X + 1] + k[_K_R + i] * f[_X + 2]
-        rim = f[_RIMF + i]
-        out[_E_GND + i] = vi
-        gf = f[_GNDF + i] + g * (vi - f[_GNDF + i])
-        f[_GNDF + i] = gf
-        out[_E_SLIP + i] = (rim - gf) / max(abs(rim), abs(gf), k[_K_EPS])
-        out[_E_RIM + i] = rim
-        out[_E_GATED + i] = n[_GATED + i]
-        out[_E_FORCE + i] = f[_FORCE + i]
-        out[_E_OFF + i] = f[_OFF + i]
-    agx, agy = f[_AG], f[_AG + 1]
-    va, vxy, vphi = k[_K_VAR], k[_K_VAR + 1], k[_K_VAR + 2]
-    out[0], out[1], out[2] = f[_DR] - f[_OFF], f[_DR + 1] - f[_OFF + 1], phi
-    out[3], out[4], out[5] = f[_X], f[_X + 1], f[_X + 2]
-    out[6], out[7], out[8] = agx, agy, f[_WDD]
-    out[_E_VAR], out[_E_VAR + 1], out[_E_VAR + 2] = vxy, vxy, vphi
-    out[_E_VAR + 3], out[_E_VAR + 4], out[_E_VAR + 5] = f[_P], f[_P + 4], f[_P + 8]
-    out[_E_VAR + 6], out[_E_VAR + 7], out[_E_VAR + 8] = va, va, 1.0
-    out[_E_AL], out[_E_AL + 1] = c * agx + s * agy, -s * agx + c * agy
-    out[_E_VAL], out[_E_VAL + 1] = va, va
+        dx, dy = k[_K.D + 2 * i], k[_K.D + 2 * i + 1]
+        vi = (dx * c - dy * s) * f[_FS.X] + (dx * s + dy * c) * f[_FS.X + 1] + k[_K.R + i] * f[_FS.X + 2]
+        rim = f[_FS.RIMF + i]
+        out[_E.GND + i] = vi
+        gf = f[_FS.GNDF + i] + g * (vi - f[_FS.GNDF + i])
+        f[_FS.GNDF + i] = gf
+        out[_E.SLIP + i] = (rim - gf) / max(abs(rim), abs(gf), k[_K.EPS])
+        out[_E.RIM + i] = rim
+        out[_E.GATED + i] = n[_NS.GATED + i]
+        out[_E.FORCE + i] = f[_FS.FORCE + i]
+        out[_E.OFF + i] = f[_FS.OFF + i]
+    agx, agy = f[_FS.AG], f[_FS.AG + 1]
+    va, vxy, vphi = k[_K.VAR], k[_K.VAR + 1], k[_K.VAR + 2]
+    out[0], out[1], out[2] = f[_FS.DR] - f[_FS.OFF], f[_FS.DR + 1] - f[_FS.OFF + 1], phi
+    out[3], out[4], out[5] = f[_FS.X], f[_FS.X + 1], f[_FS.X + 2]
+    out[6], out[7], out[8] = agx, agy, f[_FS.WDD]
+    out[_E.VAR], out[_E.VAR + 1], out[_E.VAR + 2] = vxy, vxy, vphi
+    out[_E.VAR + 3], out[_E.VAR + 4], out[_E.VAR + 5] = f[_FS.P], f[_FS.P + 4], f[_FS.P + 8]
+    out[_E.VAR + 6], out[_E.VAR + 7], out[_E.VAR + 8] = va, va, 1.0
+    out[_E.AL], out[_E.AL + 1] = c * agx + s * agy, -s * agx + c * agy
+    out[_E.VAL], out[_E.VAL + 1] = va, va
 
 
 @njit
 def _fused_vision(f, n, hist, k, x, y, phi, t_taken_ns):
     """A frame taken at t_taken_ns: the offset's alpha-beta update against the dead reckoning then.
     Returns False if the frame is outside the buffer (rejected)."""
-    j = (t_taken_ns - n[_T0]) // int(k[_K_DTNS])
+    j = (t_taken_ns - n[_NS.T0]) // int(k[_K.DTNS])
     nh = hist.shape[0]
-    if j < 0 or j <= n[_TICK] - nh or j > n[_TICK]:
-        n[_VREJ] += 1
+    if j < 0 or j <= n[_NS.TICK] - nh or j > n[_NS.TICK]:
+        n[_NS.VREJ] += 1
         return False
     jj = j % nh
-    g = k[_K_VG]
-    e0 = (hist[jj, 0] - x) - f[_OFF]
-    e1 = (hist[jj, 1] - y) - f[_OFF + 1]
-    e2 = wrap_angle_jit((hist[jj, 2] - phi) - f[_OFF + 2])
+    g = k[_K.VG]
+    e0 = (hist[jj, 0] - x) - f[_FS.OFF]
+    e1 = (hist[jj, 1] - y) - f[_FS.OFF + 1]
+    e2 = wrap_angle_jit((hist[jj, 2] - phi) - f[_FS.OFF + 2])
     # alpha-beta on the offset: a steadily growing offset is a velocity error
-    gv = k[_K_VVG] * k[_K_VRATE]
-    f[_OFF] += g * e0
-    f[_X] -= gv * e0
-    f[_OFF + 1] += g * e1
-    f[_X + 1] -= gv * e1
-    f[_OFF + 2] += g * e2
-    f[_X + 2] -= gv * e2
-    n[_VUSED] += 1
+    gv = k[_K.VVG] * k[_K.VRATE]
+    f[_FS.OFF] += g * e0
+    f[_FS.X] -= gv * e0
+    f[_FS.OFF + 1] += g * e1
+    f[_FS.X + 1] -= gv * e1
+    f[_FS.OFF + 2] += g * e2
+    f[_FS.X + 2] -= gv * e2
+    n[_NS.VUSED] += 1
     return True
 
 
@@ -323,46 +317,46 @@ class FusedObserver:
         q = 2.0 * math.pi * p.r_wheel / p.counts_per_rev     # rim length of one count (m)
         r_meas = 2.0 * (q / p.dt) ** 2 / 12.0                 # two quantized counts per speed
         qa = (p.acc_noise_std ** 2 + p.acc_model_std ** 2) * p.dt * p.dt
-        k = np.zeros(_NK)
-        k[_K_DT], k[_K_RW], k[_K_R:_K_R + 3], k[_K_Q], k[_K_RMEAS] = p.dt, p.r_wheel, p.R, q, r_meas
-        k[_K_QV], k[_K_QW] = qa, (p.phiddot_std * p.dt) ** 2   # (rad/s)^2 per tick
-        k[_K_MU0], k[_K_SPM], k[_K_GS], k[_K_GA], k[_K_GG] = (p.slip_mu0, p.slip_per_mu, p.gate_sigma,
+        k = np.zeros(_K.size)
+        k[_K.DT], k[_K.RW], k[_K.R:_K.R + 3], k[_K.Q], k[_K.RMEAS] = p.dt, p.r_wheel, p.R, q, r_meas
+        k[_K.QV], k[_K.QW] = qa, (p.phiddot_std * p.dt) ** 2   # (rad/s)^2 per tick
+        k[_K.MU0], k[_K.SPM], k[_K.GS], k[_K.GA], k[_K.GG] = (p.slip_mu0, p.slip_per_mu, p.gate_sigma,
                                                               p.gate_abs, p.gate_growth)
-        k[_K_REJ], k[_K_GRIM] = p.rejoin_ticks, p.dt / (p.rim_filter_s + p.dt)
-        k[_K_YAW], k[_K_JW], k[_K_JZ] = p.yaw_model_gain, p.J_wheel, p.J_z
-        k[_K_D:_K_D + 6] = [float(v) for row in DRIVE_DIRECTIONS for v in row]
-        k[_K_VG], k[_K_VVG], k[_K_VRATE], k[_K_EPS] = p.vision_gain, p.vision_vel_gain, p.vision_rate, p.slip_v_eps
-        k[_K_DTNS] = round(p.dt * 1e9)
-        k[_K_VAR:_K_VAR + 3] = (p.acc_noise_std ** 2 + p.acc_model_std ** 2,
+        k[_K.REJ], k[_K.GRIM] = p.rejoin_ticks, p.dt / (p.rim_filter_s + p.dt)
+        k[_K.YAW], k[_K.JW], k[_K.JZ] = p.yaw_model_gain, p.J_wheel, p.J_z
+        k[_K.D:_K.D + 6] = [float(v) for row in DRIVE_DIRECTIONS for v in row]
+        k[_K.VG], k[_K.VVG], k[_K.VRATE], k[_K.EPS] = p.vision_gain, p.vision_vel_gain, p.vision_rate, p.slip_v_eps
+        k[_K.DTNS] = round(p.dt * 1e9)
+        k[_K.VAR:_K.VAR + 3] = (p.acc_noise_std ** 2 + p.acc_model_std ** 2,
                                 p.vision_std_xy ** 2 * p.vision_gain / 2.0,
                                 math.radians(0.5) ** 2 * p.vision_gain / 2.0)
         self._k = k
-        self._f = f = np.zeros(_NF)
-        f[_P:_P + 9] = (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-3)
-        f[_DR:_DR + 3] = p.initial_pose      # dead-reckoned pose
-        self._n = n = np.zeros(_NI, dtype=np.int64)
-        n[_TICK] = -1
+        self._f = f = np.zeros(_FS.size)
+        f[_FS.P:_FS.P + 9] = (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-3)
+        f[_FS.DR:_FS.DR + 3] = p.initial_pose      # dead-reckoned pose
+        self._n = n = np.zeros(_NS.size, dtype=np.int64)
+        n[_NS.TICK] = -1
         nh = max(2, int(round(p.buffer_time / p.dt)) + 1)
         self._hist = np.empty((nh, 3))
         self._hist[:] = p.initial_pose
-        self._out = np.zeros(_NE)
+        self._out = np.zeros(_E.size)
 
     # views of the state, for the master and the tests (plain lists)
     @property
     def _rim_f(self) -> list:
-        return self._f[_RIMF:_RIMF + 3].tolist()
+        return self._f[_FS.RIMF:_FS.RIMF + 3].tolist()
 
     @property
     def vision_used(self) -> int:
-        return int(self._n[_VUSED])
+        return int(self._n[_NS.VUSED])
 
     @property
     def vision_rejected(self) -> int:
-        return int(self._n[_VREJ])
+        return int(self._n[_NS.VREJ])
 
     @property
     def gated_ticks(self) -> list:
-        return self._n[_GTICKS:_GTICKS + 3].tolist()
+        return self._n[_NS.GTICKS:_NS.GTICKS + 3].tolist()
 
     def step(self, t_ns: int, counts, vision, a_local_acc, mu_used=(0.0, 0.0, 0.0),
              tau_wheel=None) -> FusedEstimate:
@@ -380,9 +374,9 @@ class FusedObserver:
             _fused_estimate(f, n, self._k, out)   # the estimate after the frames (offset, velocity)
         e = out.tolist()
         return FusedEstimate(
-            int(t_ns), e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], tuple(e[_E_VAR:_E_AL]),
-            (e[_E_AL], e[_E_AL + 1]), (e[_E_VAL], e[_E_VAL + 1]), (e[_E_OFF], e[_E_OFF + 1], e[_E_OFF + 2]),
-            (e[_E_RIM], e[_E_RIM + 1], e[_E_RIM + 2]), (e[_E_GND], e[_E_GND + 1], e[_E_GND + 2]),
-            (e[_E_SLIP], e[_E_SLIP + 1], e[_E_SLIP + 2]),
-            (e[_E_GATED] != 0.0, e[_E_GATED + 1] != 0.0, e[_E_GATED + 2] != 0.0),
-            (e[_E_INNOV], e[_E_INNOV + 1], e[_E_INNOV + 2]), (e[_E_FORCE], e[_E_FORCE + 1], e[_E_FORCE + 2]))
+            int(t_ns), e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], tuple(e[_E.VAR:_E.AL]),
+            (e[_E.AL], e[_E.AL + 1]), (e[_E.VAL], e[_E.VAL + 1]), (e[_E.OFF], e[_E.OFF + 1], e[_E.OFF + 2]),
+            (e[_E.RIM], e[_E.RIM + 1], e[_E.RIM + 2]), (e[_E.GND], e[_E.GND + 1], e[_E.GND + 2]),
+            (e[_E.SLIP], e[_E.SLIP + 1], e[_E.SLIP + 2]),
+            (e[_E.GATED] != 0.0, e[_E.GATED + 1] != 0.0, e[_E.GATED + 2] != 0.0),
+            (e[_E.INNOV], e[_E.INNOV + 1], e[_E.INNOV + 2]), (e[_E.FORCE], e[_E.FORCE + 1], e[_E.FORCE + 2]))

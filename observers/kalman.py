@@ -38,8 +38,8 @@ import control
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from cosim.errors import CosimError, require_finite
-from cosim.jit import njit
+from cosim.errors import CosimError, require_finite, require_vec3
+from cosim.jit import layout, njit
 from cosim.motion.kinematics import wrap_angle, wrap_angle_jit
 from observers.noise_models import (ObserverTuning, SensorModel, jerk_q, offset_q, odometry_pose_var,
                                     vision_var)
@@ -61,6 +61,20 @@ class VisionSample(NamedTuple):
     t_taken_ns: int
 
 
+def frames_per_tick(t_ns, vision, arrival_ns):
+    """For each tick t_ns[k] the vision frames that arrived in it (arrival <= t_ns[k], in order of
+    arrival, ties in the given order), or None: what the master hands the observer each tick."""
+    arrival = np.asarray(arrival_ns, dtype=np.int64)
+    order = np.argsort(arrival, kind="stable")
+    vi = 0
+    for t in t_ns:
+        batch = []
+        while vi < len(order) and arrival[order[vi]] <= t:
+            batch.append(vision[order[vi]])
+            vi += 1
+        yield batch or None
+
+
 @dataclass(frozen=True)
 class ObserverParams:
     """Everything the observer needs; defaults are the sensor models of design.md 5."""
@@ -80,13 +94,7 @@ class ObserverParams:
         if not isinstance(self.tuning, ObserverTuning):
             raise CosimError(f"tuning: expected an ObserverTuning, got {self.tuning!r}")
         for name in ("initial_pose", "initial_pose_std", "initial_vel_std", "initial_acc_std"):
-            v = getattr(self, name)
-            try:
-                vals = tuple(require_finite(f"{name}[{i + 1}]", x) for i, x in enumerate(v))
-            except TypeError:
-                raise CosimError(f"{name}: expected three numbers, got {v!r}") from None
-            if len(vals) != 3 or (name != "initial_pose" and min(vals) <= 0.0):
-                raise CosimError(f"{name}: expected three numbers (stds > 0), got {v!r}")
+            vals = require_vec3(name, getattr(self, name), "" if name == "initial_pose" else "stds > 0")
             object.__setattr__(self, name, vals)
         bt = require_finite("buffer_time", self.buffer_time)
         if bt < self.model.dt:
@@ -332,27 +340,19 @@ def _apply_vision(X, P, r_vis, z0, z1, z2, tau):
     _update_axis(X, P, 2, 1.0, tau, h2, -1.0, z2, r_vis[2], True)
 
 
-@njit
-def _rotate_increment(d0, d1, d2, phi_start):
-    """`observers.odometry.rotate_increment`: the global displacement, with the mid-tick heading."""
-    mid = phi_start + 0.5 * d2
-    c, s = math.cos(mid), math.sin(mid)
-    return c * d0 - s * d1, s * d0 + c * d1, d2
-
-
 # Integer state of the compiled observer: last tick, t0 (ns), frames rejected and used.
-_I_TICK, _I_T0, _I_REJ, _I_USED = 0, 1, 2, 3
+_I = layout("Kalman observer ints", TICK=1, T0=1, REJ=1, USED=1)
 # Its float state, one array F: X (3x4), P (3x10), Q (3x10), r_enc, r_vis, counts -> local increment
 # (3x3), the odometry pose, the last counts. The ring buffer H, one row a tick: X, P, the odometry
 # pose fed to the filter, the local increment.
-_F_X, _F_P, _F_Q, _F_RENC, _F_RVIS, _F_MINV, _F_ODO, _F_CNT, _NF = 0, 12, 42, 72, 75, 78, 87, 90, 93
-_H_Z, _H_D, _NH = 42, 45, 48
+_F = layout("Kalman observer floats", X=12, P=30, Q=30, RENC=3, RVIS=3, MINV=9, ODO=3, CNT=3)
+_H = layout("Kalman observer history row", XP=42, Z=3, D=3)
 
 
 @njit
 def _views(F):
-    return (F[_F_X:_F_P].reshape((3, 4)), F[_F_P:_F_Q].reshape((3, 10)), F[_F_Q:_F_RENC].reshape((3, 10)),
-            F[_F_RENC:_F_RVIS], F[_F_RVIS:_F_MINV], F[_F_MINV:_F_ODO].reshape((3, 3)))
+    return (F[_F.X:_F.P].reshape((3, 4)), F[_F.P:_F.Q].reshape((3, 10)), F[_F.Q:_F.RENC].reshape((3, 10)),
+            F[_F.RENC:_F.RVIS], F[_F.RVIS:_F.MINV], F[_F.MINV:_F.ODO].reshape((3, 3)))
 
 
 @njit
@@ -361,15 +361,15 @@ def _lean_step(F, st, H, hnv, T, h, dt_ns, t_ns, c0, c1, c2):
     Returns False (and changes nothing) when t_ns is not the next tick."""
     X, P, Q, r_enc, _, Minv = _views(F)
     n = H.shape[0]
-    odo, cnt = _F_ODO, _F_CNT
-    if st[_I_TICK] < 0:
-        st[_I_T0] = t_ns
+    odo, cnt = _F.ODO, _F.CNT
+    if st[_I.TICK] < 0:
+        st[_I.T0] = t_ns
         F[cnt], F[cnt + 1], F[cnt + 2] = c0, c1, c2
-        st[_I_TICK] = 0
+        st[_I.TICK] = 0
         i = 0
         d_l0 = d_l1 = d_l2 = 0.0
     else:
-        expected = st[_I_T0] + (st[_I_TICK] + 1) * dt_ns
+        expected = st[_I.T0] + (st[_I.TICK] + 1) * dt_ns
         if t_ns != expected:
             return False
         d0, d1, d2 = c0 - F[cnt], c1 - F[cnt + 1], c2 - F[cnt + 2]
@@ -377,15 +377,15 @@ def _lean_step(F, st, H, hnv, T, h, dt_ns, t_ns, c0, c1, c2):
         d_l1 = Minv[1, 0] * d0 + Minv[1, 1] * d1 + Minv[1, 2] * d2
         d_l2 = Minv[2, 0] * d0 + Minv[2, 1] * d1 + Minv[2, 2] * d2
         F[cnt], F[cnt + 1], F[cnt + 2] = c0, c1, c2
-        dx, dy, dphi = _rotate_increment(d_l0, d_l1, d_l2, X[2, 0] - X[2, 3])
+        dx, dy, dphi = rotate_increment(d_l0, d_l1, d_l2, X[2, 0] - X[2, 3])
         F[odo], F[odo + 1], F[odo + 2] = F[odo] + dx, F[odo + 1] + dy, F[odo + 2] + dphi
-        st[_I_TICK] += 1
+        st[_I.TICK] += 1
         _predict(X, P, Q, T, h)
         _update_odometry(X, P, F[odo], F[odo + 1], F[odo + 2], r_enc)
-        i = st[_I_TICK] % n
-    H[i, 0:_H_Z] = F[0:_F_Q]
-    H[i, _H_Z], H[i, _H_Z + 1], H[i, _H_Z + 2] = F[odo], F[odo + 1], F[odo + 2]
-    H[i, _H_D], H[i, _H_D + 1], H[i, _H_D + 2] = d_l0, d_l1, d_l2
+        i = st[_I.TICK] % n
+    H[i, 0:_H.Z] = F[0:_F.Q]
+    H[i, _H.Z], H[i, _H.Z + 1], H[i, _H.Z + 2] = F[odo], F[odo + 1], F[odo + 2]
+    H[i, _H.D], H[i, _H.D + 1], H[i, _H.D + 2] = d_l0, d_l1, d_l2
     hnv[i] = 0
     return True
 
@@ -397,10 +397,10 @@ def _lean_vision(F, st, H, hv, hnv, T, h, dt_ns, z0, z1, z2, t_taken):
     frames on the way). Returns 1 used, 0 rejected (too old), -1 no room for it in the buffer."""
     X, P, Q, r_enc, r_vis, _ = _views(F)
     n = H.shape[0]
-    t0, tick = st[_I_T0], st[_I_TICK]
+    t0, tick = st[_I.T0], st[_I.TICK]
     j = (t_taken - t0) // dt_ns          # stored tick at or just before t_taken
     if j < 0 or j <= tick - n:
-        st[_I_REJ] += 1                  # too old: keep running without it
+        st[_I.REJ] += 1                  # too old: keep running without it
         return 0
     i = j % n
     m = hnv[i]
@@ -409,31 +409,31 @@ def _lean_vision(F, st, H, hv, hnv, T, h, dt_ns, z0, z1, z2, t_taken):
     tau = (t_taken - t0 - j * dt_ns) * 1e-9
     hv[i, m, 0], hv[i, m, 1], hv[i, m, 2], hv[i, m, 3] = z0, z1, z2, tau
     hnv[i] = m + 1
-    F[0:_F_Q] = H[i, 0:_H_Z]
+    F[0:_F.Q] = H[i, 0:_H.Z]
     _apply_vision(X, P, r_vis, z0, z1, z2, tau)
-    H[i, 0:_H_Z] = F[0:_F_Q]
-    ox, oy, ophi = H[i, _H_Z], H[i, _H_Z + 1], H[i, _H_Z + 2]
+    H[i, 0:_H.Z] = F[0:_F.Q]
+    ox, oy, ophi = H[i, _H.Z], H[i, _H.Z + 1], H[i, _H.Z + 2]
     for k in range(j + 1, tick + 1):
         ik = k % n
         # The frame changed the heading: rotate the stored local increments again with it,
         # so that the replay is the filter that had the frame on time.
-        dx, dy, dphi = _rotate_increment(H[ik, _H_D], H[ik, _H_D + 1], H[ik, _H_D + 2], X[2, 0] - X[2, 3])
+        dx, dy, dphi = rotate_increment(H[ik, _H.D], H[ik, _H.D + 1], H[ik, _H.D + 2], X[2, 0] - X[2, 3])
         ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
-        H[ik, _H_Z], H[ik, _H_Z + 1], H[ik, _H_Z + 2] = ox, oy, ophi
+        H[ik, _H.Z], H[ik, _H.Z + 1], H[ik, _H.Z + 2] = ox, oy, ophi
         _predict(X, P, Q, T, h)
         _update_odometry(X, P, ox, oy, ophi, r_enc)
         for e in range(hnv[ik]):
             _apply_vision(X, P, r_vis, hv[ik, e, 0], hv[ik, e, 1], hv[ik, e, 2], hv[ik, e, 3])
-        H[ik, 0:_H_Z] = F[0:_F_Q]
-    F[_F_ODO], F[_F_ODO + 1], F[_F_ODO + 2] = ox, oy, ophi
-    st[_I_USED] += 1
+        H[ik, 0:_H.Z] = F[0:_F.Q]
+    F[_F.ODO], F[_F.ODO + 1], F[_F.ODO + 2] = ox, oy, ophi
+    st[_I.USED] += 1
     return 1
 
 
 @njit
 def _lean_estimate(F, out):
     """x y phi vx vy phidot ax ay phiddot, var (9), a_local (2), var_a_local (2), offset (3)."""
-    X, P = F[_F_X:_F_P].reshape((3, 4)), F[_F_P:_F_Q].reshape((3, 10))
+    X, P = F[_F.X:_F.P].reshape((3, 4)), F[_F.P:_F.Q].reshape((3, 10))
     for k in range(3):
         out[k] = X[k, 0] - X[k, 3]
         out[3 + k] = X[k, 1]
@@ -452,22 +452,22 @@ def _lean_estimate(F, out):
 
 class _CompiledCore:
     """All three axes in arrays, the tick's work in compiled kernels (`_lean_step`, `_lean_vision`,
-    cosim.jit), with the ring buffer of the vision replay. F holds the state (see `_F_X`...): X (3, 4)
+    cosim.jit), with the ring buffer of the vision replay. F holds the state (see `_F.X`...): X (3, 4)
     (o, v, a, b) and P (3, 10), the upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), are
     views of it."""
 
     def __init__(self, F, Q, X0, P0, n, r_enc, r_vis, M_inv_step):
         self.T, self.h = float(F[0, 1]), float(F[0, 2])
-        self.F = np.zeros(_NF)
-        self.X = self.F[_F_X:_F_P].reshape(3, 4)
-        self.P = self.F[_F_P:_F_Q].reshape(3, 10)
+        self.F = np.zeros(_F.size)
+        self.X = self.F[_F.X:_F.P].reshape(3, 4)
+        self.P = self.F[_F.P:_F.Q].reshape(3, 10)
         self.X[:] = X0
         self.P[:] = [[p[i, j] for i, j in _UPPER] for p in P0]
-        self.F[_F_Q:_F_RENC] = [q[i, j] for q in Q for i, j in _UPPER]
-        self.F[_F_RENC:_F_RVIS], self.F[_F_RVIS:_F_MINV] = r_enc, r_vis
-        self.F[_F_MINV:_F_ODO] = np.ravel(M_inv_step)
-        self.F[_F_ODO:_F_CNT] = X0[:, _O]
-        self.H = np.zeros((n, _NH))
+        self.F[_F.Q:_F.RENC] = [q[i, j] for q in Q for i, j in _UPPER]
+        self.F[_F.RENC:_F.RVIS], self.F[_F.RVIS:_F.MINV] = r_enc, r_vis
+        self.F[_F.MINV:_F.ODO] = np.ravel(M_inv_step)
+        self.F[_F.ODO:_F.CNT] = X0[:, _O]
+        self.H = np.zeros((n, _H.size))
         self.hv, self.hnv = np.zeros((n, 2, 4)), np.zeros(n, dtype=np.int64)   # frames stored per tick
 
     def get(self):
@@ -557,7 +557,8 @@ class KalmanObserver:
         if self._lean:
             self._core = _CompiledCore(transition(m.dt), process_noise(m, params.tuning), X0,
                                        initial_covariance(params), n, self._r_enc, self._r_vis, self._M_inv_step)
-            self._st = np.array([-1, 0, 0, 0], dtype=np.int64)     # tick, t0, rejected, used
+            self._st = np.zeros(_I.size, dtype=np.int64)
+            self._st[_I.TICK] = -1                                 # no tick yet
             return
         self._core = _FilterpyCore(transition(m.dt), process_noise(m, params.tuning), X0,
                                    initial_covariance(params))
@@ -597,7 +598,7 @@ class KalmanObserver:
             d0, d1, d2 = counts[0] - p[0], counts[1] - p[1], counts[2] - p[2]
             d_local = tuple(r0 * d0 + r1 * d1 + r2 * d2 for r0, r1, r2 in self._M_inv_step)
             self._counts = counts
-            dx, dy, dphi = rotate_increment(d_local, self._phi_estimate())
+            dx, dy, dphi = rotate_increment(*d_local, self._phi_estimate())
             o = self._odo
             self._odo = (o[0] + dx, o[1] + dy, o[2] + dphi)
             self._tick += 1
@@ -611,9 +612,9 @@ class KalmanObserver:
         return self._estimate(t_ns)
 
     # the compiled observer's counters, as the reference's attributes
-    vision_rejected = property(lambda self: int(self._st[_I_REJ]) if self._lean else self._rejected,
+    vision_rejected = property(lambda self: int(self._st[_I.REJ]) if self._lean else self._rejected,
                                lambda self, v: setattr(self, "_rejected", v))
-    vision_used = property(lambda self: int(self._st[_I_USED]) if self._lean else self._used,
+    vision_used = property(lambda self: int(self._st[_I.USED]) if self._lean else self._used,
                            lambda self, v: setattr(self, "_used", v))
 
     # -- internals --------------------------------------------------------------------------------
@@ -621,7 +622,7 @@ class KalmanObserver:
     def _step_lean(self, t_ns: int, counts, vision) -> Estimate:
         c = self._core
         if not _lean_step(c.F, self._st, c.H, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1], counts[2]):
-            expected = int(self._st[_I_T0] + (self._st[_I_TICK] + 1) * self._dt_ns)
+            expected = int(self._st[_I.T0] + (self._st[_I.TICK] + 1) * self._dt_ns)
             raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
         if vision is not None:
             samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
@@ -676,7 +677,7 @@ class KalmanObserver:
             ik = k % n
             # The frame changed the heading: rotate the stored local increments again with it,
             # so that the replay is the filter that had the frame on time.
-            dx, dy, dphi = rotate_increment(self._hist_d[ik], self._phi_estimate())
+            dx, dy, dphi = rotate_increment(*self._hist_d[ik], self._phi_estimate())
             ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
             self._hist_z[ik] = (ox, oy, ophi)
             core.predict()
@@ -764,19 +765,12 @@ def run_observer(t_ns, counts, vision: Iterable = (), params: ObserverParams | N
         arrival = np.asarray(vision_arrival_ns, dtype=np.int64)
         if arrival.shape != (len(vision),):
             raise CosimError(f"vision_arrival_ns: expected {len(vision)} times, got shape {arrival.shape}")
-    order = np.argsort(arrival, kind="stable")
     obs = KalmanObserver(params)
     n = len(t_ns)
     pose, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     var, a_loc, var_al, off = np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 3))
-    vi = 0
-    for k in range(n):
-        tk = int(t_ns[k])
-        arrived = []
-        while vi < len(order) and arrival[order[vi]] <= tk:
-            arrived.append(vision[order[vi]])
-            vi += 1
-        e = obs.step(tk, counts[k], arrived or None)
+    for k, arrived in enumerate(frames_per_tick(t_ns, vision, arrival)):
+        e = obs.step(int(t_ns[k]), counts[k], arrived)
         pose[k] = (e.x, e.y, e.phi)
         vel[k] = (e.vx, e.vy, e.phidot)
         acc[k] = (e.ax, e.ay, e.phiddot)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
 
-from cosim.errors import CosimError, require_finite
+from cosim.errors import CosimError, require_finite, require_vec3
 from cosim.config.physical import PLANT, plant_vec3
 from cosim.motion.kinematics import Kinematics
 
@@ -45,16 +45,6 @@ def _nonneg(name: str, value) -> float:
     return v
 
 
-def _vec3(name: str, value) -> tuple[float, float, float]:
-    try:
-        items = list(value)
-    except TypeError:
-        raise CosimError(f"{name}: expected three numbers, got {value!r}") from None
-    if len(items) != 3:
-        raise CosimError(f"{name}: expected three numbers, got {value!r}")
-    return tuple(require_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(items))
-
-
 @dataclass(frozen=True)
 class SensorModel:
     """The sensor models of design.md 5, with their defaults. Validated on construction."""
@@ -79,12 +69,12 @@ class SensorModel:
             _positive(name, getattr(self, name))
         for name in ("vision_latency", "acc_noise_std", "acc_bias_std"):
             _nonneg(name, getattr(self, name))
-        R = _vec3("R", self.R)
+        R = require_vec3("R", self.R)
         if min(R) <= 0.0:
             raise CosimError(f"R: expected three wheel distances > 0 m, got {self.R!r}")
         object.__setattr__(self, "R", R)
-        object.__setattr__(self, "acc_r", _vec3("acc_r", self.acc_r))
-        object.__setattr__(self, "acc_rpy", _vec3("acc_rpy", self.acc_rpy))
+        object.__setattr__(self, "acc_r", require_vec3("acc_r", self.acc_r))
+        object.__setattr__(self, "acc_rpy", require_vec3("acc_rpy", self.acc_rpy))
 
     @property
     def rim_step(self) -> float:
@@ -136,7 +126,7 @@ class ObserverTuning:
     offset_recovery_time: float = 0.5
 
     def __post_init__(self):
-        q = _vec3("jerk_psd", self.jerk_psd)
+        q = require_vec3("jerk_psd", self.jerk_psd)
         if min(q) <= 0.0:
             raise CosimError(f"jerk_psd: expected three values > 0, got {self.jerk_psd!r}")
         object.__setattr__(self, "jerk_psd", q)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from cosim.errors import CosimError
+from cosim.jit import njit
 from observers.noise_models import SensorModel
 
 
@@ -29,9 +30,10 @@ def local_increment(model: SensorModel, d_counts) -> np.ndarray:
     return model.kinematics.t_out(np.asarray(d_counts, dtype=float) * model.rim_step)
 
 
-def rotate_increment(d_local, phi_start: float) -> tuple[float, float, float]:
-    """Global displacement for one local increment, using the mid-tick heading."""
-    dxl, dyl, dphi = d_local
+@njit
+def rotate_increment(dxl: float, dyl: float, dphi: float, phi_start: float) -> tuple[float, float, float]:
+    """Global displacement for one local increment (dxl, dyl, dphi), using the mid-tick heading (compiled:
+    the Kalman observer's kernels call it too)."""
     mid = phi_start + 0.5 * dphi
     c, s = math.cos(mid), math.sin(mid)
     return c * dxl - s * dyl, s * dxl + c * dyl, dphi

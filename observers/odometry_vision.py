@@ -62,7 +62,7 @@ class OdometryEstimator:
         d_counts = [c - l for c, l in zip(counts, self._last_counts)]
         self._last_counts = list(counts)
         x, y, phi = self._pose
-        dx, dy, dphi = rotate_increment(local_increment(self._model, d_counts), phi)
+        dx, dy, dphi = rotate_increment(*local_increment(self._model, d_counts), phi)
         x, y, phi = x + dx, y + dy, phi + dphi
         self._hist.append((t_ns, x, y, phi))
         for v in vision_samples:

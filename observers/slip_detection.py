@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.errors import CosimError, require_finite
-from cosim.jit import njit
-from observers.accel_compensation import AccelCompensator, AccelMount
+from cosim.jit import layout, njit, pack
+from observers.accel_compensation import MOUNT_FIELDS, AccelCompensator, AccelMount, compensate_core
 from observers.kalman import Estimate, SteadyStateDesign, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
 
@@ -94,44 +94,52 @@ class SlipResult:
     a_acc_matched: np.ndarray  # (2,) the same through the observer's filter
 
 
+#: The compiled core's parameters: the mount (`compensate_core` reads it), the matched filter's A
+#: (row-major), the threshold's Gaussian variance, |r_xy|^2, steady-state acceleration variance,
+#: quantization bound and k_sigma; its state: the filter's errors ex, ey, the last input and whether
+#: there is one.
+_K = layout("slip detector parameters", **MOUNT_FIELDS, A=9, GAUSS=1, RXY2=1, VARSS=1, QUANT=1, KSIG=1)
+_S = layout("slip detector state", EX=3, EY=3, PREV=2, HAS_PREV=1)
+
+
 @njit
 def _threshold(k, phidot, var_phidot, has_var_a, var_a):
     """`SlipDetector.threshold` (k: `SlipDetector._k`)."""
-    var = k[24] + k[25] * (2.0 * phidot) ** 2 * var_phidot
-    if has_var_a and var_a > k[26]:
-        var += var_a - k[26]
-    return k[27] + k[28] * math.sqrt(var)
+    var = k[_K.GAUSS] + k[_K.RXY2] * (2.0 * phidot) ** 2 * var_phidot
+    if has_var_a and var_a > k[_K.VARSS]:
+        var += var_a - k[_K.VARSS]
+    return k[_K.QUANT] + k[_K.KSIG] * math.sqrt(var)
 
 
 @njit
 def _slip_core(k, st, f0, f1, f2, three, phi, w, al, a_local, var, out):
     """One tick of `SlipDetector` (the "float" backend): flags (2), residual (2), threshold (2),
     a_acc_local (2), a_acc_matched (2) into out. k: the mount C (9), bias (3), r (3), the matched
-    filter's A (9), the threshold's gauss_var, |r_xy|^2, var_a_ss, quant_bound, k_sigma; st: the
-    filter's errors ex, ey, the last input (2) and whether there is one; a_local, var: the estimate's.
-    False: a bad sample."""
+    filter's A (9), the threshold's terms (layout `_K`); st: layout `_S`; a_local, var: the
+    estimate's. False: a bad sample."""
     al0, al1, var_phidot, var_a = a_local[0], a_local[1], var[5], max(var[6], var[7])
-    f0, f1, f2 = f0 - k[9], f1 - k[10], f2 - k[11]
-    if not (three and math.isfinite(f0 + f1 + f2)):
+    b = _K.BIAS
+    if not (three and math.isfinite((f0 - k[b]) + (f1 - k[b + 1]) + (f2 - k[b + 2]))):
         return False
-    rx, ry = k[12], k[13]
-    # C (f - bias), no lever arm yet (`AccelCompensator.compensate_one` with phidot = phiddot = 0)
-    w2, a0 = 0.0 * 0.0, 0.0
-    fb0 = k[0] * f0 + k[1] * f1 + k[2] * f2 - (-a0 * ry - w2 * rx)
-    fb1 = k[3] * f0 + k[4] * f1 + k[5] * f2 - (a0 * rx - w2 * ry)
+    rx, ry = k[_K.R], k[_K.R + 1]
+    # C (f - bias), no lever arm yet (the compensation with phidot = phiddot = 0)
+    fb0, fb1, _ = compensate_core(k, f0, f1, f2, 0.0, 0.0)
     l0, l1 = -al * ry - w * w * rx, al * rx - w * w * ry
     c, s = math.cos(phi), math.sin(phi)
     gx, gy = c * fb0 - s * fb1, s * fb0 + c * fb1                 # local -> global
-    if st[8] == 0.0:
-        st[6], st[7], st[8] = gx, gy, 1.0   # start converged: as if a had always been this value
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = k[15], k[16], k[17], k[18], k[19], k[20], k[21], k[22], k[23]
-    ex0, ex1, ex2, ey0, ey1, ey2 = st[0], st[1], st[2], st[3], st[4], st[5]
-    st[0], st[1] = a00 * ex0 + a01 * ex1 + a02 * ex2, a10 * ex0 + a11 * ex1 + a12 * ex2
-    st[2] = a20 * ex0 + a21 * ex1 + a22 * ex2 + gx - st[6]
-    st[3], st[4] = a00 * ey0 + a01 * ey1 + a02 * ey2, a10 * ey0 + a11 * ey1 + a12 * ey2
-    st[5] = a20 * ey0 + a21 * ey1 + a22 * ey2 + gy - st[7]
-    st[6], st[7] = gx, gy
-    mx, my = gx - st[2], gy - st[5]
+    x, y, p = _S.EX, _S.EY, _S.PREV
+    if st[_S.HAS_PREV] == 0.0:
+        st[p], st[p + 1], st[_S.HAS_PREV] = gx, gy, 1.0   # start converged: as if a had always been this value
+    A = _K.A
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = (k[A], k[A + 1], k[A + 2], k[A + 3], k[A + 4], k[A + 5], k[A + 6],
+                                                   k[A + 7], k[A + 8])
+    ex0, ex1, ex2, ey0, ey1, ey2 = st[x], st[x + 1], st[x + 2], st[y], st[y + 1], st[y + 2]
+    st[x], st[x + 1] = a00 * ex0 + a01 * ex1 + a02 * ex2, a10 * ex0 + a11 * ex1 + a12 * ex2
+    st[x + 2] = a20 * ex0 + a21 * ex1 + a22 * ex2 + gx - st[p]
+    st[y], st[y + 1] = a00 * ey0 + a01 * ey1 + a02 * ey2, a10 * ey0 + a11 * ey1 + a12 * ey2
+    st[y + 2] = a20 * ey0 + a21 * ey1 + a22 * ey2 + gy - st[p + 1]
+    st[p], st[p + 1] = gx, gy
+    mx, my = gx - st[x + 2], gy - st[y + 2]
     m0, m1 = c * mx + s * my - l0, -s * mx + c * my - l1
     r0, r1 = al0 - m0, al1 - m1
     thr = _threshold(k, w, var_phidot, True, var_a)
@@ -184,11 +192,9 @@ class SlipDetector:
         # The per-tick path's constants for the compiled core (`_slip_core`): the mount, the matched
         # filter's A = AT^T, the threshold's terms; its state: the filter's errors and last input.
         comp = self.comp
-        self._k = np.array([v for row in comp._Cf for v in row] + list(comp._bf) + list(comp._rf)
-                           + [float(v) for v in self._mf.AT.T.ravel()]
-                           + [self._gauss_var, self._rxy2, self._var_a_ss, self.quant_bound, self.k_sigma],
-                           dtype=float)
-        self._st = np.zeros(9)      # ex (3), ey (3), a_prev (2), a_prev set (0/1)
+        self._k = pack(_K, C=comp.C, BIAS=comp.bias, R=comp.r, A=self._mf.AT.T, GAUSS=self._gauss_var,
+                       RXY2=self._rxy2, VARSS=self._var_a_ss, QUANT=self.quant_bound, KSIG=self.k_sigma)
+        self._st = np.zeros(_S.size)
 
     def threshold(self, phidot: float = 0.0, var_phidot: float = 0.0, var_a: float | None = None) -> float:
         """No-slip bound of |residual| (m/s^2); grows with the doubt of the centripetal term and with

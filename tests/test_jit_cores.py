@@ -133,3 +133,40 @@ def test_every_core_is_cached_on_disk():
                 assert obj._cache is not None and type(obj._cache).__name__ == "FunctionCache", obj
                 n += 1
     assert n >= 20
+
+
+def test_state_layouts_are_declared_once_and_checked():
+    """The compiled cores' arrays follow layouts declared as names and sizes (cosim.jit.layout): the
+    offsets are consecutive, the arrays the classes allocate have the layout's size, and `pack`
+    refuses a missing, unknown or wrongly sized field instead of shifting the array."""
+    import importlib
+
+    from cosim.jit import layout, pack
+
+    lay = layout("test", A=3, B=1, C=2)
+    assert (lay.A, lay.B, lay.C, lay.size) == (0, 3, 4, 6)
+    assert pack(lay, A=(1, 2, 3), B=4, C=[5, 6]).tolist() == [1, 2, 3, 4, 5, 6]
+    for bad in ({"A": (1, 2, 3), "B": 4}, {"A": (1, 2, 3), "B": 4, "C": (5, 6), "D": 0}, {"A": (1, 2), "B": 4, "C": (5, 6)}):
+        with pytest.raises(ValueError, match="pack"):
+            pack(lay, **bad)
+    with pytest.raises(ValueError, match="size >= 1"):
+        layout("test", A=0)
+    for mod, names in (("observers.fused", ("_FS", "_NS", "_K", "_E")), ("observers.kalman", ("_I", "_F", "_H")),
+                       ("observers.slip_detection", ("_K", "_S")), ("cosim.control.allocation", ("_K",)),
+                       ("cosim.control.local_controller", ("_OUT",)), ("cosim.motion.traction", ("_FS", "_NS", "_OPT"))):
+        m = importlib.import_module(mod)
+        for name in names:
+            lay = getattr(m, name)
+            offsets = list(lay)
+            assert offsets[0] == 0 and offsets == sorted(offsets) and len(set(offsets)) == len(offsets), (mod, name)
+    from cosim.control.allocation import Allocation, AllocationParams
+    from observers.fused import _FS, _K, _NS, FusedObserver, FusedParams
+    from observers.slip_detection import SlipDetector
+
+    obs = FusedObserver(FusedParams())
+    assert (obs._f.size, obs._n.size, obs._k.size) == (_FS.size, _NS.size, _K.size)
+    import observers.slip_detection as sd
+    det = SlipDetector()
+    assert (det._k.size, det._st.size) == (sd._K.size, sd._S.size)
+    import cosim.control.allocation as al
+    assert Allocation(AllocationParams()).k.size == al._K.size

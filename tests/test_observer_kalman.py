@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from cosim.errors import CosimError
-from observers.kalman import (KalmanObserver, ObserverParams, VisionSample, process_noise,
+from observers.kalman import (KalmanObserver, ObserverParams, VisionSample, frames_per_tick, process_noise,
                               run_observer, steady_state_design, transition)
 from observers.noise_models import ObserverTuning, SensorModel, odometry_pose_var
 from observers.odometry import dead_reckon, double_difference
@@ -162,14 +162,8 @@ def test_late_missing_and_shuffled_vision_never_breaks_the_filter():
     vision = list(run.vision) + run.vision[:3]
     arrival += arrival[:3]
     obs = KalmanObserver(P0)
-    order = np.argsort(arrival)
-    vi = 0
-    for k, t in enumerate(run.t_ns):
-        batch = []
-        while vi < len(order) and arrival[order[vi]] <= t:
-            batch.append(vision[order[vi]])
-            vi += 1
-        e = obs.step(int(t), run.counts[k], batch or None)
+    for k, (t, batch) in enumerate(zip(run.t_ns, frames_per_tick(run.t_ns, vision, arrival))):
+        e = obs.step(int(t), run.counts[k], batch)
         assert np.all(np.isfinite([e.x, e.y, e.phi, e.vx, e.vy, e.phidot, e.ax, e.ay, e.phiddot]))
         assert np.all(e.var > 0)
         if k % 50 == 0:

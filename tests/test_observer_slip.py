@@ -5,7 +5,7 @@ import pytest
 
 from cosim.errors import CosimError
 from observers.accel_compensation import AccelMount
-from observers.kalman import KalmanObserver, ObserverParams, run_observer, steady_state_design
+from observers.kalman import KalmanObserver, ObserverParams, frames_per_tick, run_observer, steady_state_design
 from observers.noise_models import ObserverTuning, SensorModel
 from observers.slip_detection import SlipDetector
 from observers.synthetic import STABLE_SLIP, piecewise, simulate, slip_episode
@@ -16,13 +16,8 @@ M = SensorModel()
 def _detect(run, mount):
     obs, det = KalmanObserver(ObserverParams(model=M)), SlipDetector(M, mount=mount)
     flags, res, thr = [], [], []
-    vi = 0
-    for k, t in enumerate(run.t_ns):
-        batch = []
-        while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
-            batch.append(run.vision[vi])
-            vi += 1
-        r = det.step(obs.step(int(t), run.counts[k], batch or None), run.f_sensor[k])
+    for k, (t, batch) in enumerate(zip(run.t_ns, frames_per_tick(run.t_ns, run.vision, run.vision_arrival_ns))):
+        r = det.step(obs.step(int(t), run.counts[k], batch), run.f_sensor[k])
         flags.append(r.flags)
         res.append(r.residual)
         thr.append(r.threshold)
@@ -57,13 +52,9 @@ def test_float_path_equals_the_numpy_path():
     obs = KalmanObserver(ObserverParams(model=M))
     mount = AccelMount(r=M.acc_r, rpy=M.acc_rpy, bias=(0.02, -0.03, 0.05), bias_std=0.01)
     fast, ref = SlipDetector(M, mount=mount), SlipDetector(M, mount=mount, backend="numpy")
-    worst, n_flags, vi = 0.0, 0, 0
-    for k, t in enumerate(run.t_ns[:1400]):
-        batch = []
-        while vi < len(run.vision) and run.vision_arrival_ns[vi] <= t:
-            batch.append(run.vision[vi])
-            vi += 1
-        e = obs.step(int(t), run.counts[k], batch or None)
+    worst, n_flags = 0.0, 0
+    for k, (t, batch) in enumerate(zip(run.t_ns[:1400], frames_per_tick(run.t_ns[:1400], run.vision, run.vision_arrival_ns))):
+        e = obs.step(int(t), run.counts[k], batch)
         a, b = fast.step(e, list(run.f_sensor[k])), ref.step(e, run.f_sensor[k])
         for name in ("residual", "threshold", "a_acc_local", "a_acc_matched"):
             worst = max(worst, float(np.abs(getattr(a, name) - getattr(b, name)).max()))

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.config.physical import MOTOR, PLANT, plant_vec3
-from cosim.jit import njit
+from cosim.jit import layout, njit, pack
 from cosim.motion.kinematics import t_in_matrix, t_out_matrix
 
 
@@ -56,15 +56,15 @@ class AllocationParams:
 
 
 # Parameters of the compiled kernels, one float64 array (`Allocation.k`).
-(_M_, _JZ, _RW, _JW, _RM, _KT, _NG, _ETA, _UMAX, _IMAX, _BV, _TC, _WC, _MM, _MINVT, NK) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 22, 31)
+_K = layout("allocation parameters", M=1, JZ=1, RW=1, JW=1, RM=1, KT=1, NG=1, ETA=1, UMAX=1, IMAX=1, BV=1,
+            TC=1, WC=1, MM=9, MINVT=9)
 
 
 @njit
 def wheel_speeds_core(k, v0, v1, v2, out, o):
     """T_in: rim speeds (m/s) of the local velocity (v0, v1, v2) into out[o:o+3]."""
     for i in range(3):
-        m = _MM + 3 * i
+        m = _K.MM + 3 * i
         out[o + i] = k[m] * v0 + k[m + 1] * v1 + k[m + 2] * v2
 
 
@@ -79,18 +79,18 @@ def voltages_dw_core(k, a0, a1, a2, e0, e1, e2, d0, d1, d2, out, o):
     """`voltages_core` with (d0, d1, d2) m/s^2 added to each wheel's rim acceleration: the torque
     that spins a wheel's own inertia to a rim speed other than the body's (the wheel method's
     rim-speed loop, cosim.control.wheel_traction)."""
-    F0, F1, F2 = k[_M_] * a0, k[_M_] * a1, k[_JZ] * a2
-    r, N, eta, kt, R = k[_RW], k[_NG], k[_ETA], k[_KT], k[_RM]
+    F0, F1, F2 = k[_K.M] * a0, k[_K.M] * a1, k[_K.JZ] * a2
+    r, N, eta, kt, R = k[_K.RW], k[_K.NG], k[_K.ETA], k[_K.KT], k[_K.RM]
     for i in range(3):
-        mi, mt = _MM + 3 * i, _MINVT + 3 * i
+        mi, mt = _K.MM + 3 * i, _K.MINVT + 3 * i
         fi = k[mt] * F0 + k[mt + 1] * F1 + k[mt + 2] * F2
         wdot = k[mi] * a0 + k[mi + 1] * a1 + k[mi + 2] * a2 + (d0 if i == 0 else (d1 if i == 1 else d2))
-        ti = fi * r + k[_JW] * wdot / r
+        ti = fi * r + k[_K.JW] * wdot / r
         w_emf = e0 if i == 0 else (e1 if i == 1 else e2)
         w_motor = N * w_emf / r
         t_motor = ti / (N * eta) if ti * w_motor >= 0.0 else ti * eta / N
-        cur = max(-k[_IMAX], min(k[_IMAX], t_motor / kt))
-        out[o + i] = max(-k[_UMAX], min(k[_UMAX], R * cur + kt * w_motor))
+        cur = max(-k[_K.IMAX], min(k[_K.IMAX], t_motor / kt))
+        out[o + i] = max(-k[_K.UMAX], min(k[_K.UMAX], R * cur + kt * w_motor))
         out[o + 3 + i] = ti
         out[o + 6 + i] = fi
 
@@ -98,12 +98,12 @@ def voltages_dw_core(k, a0, a1, a2, e0, e1, e2, d0, d1, d2, out, o):
 @njit
 def force_limits_core(k, w0, w1, w2, headroom, out, o):
     """`Allocation.force_limits`: lo into out[o:o+3], hi into out[o+3:o+6]."""
-    r, N, eta, kt, R = k[_RW], k[_NG], k[_ETA], k[_KT], k[_RM]
+    r, N, eta, kt, R = k[_K.RW], k[_K.NG], k[_K.ETA], k[_K.KT], k[_K.RM]
     for i in range(3):
         w = w0 if i == 0 else (w1 if i == 1 else w2)
         emf = kt * N * w / r
-        i_pos = max(0.0, min(k[_IMAX], (k[_UMAX] - emf) / R))    # current for a positive torque
-        i_neg = max(0.0, min(k[_IMAX], (k[_UMAX] + emf) / R))    # for a negative one
+        i_pos = max(0.0, min(k[_K.IMAX], (k[_K.UMAX] - emf) / R))    # current for a positive torque
+        i_neg = max(0.0, min(k[_K.IMAX], (k[_K.UMAX] + emf) / R))    # for a negative one
         # motoring when the torque and the speed have the same sign
         out[o + 3 + i] = headroom * kt * i_pos * N * (eta if w >= 0.0 else 1.0 / eta) / r
         out[o + i] = headroom * kt * i_neg * N * (eta if w <= 0.0 else 1.0 / eta) / r
@@ -112,12 +112,12 @@ def force_limits_core(k, w0, w1, w2, headroom, out, o):
 @njit
 def wheel_torques_core(k, c0, c1, c2, w0, w1, w2, out):
     """`Allocation.wheel_torques` into out[0:3]."""
-    N, eta, kt, r = k[_NG], k[_ETA], k[_KT], k[_RW]
+    N, eta, kt, r = k[_K.NG], k[_K.ETA], k[_K.KT], k[_K.RW]
     for i in range(3):
         cur = c0 if i == 0 else (c1 if i == 1 else c2)
         w = w0 if i == 0 else (w1 if i == 1 else w2)
         w_m = N * w / r
-        t_motor = kt * cur - k[_TC] * math.tanh(w_m / k[_WC]) - k[_BV] * w_m
+        t_motor = kt * cur - k[_K.TC] * math.tanh(w_m / k[_K.WC]) - k[_K.BV] * w_m
         out[i] = t_motor * N * (eta if t_motor * w >= 0.0 else 1.0 / eta)
 
 
@@ -132,11 +132,10 @@ class Allocation:
         self.p = p
         self.M = [list(map(float, row)) for row in t_in_matrix(p.R)]
         self.MinvT = [list(map(float, row)) for row in t_out_matrix(p.R).T]
-        #: Everything the compiled kernels need, as one array (layout: the _M_ ... constants above).
-        self.k = np.array([p.m, p.J_z, p.r_wheel, p.J_wheel, p.R_motor, p.k_t, p.gear_ratio,
-                           p.gear_efficiency, p.U_max, p.I_max, p.b_visc, p.tau_coul, p.w_coul]
-                          + [v for row in self.M for v in row] + [v for row in self.MinvT for v in row],
-                          dtype=float)
+        #: Everything the compiled kernels need, as one array (layout `_K`).
+        self.k = pack(_K, M=p.m, JZ=p.J_z, RW=p.r_wheel, JW=p.J_wheel, RM=p.R_motor, KT=p.k_t, NG=p.gear_ratio,
+                      ETA=p.gear_efficiency, UMAX=p.U_max, IMAX=p.I_max, BV=p.b_visc, TC=p.tau_coul, WC=p.w_coul,
+                      MM=self.M, MINVT=self.MinvT)
         self._out = np.zeros(9)
 
     def wheel_speeds(self, v_local) -> list[float]:

@@ -11,7 +11,7 @@ import numpy as np
 from cosim.control.allocation import Allocation, voltages_dw_core, wheel_speeds_core
 from cosim.control.design import ControllerGains
 from cosim.control.wheel_traction import _DW, WheelTraction, _limit_output, limit_core
-from cosim.jit import njit
+from cosim.jit import layout, njit
 from cosim.motion.kinematics import wrap_angle_jit
 
 
@@ -27,7 +27,7 @@ class ControlOutput:
 
 # Output layout of `_control_core` (float64): err_local, a_ff_local, u_fb_local, w_ref, U, tau, the
 # allocation's forces (3 each), then the limiter's a_cmd (3), scale, bounds (3), forces (3).
-_O_E, _O_FF, _O_FB, _O_W, _O_U, _O_TAU, _O_F, _O_LIM, _NO = 0, 3, 6, 9, 12, 15, 18, 21, 31
+_OUT = layout("controller output", E=3, FF=3, FB=3, W=3, U=3, TAU=3, F=3, LIM=10)
 
 
 @njit
@@ -49,9 +49,9 @@ def _control_core(ka, intg, kp, kd, ki, ts, ilim, amax, rp0, rp1, rp2, rv0, rv1,
         ev = v0 if k == 0 else (v1 if k == 1 else v2)
         # Integral clamped in acceleration units: no windup while the wheels slip or saturate.
         i_new = max(-ilim, min(ilim, intg[k] + ki * ts * e))
-        out[_O_FB + k] = kp * e + kd * ev + i_new
+        out[_OUT.FB + k] = kp * e + kd * ev + i_new
         intg[k] = i_new
-    a0, a1, a2 = f0 + out[_O_FB], f1 + out[_O_FB + 1], f2 + out[_O_FB + 2]
+    a0, a1, a2 = f0 + out[_OUT.FB], f1 + out[_OUT.FB + 1], f2 + out[_OUT.FB + 2]
     if amax > 0.0:
         norm = math.hypot(a0, a1)
         if norm > amax:   # scale the translation, keep its direction; hold the integral
@@ -59,30 +59,30 @@ def _control_core(ka, intg, kp, kd, ki, ts, ilim, amax, rp0, rp1, rp2, rv0, rv1,
             intg[0], intg[1] = h0, h1
             a0 *= scale
             a1 *= scale
-            out[_O_FB] = a0 - f0
-            out[_O_FB + 1] = a1 - f1
-    out[_O_E], out[_O_E + 1], out[_O_E + 2] = e0, e1, e2
-    out[_O_FF], out[_O_FF + 1], out[_O_FF + 2] = f0, f1, f2
-    wheel_speeds_core(ka, c * rv0 + s * rv1, -s * rv0 + c * rv1, rv2, out, _O_W)
+            out[_OUT.FB] = a0 - f0
+            out[_OUT.FB + 1] = a1 - f1
+    out[_OUT.E], out[_OUT.E + 1], out[_OUT.E + 2] = e0, e1, e2
+    out[_OUT.FF], out[_OUT.FF + 1], out[_OUT.FF + 2] = f0, f1, f2
+    wheel_speeds_core(ka, c * rv0 + s * rv1, -s * rv0 + c * rv1, rv2, out, _OUT.W)
     # the command before the limiter, and the integral before this tick (for a limiter in Python)
-    out[_O_LIM], out[_O_LIM + 1], out[_O_LIM + 2] = a0, a1, a2
-    out[_O_LIM + 4], out[_O_LIM + 5], out[_O_LIM + 6] = h0, h1, h2
+    out[_OUT.LIM], out[_OUT.LIM + 1], out[_OUT.LIM + 2] = a0, a1, a2
+    out[_OUT.LIM + 4], out[_OUT.LIM + 5], out[_OUT.LIM + 6] = h0, h1, h2
     if part == 1:
         return
     if ws.shape[0] > 0:
-        limit_core(ws, wn, wk, ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], out, _O_LIM)
-        l0, l1, l2 = out[_O_LIM], out[_O_LIM + 1], out[_O_LIM + 2]
-        if out[_O_LIM + 3] < 1.0 or l2 != a2:
+        limit_core(ws, wn, wk, ka, a0, a1, a2, out[_OUT.W], out[_OUT.W + 1], out[_OUT.W + 2], out, _OUT.LIM)
+        l0, l1, l2 = out[_OUT.LIM], out[_OUT.LIM + 1], out[_OUT.LIM + 2]
+        if out[_OUT.LIM + 3] < 1.0 or l2 != a2:
             intg[0], intg[1], intg[2] = h0, h1, h2   # the wheels give what they can: no windup meanwhile
-            out[_O_FB], out[_O_FB + 1], out[_O_FB + 2] = l0 - f0, l1 - f1, l2 - f2
+            out[_OUT.FB], out[_OUT.FB + 1], out[_OUT.FB + 2] = l0 - f0, l1 - f1, l2 - f2
         a0, a1, a2 = l0, l1, l2
     d0 = d1 = d2 = 0.0
     if ws.shape[0] > 0:   # the wheel method's rim-speed loop
         d0, d1, d2 = ws[_DW], ws[_DW + 1], ws[_DW + 2]
     if has_w:
-        voltages_dw_core(ka, a0, a1, a2, wm0, wm1, wm2, d0, d1, d2, out, _O_U)
+        voltages_dw_core(ka, a0, a1, a2, wm0, wm1, wm2, d0, d1, d2, out, _OUT.U)
     else:
-        voltages_dw_core(ka, a0, a1, a2, out[_O_W], out[_O_W + 1], out[_O_W + 2], d0, d1, d2, out, _O_U)
+        voltages_dw_core(ka, a0, a1, a2, out[_OUT.W], out[_OUT.W + 1], out[_OUT.W + 2], d0, d1, d2, out, _OUT.U)
 
 
 class LocalController:
@@ -105,7 +105,7 @@ class LocalController:
         self.limiter = None
         self.last_limit = None
         self._intg = np.zeros(3)
-        self._out = np.zeros(_NO)
+        self._out = np.zeros(_OUT.size)
         self._lim_seen, self._lim_kind, self._lim_wt = None, (True, (_NONE, _NONE_I, _NONE)), None
 
     @property
@@ -136,22 +136,22 @@ class LocalController:
         v = out.tolist()
         if native:
             if lim is not None:
-                self.last_limit = _limit_output(v, _O_LIM)
+                self.last_limit = _limit_output(v, _OUT.LIM)
         else:   # a limiter of the caller's own, in Python, between the two parts of the core
-            a_cmd = v[_O_LIM:_O_LIM + 3]
-            res = self.last_limit = lim(a_cmd, v[_O_W:_O_W + 3])
+            a_cmd = v[_OUT.LIM:_OUT.LIM + 3]
+            res = self.last_limit = lim(a_cmd, v[_OUT.W:_OUT.W + 3])
             if res.scale < 1.0 or res.a_cmd[2] != a_cmd[2]:
-                self._intg[:] = v[_O_LIM + 4:_O_LIM + 7]   # the wheels give what they can: no windup
-                v[_O_FB:_O_FB + 3] = [res.a_cmd[k] - v[_O_FF + k] for k in range(3)]
+                self._intg[:] = v[_OUT.LIM + 4:_OUT.LIM + 7]   # the wheels give what they can: no windup
+                v[_OUT.FB:_OUT.FB + 3] = [res.a_cmd[k] - v[_OUT.FF + k] for k in range(3)]
             a_cmd = res.a_cmd
-            e = wm if has_w else v[_O_W:_O_W + 3]
+            e = wm if has_w else v[_OUT.W:_OUT.W + 3]
             dw = self._lim_wt.rim_correction if self._lim_wt is not None else (0.0, 0.0, 0.0)
             voltages_dw_core(self.alloc.k, float(a_cmd[0]), float(a_cmd[1]), float(a_cmd[2]),
                              float(e[0]), float(e[1]), float(e[2]), float(dw[0]), float(dw[1]), float(dw[2]),
-                             out, _O_U)
-            v[_O_U:_O_TAU + 3] = out[_O_U:_O_TAU + 3].tolist()
-        return ControlOutput(v[_O_E:_O_E + 3], v[_O_FF:_O_FF + 3], v[_O_FB:_O_FB + 3], v[_O_W:_O_W + 3],
-                             v[_O_U:_O_U + 3], v[_O_TAU:_O_TAU + 3])
+                             out, _OUT.U)
+            v[_OUT.U:_OUT.TAU + 3] = out[_OUT.U:_OUT.TAU + 3].tolist()
+        return ControlOutput(v[_OUT.E:_OUT.E + 3], v[_OUT.FF:_OUT.FF + 3], v[_OUT.FB:_OUT.FB + 3], v[_OUT.W:_OUT.W + 3],
+                             v[_OUT.U:_OUT.U + 3], v[_OUT.TAU:_OUT.TAU + 3])
 
 
 _NONE = np.zeros(0)

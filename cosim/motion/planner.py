@@ -32,7 +32,7 @@ import numpy as np
 from cosim.errors import CosimError, require_finite
 from cosim.jit import njit
 from cosim.motion.options import PlannerOptions, TractionOptions
-from cosim.motion.traction import TractionController, control_core, mask_slip_core, _O_MERGE
+from cosim.motion.traction import TractionController, control_core, mask_slip_core, _OPT
 
 #: check_case iterations of calculate_time (N in the listing).
 N_ESTIMATE = 10
@@ -243,7 +243,7 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
     fix = po[_P_FIX] != 0.0
     cf = not (po[_P_NOCRUISE] != 0.0)
     reset_overshoot = po[_P_RESET] != 0.0
-    merge = to[_O_MERGE] != 0.0
+    merge = to[_OPT.MERGE] != 0.0
     xf = x_ref - x
     yf = y_ref - y
     xfdot = vx_ref

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.jit import njit
+from cosim.jit import layout, njit, pack
 from cosim.motion.options import TractionOptions
 
 
@@ -32,35 +32,36 @@ def detect_slip(a_meas: float, a_in: float, eps: float = 0.2, one_sided: bool = 
 
 # State of the compiled routines: floats (sf_last, dif_sf_last, a_max_last), ints (roundmax_x,
 # roundmax_y, hold, settle); options as one float array.
-_SF, _DSF, _AML = 0, 1, 2
-_RX, _RY, _HOLD, _SETTLE = 0, 1, 2, 3
-(_O_ESF, _O_EDSF, _O_ESTD, _O_SFMIN, _O_RMAX, _O_HOLD, _O_HOLDT, _O_SETTLE, _O_SETTLET, _O_MERGE,
- _O_N) = range(11)
+_FS = layout("report traction floats", SF=1, DSF=1, AML=1)
+_NS = layout("report traction ints", RX=1, RY=1, HOLD=1, SETTLE=1)
+_OPT = layout("report traction options", ESF=1, EDSF=1, ESTD=1, SFMIN=1, RMAX=1, HOLD=1, HOLDT=1, SETTLE=1,
+              SETTLET=1, MERGE=1)
 
 
 def options_array(o: TractionOptions) -> np.ndarray:
     """The options the compiled routines read, as one array."""
-    return np.array([o.eps_sf_last, o.eps_dsf_last, o.eps_stand_val, o.sf_min, o.roundmax, bool(o.hold),
-                     o.hold_ticks, bool(o.settle), o.settle_ticks, bool(o.merge_slip)], dtype=float)
+    return pack(_OPT, ESF=o.eps_sf_last, EDSF=o.eps_dsf_last, ESTD=o.eps_stand_val, SFMIN=o.sf_min, RMAX=o.roundmax,
+                HOLD=bool(o.hold), HOLDT=o.hold_ticks, SETTLE=bool(o.settle), SETTLET=o.settle_ticks,
+                MERGE=bool(o.merge_slip))
 
 
 @njit
 def mask_slip_core(ti, to, slip_x, slip_y, case_x, case_y):
     """`TractionController.mask_slip` on the state arrays."""
-    n = int(to[_O_RMAX])
+    n = int(to[_OPT.RMAX])
     if case_x == 3 or case_x == 5:
         slip_x = False
-        ti[_RX] = n
+        ti[_NS.RX] = n
     else:
-        ti[_RX] -= 1
+        ti[_NS.RX] -= 1
     if case_y == 3 or case_y == 5:
         slip_y = False
-        ti[_RY] = n
+        ti[_NS.RY] = n
     else:
-        ti[_RY] -= 1
-    if case_x == 21 and ti[_RX] > 0:
+        ti[_NS.RY] -= 1
+    if case_x == 21 and ti[_NS.RX] > 0:
         slip_x = False
-    if case_y == 21 and ti[_RY] > 0:
+    if case_y == 21 and ti[_NS.RY] > 0:
         slip_y = False
     return slip_x, slip_y
 
@@ -68,24 +69,24 @@ def mask_slip_core(ti, to, slip_x, slip_y, case_x, case_y):
 @njit
 def control_core(ts, ti, to, a_max, slip):
     """`TractionController.control` on the state arrays: (safety_factor * a_max, ret)."""
-    sf_last = ts[_SF]
-    dif = ts[_DSF]
-    hold, settle = to[_O_HOLD] != 0.0, to[_O_SETTLE] != 0.0
-    if settle and ti[_SETTLE] > 0:  # a decrease is still taking effect: judge it later
-        ti[_SETTLE] -= 1
+    sf_last = ts[_FS.SF]
+    dif = ts[_FS.DSF]
+    hold, settle = to[_OPT.HOLD] != 0.0, to[_OPT.SETTLE] != 0.0
+    if settle and ti[_NS.SETTLE] > 0:  # a decrease is still taking effect: judge it later
+        ti[_NS.SETTLE] -= 1
         if slip:
-            ts[_AML] = sf_last * a_max
-            ts[_DSF] = 0.0  # unchanged this tick, as sf - sf_last
+            ts[_FS.AML] = sf_last * a_max
+            ts[_FS.DSF] = 0.0  # unchanged this tick, as sf - sf_last
             if hold:
-                ti[_HOLD] = int(to[_O_HOLDT])
-            return ts[_AML], 3
-    e_dsf = to[_O_EDSF]
-    if sf_last > 1.0 - to[_O_ESF]:  # previous factor near 1
+                ti[_NS.HOLD] = int(to[_OPT.HOLDT])
+            return ts[_FS.AML], 3
+    e_dsf = to[_OPT.EDSF]
+    if sf_last > 1.0 - to[_OPT.ESF]:  # previous factor near 1
         if slip:
             if dif >= e_dsf:  # smaller positive correction
                 sf = 1.0 - abs(dif / 2.0)
             else:  # correction nearly 0: standard decrease
-                sf = 1.0 - to[_O_ESTD]
+                sf = 1.0 - to[_OPT.ESTD]
             ret = 1
         else:
             sf = 1.0
@@ -96,9 +97,9 @@ def control_core(ts, ti, to, a_max, slip):
         elif dif <= -e_dsf:  # last decrease was too small: double it
             sf = sf_last - 2.0 * abs(dif)
         else:
-            sf = sf_last - to[_O_ESTD]
+            sf = sf_last - to[_OPT.ESTD]
         ret = 3
-    elif hold and ti[_HOLD] > 0:  # section 7.5: wait before positive corrections
+    elif hold and ti[_NS.HOLD] > 0:  # section 7.5: wait before positive corrections
         sf = sf_last
         ret = 2
     else:  # no slip: raise the factor
@@ -111,19 +112,19 @@ def control_core(ts, ti, to, a_max, slip):
         ret = 2
     if hold:
         if slip:
-            ti[_HOLD] = int(to[_O_HOLDT])
-        elif ti[_HOLD] > 0:
-            ti[_HOLD] -= 1
+            ti[_NS.HOLD] = int(to[_OPT.HOLDT])
+        elif ti[_NS.HOLD] > 0:
+            ti[_NS.HOLD] -= 1
     if sf > 1.0:
         sf = 1.0
-    elif sf < to[_O_SFMIN]:
-        sf = to[_O_SFMIN]
+    elif sf < to[_OPT.SFMIN]:
+        sf = to[_OPT.SFMIN]
     if settle and sf < sf_last:
-        ti[_SETTLE] = int(to[_O_SETTLET])
+        ti[_NS.SETTLE] = int(to[_OPT.SETTLET])
     a_max = sf * a_max
-    ts[_SF] = sf
-    ts[_DSF] = sf - sf_last
-    ts[_AML] = a_max
+    ts[_FS.SF] = sf
+    ts[_FS.DSF] = sf - sf_last
+    ts[_FS.AML] = a_max
     return a_max, ret
 
 
@@ -145,18 +146,18 @@ class TractionController:
 
     __slots__ = ("opt", "_ts", "_ti", "_to")
 
-    sf_last = _state("f", _SF, "safety factor of the last call")
-    dif_sf_last = _state("f", _DSF, "its last change")
-    a_max_last = _state("f", _AML, "a_max after the last call (m/s^2)")
-    roundmax_x = _state("i", _RX, "listing 7.2 counter, x")
-    roundmax_y = _state("i", _RY, "listing 7.2 counter, y")
-    hold = _state("i", _HOLD, "ticks left of the section 7.5 hold")
-    settle = _state("i", _SETTLE, "ticks left before a decrease is judged")
+    sf_last = _state("f", _FS.SF, "safety factor of the last call")
+    dif_sf_last = _state("f", _FS.DSF, "its last change")
+    a_max_last = _state("f", _FS.AML, "a_max after the last call (m/s^2)")
+    roundmax_x = _state("i", _NS.RX, "listing 7.2 counter, x")
+    roundmax_y = _state("i", _NS.RY, "listing 7.2 counter, y")
+    hold = _state("i", _NS.HOLD, "ticks left of the section 7.5 hold")
+    settle = _state("i", _NS.SETTLE, "ticks left before a decrease is judged")
 
     def __init__(self, options: TractionOptions | None = None):
         self.opt = options if options is not None else TractionOptions()
-        self._ts = np.zeros(3)
-        self._ti = np.zeros(4, dtype=np.int64)
+        self._ts = np.zeros(_FS.size)
+        self._ti = np.zeros(_NS.size, dtype=np.int64)
         self._to = options_array(self.opt)
         self.reset()
 
