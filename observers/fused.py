@@ -43,6 +43,7 @@ from cosim.errors import CosimError, require_finite, require_vec3
 from cosim.config.physical import PLANT, plant_vec3
 from cosim.jit import layout, njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, wrap_angle_jit
+from observers.kalman import Estimate
 
 
 @dataclass(frozen=True)
@@ -109,24 +110,10 @@ class FusedParams:
 
 
 @dataclass(slots=True)
-class FusedEstimate:
-    """One tick of the fused observer (global frame unless named local). The first fields match
-    `observers.kalman.Estimate`, so either can drive the master."""
+class FusedEstimate(Estimate):
+    """One tick of the fused observer: the Kalman observer's `Estimate` (so either can drive the
+    master; var, a_local, var_a_local and offset as tuples here), and the per-wheel figures."""
 
-    t_ns: int
-    x: float
-    y: float
-    phi: float
-    vx: float
-    vy: float
-    phidot: float
-    ax: float
-    ay: float
-    phiddot: float
-    var: tuple               # (9,) variances of x, y, phi, vx, vy, phidot, ax, ay, phiddot
-    a_local: tuple           # (2,)
-    var_a_local: tuple       # (2,)
-    offset: tuple            # (3,) dead reckoning minus the pose estimate
     rim: tuple = ()          # (3,) measured rim speeds, low-passed (m/s)
     ground: tuple = ()       # (3,) contact-point speeds along the drive directions (m/s)
     slip: tuple = ()         # (3,) slip ratios

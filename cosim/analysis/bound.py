@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.control.allocation import Allocation, AllocationParams
-from cosim.config.physical import MOTOR, PLANT, burckhardt_peak, plant_vec3
+from cosim.config.physical import PLANT, burckhardt_peak
 from cosim.errors import CosimError
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, t_in_matrix, t_out_matrix
 
@@ -74,25 +74,15 @@ T_GIVE_UP = 120.0  # s: a move that takes longer is "cannot reach"
 
 
 @dataclass(frozen=True)
-class Robot:
-    """The plant parameters the bound needs (defaults: the FMUs' start values)."""
+class Robot(AllocationParams):
+    """The plant parameters the bound needs: the allocation's and the floor's (defaults: the FMUs'
+    start values)."""
 
-    m: float = PLANT["m"]
-    J_z: float = PLANT["J_z"]
-    r_wheel: float = PLANT["r_wheel"]
-    R: tuple = plant_vec3("R")
-    J_wheel: float = PLANT["J_wheel"]
     h_cog: float = PLANT["h_cog"]
     c1: float = PLANT["mu.c1"]
     c2: float = PLANT["mu.c2"]
     c3: float = PLANT["mu.c3"]
     g: float = PLANT["g"]
-    R_motor: float = MOTOR["R"]
-    k_t: float = MOTOR["k_t"]
-    gear_ratio: float = MOTOR["gear_ratio"]
-    gear_efficiency: float = MOTOR["gear_efficiency"]
-    U_max: float = MOTOR["U_max"]
-    I_max: float = MOTOR["I_max"]
 
     @property
     def peak_slip(self) -> float:
@@ -105,10 +95,7 @@ class Robot:
         return burckhardt_peak(self.c1, self.c2, self.c3)[1]
 
     def allocation(self) -> Allocation:
-        return Allocation(AllocationParams(
-            m=self.m, J_z=self.J_z, r_wheel=self.r_wheel, R=tuple(self.R), J_wheel=self.J_wheel,
-            R_motor=self.R_motor, k_t=self.k_t, gear_ratio=self.gear_ratio,
-            gear_efficiency=self.gear_efficiency, U_max=self.U_max, I_max=self.I_max))
+        return Allocation(self)
 
 
 def _check(rb: Robot) -> None:
