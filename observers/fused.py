@@ -34,12 +34,12 @@ Per tick: one compiled core on the state arrays (cosim.jit); the filter has 3 st
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 
 import numpy as np
 
-from cosim.errors import CosimError, require_finite, require_vec3
+from cosim.config.fields import setting, validate
 from cosim.config.physical import PLANT, plant_vec3
 from cosim.jit import layout, njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS, wrap_angle_jit
@@ -50,63 +50,45 @@ from observers.kalman import Estimate
 class FusedParams:
     """Tuning of the fused observer. Noise figures are the sensors' (design.md 5); the rest chosen."""
 
-    dt: float = 1e-3                      # s
-    r_wheel: float = PLANT["r_wheel"]     # m
-    R: tuple[float, float, float] = plant_vec3("R")
-    counts_per_rev: float = 24000.0
-    acc_noise_std: float = 0.05           # m/s^2 per sample
-    acc_model_std: float = 0.03           # m/s^2: mount/lever-arm/bias residual, treated as white
-    phiddot_std: float = 0.1              # rad/s^2: error of the yaw model (contact-force moment); 0.5
-                                          # until issue 17 let the pushing wheels' slip (a bias of
-                                          # ~0.1 m/s, not noise) pull phidot: heading errors of 5-9
-                                          # deg with the control on truth (bench_fused_heading.py)
-    gate_sigma: float = 4.0               # innovation gate, in sigmas
-    gate_abs: float = 0.01                # m/s added to the gate: tyre micro-slip is not slip
-    rejoin_ticks: int = 20                # ticks a gated wheel must stay inside the gate to rejoin
-    gate_growth: float = 0.2              # m/s per s a wheel has been out: a wheel that disagrees
-                                          # steadily (not spinning) rejoins; the estimate can't get lost
-    slip_per_mu: float = 1.0              # rim-speed uncertainty slip_per_mu * max(0, mu_used - slip_mu0)
-    slip_mu0: float = 0.0                 # * |rim|: a wheel that pushes slips (a bias, not noise), little
-                                          # at low load, so a loaded wheel hardly moves the estimate (the
-                                          # accelerometer carries it) and a light one does
-    vision_gain: float = 0.15             # per frame, offset low-pass: the heading must follow
-                                          # vision closely, it rotates the accelerometer
-    vision_vel_gain: float = 0.01         # per frame: the offset's drift corrects the velocities
-    vision_std_xy: float = 0.010          # m (for the pose variance only)
-    vision_rate: float = 30.0             # Hz
-    buffer_time: float = 0.3              # s of dead-reckoned pose kept for late frames
-    rim_filter_s: float = 0.004           # s, low-pass of the rim speeds for the slip ratio
-    slip_v_eps: float = 0.05              # m/s, slip denominator floor: below it slip is measured
-                                          # as a speed difference (quantization, standstill); 0.3
-                                          # until issue 17, which hid a spin below 0.3 m/s (true
-                                          # slip 0.6 read as 0.1): the plant's own is 0.02
-    yaw_model_gain: float = 1.0           # 1: phidot predicted from the contact-force moment; 0: none
-    J_wheel: float = PLANT["J_wheel"]     # kg m^2, wheel + reflected rotor (the plant's model)
-    J_z: float = PLANT["J_z"]             # kg m^2
-    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dt: float = setting(1e-3, "s", gt=0)
+    r_wheel: float = setting(PLANT["r_wheel"], "m", gt=0)
+    R: tuple[float, float, float] = setting(plant_vec3("R"), "m", gt=0)
+    counts_per_rev: float = setting(24000.0, "", gt=0)
+    acc_noise_std: float = setting(0.05, "m/s^2", gt=0, doc="per sample")
+    acc_model_std: float = setting(0.03, "m/s^2", ge=0, doc="mount/lever-arm/bias residual, treated as white")
+    # error of the yaw model (contact-force moment); 0.5 until issue 17 let the pushing wheels' slip
+    # (a bias of ~0.1 m/s, not noise) pull phidot: heading errors of 5-9 deg with the control on truth
+    # (bench_fused_heading.py)
+    phiddot_std: float = setting(0.1, "rad/s^2", gt=0, doc="error of the yaw model")
+    gate_sigma: float = setting(4.0, "", gt=0, doc="innovation gate, in sigmas")
+    gate_abs: float = setting(0.01, "m/s", ge=0, doc="added to the gate: tyre micro-slip is not slip")
+    rejoin_ticks: int = setting(20, "ticks", ge=0, doc="a gated wheel stays inside the gate this long to rejoin")
+    # per s a wheel has been out: a wheel that disagrees steadily (not spinning) rejoins; the estimate
+    # can't get lost
+    gate_growth: float = setting(0.2, "m/s^2", ge=0, doc="growth of the gate while a wheel is out")
+    # rim-speed uncertainty slip_per_mu * max(0, mu_used - slip_mu0) * |rim|: a wheel that pushes slips
+    # (a bias, not noise), little at low load, so a loaded wheel hardly moves the estimate (the
+    # accelerometer carries it) and a light one does
+    slip_per_mu: float = setting(1.0, "", ge=0, doc="rim-speed uncertainty per unit of friction used")
+    slip_mu0: float = setting(0.0, "", ge=0, doc="friction used below which a wheel counts as not slipping")
+    # per frame, offset low-pass: the heading must follow vision closely, it rotates the accelerometer
+    vision_gain: float = setting(0.15, "", gt=0, le=1, doc="per frame, offset low-pass")
+    vision_vel_gain: float = setting(0.01, "", ge=0, doc="per frame: the offset's drift corrects the velocities")
+    vision_std_xy: float = setting(0.010, "m", gt=0, doc="for the pose variance only")
+    vision_rate: float = setting(30.0, "Hz", gt=0)
+    buffer_time: float = setting(0.3, "s", gt=0, doc="dead-reckoned pose kept for late frames")
+    rim_filter_s: float = setting(0.004, "s", ge=0, doc="low-pass of the rim speeds for the slip ratio")
+    # slip denominator floor: below it slip is measured as a speed difference (quantization,
+    # standstill); 0.3 until issue 17, which hid a spin below 0.3 m/s (true slip 0.6 read as 0.1): the
+    # plant's own is 0.02
+    slip_v_eps: float = setting(0.05, "m/s", gt=0, doc="slip denominator floor")
+    yaw_model_gain: float = setting(1.0, "", ge=0, doc="1: phidot predicted from the contact-force moment; 0: none")
+    J_wheel: float = setting(PLANT["J_wheel"], "kg m^2", gt=0, doc="wheel + reflected rotor (the plant's model)")
+    J_z: float = setting(PLANT["J_z"], "kg m^2", gt=0)
+    initial_pose: tuple[float, float, float] = setting((0.0, 0.0, 0.0), "m, m, rad")
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("R", "initial_pose"):
-                vals = require_vec3(f"fused.{f.name}", v, "R > 0" if f.name == "R" else "")
-                object.__setattr__(self, f.name, vals)
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise CosimError(f"fused.{f.name}: expected a number, got {v!r}")
-            require_finite(f"fused.{f.name}", v)
-            if f.name == "rejoin_ticks":
-                if int(v) != v or v < 0:
-                    raise CosimError(f"fused.rejoin_ticks: expected an integer >= 0, got {v!r}")
-            elif f.name in ("acc_model_std", "gate_abs", "rim_filter_s", "vision_vel_gain", "gate_growth", "slip_per_mu", "slip_mu0",
-                            "yaw_model_gain"):
-                if v < 0:
-                    raise CosimError(f"fused.{f.name}: must be >= 0, got {v!r}")
-            elif f.name == "vision_gain":
-                if not 0 < v <= 1:
-                    raise CosimError(f"fused.vision_gain: must be in (0, 1], got {v!r}")
-            elif v <= 0:
-                raise CosimError(f"fused.{f.name}: must be > 0, got {v!r}")
+        validate(self, "fused")
 
 
 @dataclass(slots=True)

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import pytest
 
+from cosim.config.fields import read
 from cosim.errors import CosimError
 from cosim.system.control_blocks import Drift, DriftConfig
 
@@ -39,7 +40,7 @@ def test_beyond_the_dead_band_the_reference_comes_back_to_it():
 
 def test_the_limited_dead_band_is_checked():
     with pytest.raises(CosimError, match="drift_limited_deadband_m"):
-        DriftConfig.from_section({"drift_limited_deadband_m": -0.001})
+        read(DriftConfig, {"drift_limited_deadband_m": -0.001}, "control")
 
 
 def brake_switch(brake_from_estimate: bool, limited: bool):

@@ -80,20 +80,8 @@ RANGES: dict[str, Range] = {
     "motor.b_visc": Range(0.0, 0.1, "N.m.s/rad", "viscous friction"),
     "motor.tau_coul": Range(0.0, 1.0, "N.m", "Coulomb friction"),
     "motor.w_coul": Range(1e-3, 1000.0, "rad/s", "Coulomb regularisation speed"),
-    # Sensors (defaults: 30 Hz vision 70 ms late, 10 mm / 0.5 deg; MEMS accelerometer)
-    "sensors.vision.rate_hz": Range(1.0, 1000.0, "Hz", "vision frame rate"),
-    "sensors.vision.latency_s": Range(0.0, 1.0, "s", "vision latency"),
-    "sensors.vision.sigma_xy": Range(0.0, 1.0, "m", "vision position noise"),
-    "sensors.vision.sigma_phi": Range(0.0, math.pi, "rad", "vision heading noise"),
-    "sensors.vision.drop_probability": Range(0.0, 0.99, "", "share of frames lost"),
-    "sensors.accelerometer.noise_std": Range(0.0, 10.0, "m/s2", "accelerometer noise"),
-    "sensors.accelerometer.bias_std": Range(0.0, 10.0, "m/s2", "accelerometer bias"),
-    # Robot and planner limits
-    "robot.x0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
-    "robot.y0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
-    "robot.phi0": Range(-TWO_PI, TWO_PI, "rad", "start heading"),
-    "planner.a_max": Range(0.01, 50.0, "m/s2", "planner acceleration limit"),
-    "planner.v_max": Range(0.01, 20.0, "m/s", "planner speed limit"),
+    # Sensors, robot, planner limits: declared beside their fields (cosim.config.fields `plausible=`),
+    # taken in below
     # Scenario events
     "events.target.x": Range(-50.0, 50.0, "m", "target, on or near the field"),
     "events.target.y": Range(-50.0, 50.0, "m", "target, on or near the field"),
@@ -107,6 +95,25 @@ RANGES: dict[str, Range] = {
     "events.accel_error.x": Range(0.0, 10.0, "", "the report's error + 1 factor"),
     "events.accel_error.y": Range(0.0, 10.0, "", "the report's error + 1 factor"),
 }
+
+
+
+def _declared() -> dict[str, Range]:
+    """The plausible ranges the config dataclasses declare for their fields."""
+    from cosim.config.fields import plausible_ranges
+    from cosim.sensors import AccelerometerParams, VisionParams
+    from cosim.system.build import RobotConfig
+    from cosim.system.motion_blocks import PlannerConfig
+
+    out = {}
+    for cls, where, prefix in ((VisionParams, "sensors", "vision."), (AccelerometerParams, "sensors", "accelerometer."),
+                               (RobotConfig, "robot", ""), (PlannerConfig, "planner", "")):
+        for name, (lo, hi, unit, what) in plausible_ranges(cls, where, prefix).items():
+            out[name] = Range(lo, hi, unit.replace("^", ""), what)
+    return out
+
+
+RANGES.update(_declared())
 
 HINT = "pass --allow-unphysical to run it anyway"
 

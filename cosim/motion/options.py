@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from cosim.config.fields import parse, setting, spec_of, validate as check
 from cosim.errors import CosimError
 
 #: The two modes: "report" reproduces the report, "fixed" switches every fix on.
@@ -46,21 +47,26 @@ MODES = ("report", "fixed")
 
 @dataclass
 class PlannerOptions:
-    """Options and thresholds of the trajectory planner and phimaker (appendix C values)."""
+    """Options and thresholds of the trajectory planner and phimaker (appendix C values). The ranges
+    keep each threshold within a factor of ~10-100 of the report's value and inside what its role
+    allows (a factor in (0, 1], a gain >= 1, a tick count that fits in a run)."""
 
-    clamp_accel: bool = False
-    hysteresis: bool = False
-    hysteresis_band: float = 0.05  # m/s; chosen: 20x the report's 2.5 mm/s band, ~2.5 % of 2 m/s
-    eta_unconverged: bool = False
-    reset_overshoot: bool = False
-    no_cruise_overshoot: bool = False
-    rescale_after_snap: bool = False
-    sample_time: float = 0.001  # s, SAMPLE_TIME of the listing
-    eps_position: float = 0.005  # m, EPSILON_POSITION_CONVERGED
-    eps_velocity: float = 0.0025  # m/s, EPSILON_VELOCITY_CONVERGED (0.001*2.5) in check_case
-    eps_velocity2: float = 0.3  # m/s, EPSILON_VELOCITY_CONVERGED2 in mdlOutputs
-    sync_precision: float = 0.001  # s, SYNC_TIME_PRECISION1 and 2
-    parking_gain: float = 3.0  # parking brake amplification at overshootflag 3
+    clamp_accel: bool = setting(False, doc="listing 4.1: clamp the output to [-a_max, a_max]")
+    hysteresis: bool = setting(False, doc="ch. 5: a wider velocity band while cruising")
+    # chosen: 20x the report's 2.5 mm/s band, ~2.5 % of 2 m/s
+    hysteresis_band: float = setting(0.05, "m/s", ge=0.0, le=1.0, doc="width of the hysteresis band")
+    eta_unconverged: bool = setting(False, doc="ETA = time so far when the estimate does not converge")
+    reset_overshoot: bool = setting(False, doc="write overshootflag 0 in a converged axis")
+    no_cruise_overshoot: bool = setting(False, doc="no overshootflag in case 3")
+    rescale_after_snap: bool = setting(False, doc="rescale to 0.8 v_max after the 0.3 m/s snap")
+    sample_time: float = setting(0.001, "s", gt=0, settable="it is the master's 1 ms tick",
+                                 doc="SAMPLE_TIME of the listing")
+    eps_position: float = setting(0.005, "m", ge=1e-4, le=0.1, doc="EPSILON_POSITION_CONVERGED")
+    eps_velocity: float = setting(0.0025, "m/s", ge=1e-4, le=0.5,
+                                  doc="EPSILON_VELOCITY_CONVERGED (0.001*2.5) in check_case")
+    eps_velocity2: float = setting(0.3, "m/s", ge=1e-3, le=2.0, doc="EPSILON_VELOCITY_CONVERGED2 in mdlOutputs")
+    sync_precision: float = setting(0.001, "s", ge=1e-4, le=0.1, doc="SYNC_TIME_PRECISION1 and 2")
+    parking_gain: float = setting(3.0, "", ge=1.0, le=10.0, doc="parking brake amplification at overshootflag 3")
 
 
 @dataclass
@@ -71,17 +77,19 @@ class TractionOptions:
     assumption: well above accelerometer/observer noise, ~20 % of the report's a_max of 1 m/s^2.
     """
 
-    eps_slip: float = 0.2  # m/s^2, EPSILON_SLIP (assumed, see docstring)
-    eps_sf_last: float = 0.005  # EPSILON_SF_LAST
-    eps_dsf_last: float = 0.05  # EPSILON_dSF_LAST
-    eps_stand_val: float = 0.1  # EPSILON_STAND_VAL, the standard correction
-    sf_min: float = 0.1  # lower clamp of the safety factor
-    roundmax: int = 5  # ticks the "near v_max" memory of listing 7.2 lasts
-    hold: bool = False
-    hold_ticks: int = 100  # ticks (100 ms at 1 kHz); chosen, untested on hardware like the rest
-    merge_slip: bool = False
-    settle: bool = False
-    settle_ticks: int = 30  # ticks (30 ms): ~ traction.filter_s (20 ms) + the loop's response
+    eps_slip: float = setting(0.2, "m/s^2", ge=0.01, le=10.0, doc="EPSILON_SLIP (assumed, see the docstring)")
+    eps_sf_last: float = setting(0.005, "", ge=1e-4, le=0.5, doc="EPSILON_SF_LAST")
+    eps_dsf_last: float = setting(0.05, "", ge=1e-4, le=0.5, doc="EPSILON_dSF_LAST")
+    eps_stand_val: float = setting(0.1, "", ge=0.01, le=0.5, doc="EPSILON_STAND_VAL, the standard correction")
+    sf_min: float = setting(0.1, "", ge=0.01, le=1.0, doc="lower clamp of the safety factor")
+    roundmax: int = setting(5, "ticks", ge=0, le=1000, doc="ticks the near-v_max memory of listing 7.2 lasts")
+    hold: bool = setting(False, doc="section 7.5: hold the factor after a slip")
+    # 100 ms at 1 kHz; chosen, untested on hardware like the rest
+    hold_ticks: int = setting(100, "ticks", ge=0, le=100_000, doc="how long the hold lasts")
+    merge_slip: bool = setting(False, doc="one call per tick with slip = slip_x or slip_y")
+    settle: bool = setting(False, doc="ignore slip flags for settle_ticks after a decrease")
+    # 30 ms: ~ traction.filter_s (20 ms) + the loop's response
+    settle_ticks: int = setting(30, "ticks", ge=0, le=100_000, doc="how long the settling lasts")
 
 
 @dataclass
@@ -114,50 +122,6 @@ class MotionOptions:
         return out
 
 
-#: Fields a scenario may not set: the planner's SAMPLE_TIME is the master's tick (1 ms), not a knob
-#: (planner.sample_time = 1e-300 ran with overflow warnings to a robot at 3.7 m/s with v_max 1).
-NOT_SETTABLE = {"planner.sample_time": "it is the master's 1 ms tick"}
-
-#: Sane ranges of the thresholds a scenario may set: (low, high, unit), both ends included. They keep
-#: each threshold within a factor of ~10-100 of the report's value and inside what its role allows
-#: (a factor in (0, 1], a gain >= 1, a tick count that fits in a run).
-RANGES = {
-    "planner.hysteresis_band": (0.0, 1.0, "m/s"),
-    "planner.eps_position": (1e-4, 0.1, "m"),
-    "planner.eps_velocity": (1e-4, 0.5, "m/s"),
-    "planner.eps_velocity2": (1e-3, 2.0, "m/s"),
-    "planner.sync_precision": (1e-4, 0.1, "s"),
-    "planner.parking_gain": (1.0, 10.0, ""),
-    "traction.eps_slip": (0.01, 10.0, "m/s^2"),
-    "traction.eps_sf_last": (1e-4, 0.5, ""),
-    "traction.eps_dsf_last": (1e-4, 0.5, ""),
-    "traction.eps_stand_val": (0.01, 0.5, ""),
-    "traction.sf_min": (0.01, 1.0, ""),
-    "traction.roundmax": (0, 1000, "ticks"),
-    "traction.hold_ticks": (0, 100_000, "ticks"),
-    "traction.settle_ticks": (0, 100_000, "ticks"),
-}
-
-
-def _parse(key: str, value, kind):
-    """A value of the field's own type: true/false for a bool, an integer for an int, a number (an
-    integer or a float, never a string such as "6") for a float."""
-    if kind is bool:
-        if isinstance(value, bool):
-            return value
-        raise CosimError(f"{key}: expected true or false, got {value!r}")
-    if kind is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        raise CosimError(f"{key}: expected an integer, got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise CosimError(f"{key}: expected a number, got {value!r}")
-    value = float(value)
-    if value != value or value in (float("inf"), float("-inf")):
-        raise CosimError(f"{key}: expected a finite number, got {value!r}")
-    return value
-
-
 def apply_overrides(options: MotionOptions, overrides: dict) -> MotionOptions:
     """Set fields from {"planner.clamp_accel": True, "mode": "fixed", ...} (values of the fields'
     types, as TOML gives them: no strings for numbers or flags).
@@ -175,27 +139,15 @@ def apply_overrides(options: MotionOptions, overrides: dict) -> MotionOptions:
         fields = {f.name: f for f in dataclasses.fields(target)} if target is not None else {}
         if name not in fields:
             raise CosimError(f"{key}: unknown motion option (known: {', '.join(options.as_dict())})")
-        if key in NOT_SETTABLE:
-            raise CosimError(f"{key}: not settable ({NOT_SETTABLE[key]})")
-        kind = type(getattr(target, name))
-        value = _parse(key, text, kind)
-        if kind is not bool and value < 0:
-            raise CosimError(f"{key}: expected a value >= 0, got {text!r}")
-        if key in RANGES:
-            lo, hi, unit = RANGES[key]
-            if not lo <= value <= hi:
-                raise CosimError(f"{key}: must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}, "
-                                 f"got {text!r}")
-        setattr(target, name, value)
+        s = spec_of(fields[name])
+        if s.settable is not True:
+            raise CosimError(f"{key}: not settable ({s.settable})")
+        setattr(target, name, parse(key, text, fields[name].default, s))
     validate(options)
     return options
 
 
 def validate(options: MotionOptions) -> None:
-    """Raise CosimError if a threshold is outside its meaningful range."""
-    p, t = options.planner, options.traction
-    for name in ("sample_time", "eps_position", "eps_velocity", "eps_velocity2", "sync_precision"):
-        if not getattr(p, name) > 0:
-            raise CosimError(f"planner.{name}: expected a value > 0, got {getattr(p, name)!r}")
-    if not 0.0 < t.sf_min <= 1.0:
-        raise CosimError(f"traction.sf_min: expected 0 < value <= 1, got {t.sf_min!r}")
+    """Raise CosimError if an option (set in code) is not of its type or outside its range."""
+    check(options.planner, "planner")
+    check(options.traction, "traction")

@@ -8,11 +8,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.fields import setting
+
 
 @dataclass(frozen=True)
 class AccelerometerParams:
-    noise_std: float = 0.05   # m/s^2 per sample, per axis
-    bias_std: float = 0.10    # m/s^2, std of the constant bias drawn per run
+    """[sensors] accelerometer.*: white noise per sample and axis, the std of the constant bias drawn
+    per run."""
+
+    noise_std: float = setting(0.05, "m/s^2", ge=0, le=100, plausible=(0.0, 10.0, "accelerometer noise"))
+    bias_std: float = setting(0.10, "m/s^2", ge=0, le=100, plausible=(0.0, 10.0, "accelerometer bias"))
 
 
 class Accelerometer:

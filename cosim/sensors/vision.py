@@ -10,14 +10,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.fields import setting
+
 
 @dataclass(frozen=True)
 class VisionParams:
-    rate_hz: float = 30.0
-    latency_s: float = 0.070
-    sigma_xy: float = 0.010          # m
-    sigma_phi: float = math.radians(0.5)
-    drop_probability: float = 0.05
+    """[sensors] vision.*: the camera's rate, latency, noise and frame loss (design.md 5)."""
+
+    rate_hz: float = setting(30.0, "Hz", gt=0, le=1000, plausible=(1.0, 1000.0, "vision frame rate"))
+    latency_s: float = setting(0.070, "s", ge=0, le=10, plausible=(0.0, 1.0, "vision latency"))
+    sigma_xy: float = setting(0.010, "m", ge=0, le=10, plausible=(0.0, 1.0, "vision position noise"))
+    sigma_phi: float = setting(math.radians(0.5), "rad", ge=0, le=3.2,
+                               plausible=(0.0, math.pi, "vision heading noise"))
+    drop_probability: float = setting(0.05, "", ge=0, le=0.999, plausible=(0.0, 0.99, "share of frames lost"))
 
 
 @dataclass(frozen=True)

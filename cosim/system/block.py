@@ -19,8 +19,9 @@
   is built from these sources, the catalogue declares the schema, and the layout's paths are checked
   against the catalogue: the three cannot disagree.
 
-The configuration is a dataclass per block, read from the scenario's section by `Config.from_section`,
-which checks types and ranges and names the field in its one-line error (cosim.errors.CosimError).
+The configuration is a dataclass per block whose fields declare default, unit, range and doc
+(cosim.config.fields.setting), read from the scenario's section by `cosim.config.fields.read`, which
+checks types and ranges and names the field in its one-line error (cosim.errors.CosimError).
 """
 
 from __future__ import annotations
@@ -28,8 +29,6 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from typing import Any, ClassVar
-
-from cosim.errors import CosimError, require_finite
 
 
 @dataclass(frozen=True)
@@ -104,35 +103,4 @@ def split_source(owner: str, source: str) -> tuple[str, str]:
         raise ValueError(f"{owner}: bad source path {source!r}")
     return (m.group("block") or owner), m.group("path")
 
-
-# ---------------------------------------------------------------------------------------- configs
-def number(field: str, value) -> float:
-    """A finite number from a scenario value, or a CosimError naming the field."""
-    if isinstance(value, bool):
-        raise CosimError(f"{field}: expected a number, got {value!r}")
-    return require_finite(field, value)
-
-
-def flag(field: str, value) -> bool:
-    if not isinstance(value, bool):
-        raise CosimError(f"{field}: expected true or false, got {value!r}")
-    return value
-
-
-def choice(field: str, value, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        quoted = ", ".join(repr(a) for a in allowed[:-1]) + f" or {allowed[-1]!r}"
-        raise CosimError(f"{field}: expected {quoted}, got {value!r}")
-    return value
-
-
-def take(section: dict, known: tuple[str, ...] | set[str]) -> dict:
-    """The keys of `section` a block owns (popped from it): a block reads its own keys, and the
-    section left over at the end names the unknown ones (`reject_unknown`)."""
-    return {k: section.pop(k) for k in list(section) if k in known}
-
-
-def reject_unknown(section: dict, section_name: str, hint: str = "") -> None:
-    if section:
-        raise CosimError(f"{section_name}: unknown field(s) {sorted(section)}" + (f"; {hint}" if hint else ""))
 

@@ -10,13 +10,15 @@ own parameters (`fmu_parameters`); [sensors] the sensor blocks; [control] `Drift
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.errors import CosimError
 from cosim.system import control_blocks as cb, estimator_blocks as eb, fmu_blocks as fb, motion_blocks as mb
 from cosim.system import sensor_blocks as sb
-from cosim.system.block import Block, number, reject_unknown, split_source, take
+from cosim.config.fields import keys, parse, read, reject_unknown, setting, validate
+from cosim.system.block import Block, split_source
 from cosim.system.table import Row, system_table
 
 
@@ -25,19 +27,17 @@ class RobotConfig:
     """[robot]: robot_id (1 = keeper: the planner does not synchronise its axes) and the start pose,
     the one source of the plant's and the estimators' initial state."""
 
-    robot_id: int = 2
-    pose0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    robot_id: int = setting(2, choices=(1, 2, 3, 4, 5, 6), doc="1 = keeper (its axes are not synchronised)")
+    x0: float = setting(0.0, "m", plausible=(-50.0, 50.0, "start position, on or near the field"))
+    y0: float = setting(0.0, "m", plausible=(-50.0, 50.0, "start position, on or near the field"))
+    phi0: float = setting(0.0, "rad", plausible=(-math.tau, math.tau, "start heading"))
 
-    @classmethod
-    def from_section(cls, robot: dict) -> "RobotConfig":
-        robot = dict(robot)
-        rid = robot.pop("robot_id", 2)
-        if type(rid) is not int or rid not in (1, 2, 3, 4, 5, 6):
-            raise CosimError(f"robot.robot_id: expected 1..6 (1 = keeper), got {rid!r}")
-        pose0 = tuple(number(f"robot.{k}", robot.pop(k, 0.0)) for k in ("x0", "y0", "phi0"))
-        if robot:
-            raise CosimError(f"robot: unknown field(s) {sorted(robot)}; allowed: robot_id, x0, y0, phi0")
-        return cls(rid, pose0)
+    def __post_init__(self):
+        validate(self, "robot")
+
+    @property
+    def pose0(self) -> tuple[float, float, float]:
+        return (float(self.x0), float(self.y0), float(self.phi0))
 
 
 def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
@@ -60,7 +60,7 @@ def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
             if name not in known:
                 raise CosimError(f"{where}.{name}: not a {'TurtlePlant' if where == 'plant' else 'DCMotor'} "
                                  f"parameter (known: {', '.join(sorted(known))})")
-            given[name] = number(f"{where}.{name}", value)
+            given[name] = parse(f"{where}.{name}", value, 0.0)
     _reflect_rotor_inertia(plant_params, motor_params, plant_defaults, motor_defaults)
     return plant_params, motor_params, plant_defaults, motor_defaults
 
@@ -90,16 +90,11 @@ class Context:
 
         self.scenario, self.fmu_paths, self.run_inputs, self.rng, self.dt = scenario, fmu_paths, run_inputs, rng, dt
         sc = scenario
-        self.robot = RobotConfig.from_section(sc.section("robot"))
-        planner, traction = dict(sc.section("planner")), dict(sc.section("traction"))
-        slip_keys = take(traction, eb.SlipTestConfig.KEYS)
-        self.motion = mb.MotionConfig.from_sections(planner, traction)
-        self.slip_test = eb.SlipTestConfig.from_section(slip_keys, self.motion.options.mode == "fixed")
-        self.wheel_params = None
-        if self.method == "wheel":
-            from cosim.control.wheel_traction import WheelTractionParams
-
-            self.wheel_params = WheelTractionParams.from_section(self.motion.wheel_opts)
+        robot = dict(sc.section("robot"))
+        self.robot = read(RobotConfig, robot, "robot")
+        reject_unknown(robot, "robot", "allowed: robot_id, x0, y0, phi0")
+        self.motion = mb.MotionConfig.from_sections(sc.section("planner"), sc.section("traction"))
+        self.slip_test, self.wheel_params = self.motion.slip_test, self.motion.wheel
         (self.plant_params, self.motor_params, self.plant_defaults,
          self.motor_defaults) = fmu_parameters(sc.section("plant"), sc.section("motor"), self.robot.pose0, fmu_paths)
         pp = self.pp = {**self.plant_defaults, **self.plant_params}
@@ -107,12 +102,13 @@ class Context:
         self.R = (pp["R[1]"], pp["R[2]"], pp["R[3]"])
         self.r_wheel = pp["r_wheel"]
         self.sensors = dict(sc.section("sensors"))
-        self.vision_params = sb.sensor_params(self.sensors, "vision.", sb.VisionParams)
-        self.acc_params = sb.sensor_params(self.sensors, "accelerometer.", sb.AccelerometerParams)
-        reject_unknown(self.sensors, "sensors", "use vision.* or accelerometer.*")
+        self.vision_params = read(sb.VisionParams, self.sensors, "sensors", prefix="vision.")
+        self.acc_params = read(sb.AccelerometerParams, self.sensors, "sensors", prefix="accelerometer.")
+        reject_unknown(self.sensors, "sensors", "known: " + ", ".join(
+            keys(sb.VisionParams, "vision.") + keys(sb.AccelerometerParams, "accelerometer.")))
         ctl = dict(sc.section("control"))
-        self.controller_cfg = cb.ControllerConfig.from_section(ctl)
-        self.drift = cb.DriftConfig.from_section(ctl)
+        self.controller_cfg = read(cb.ControllerConfig, ctl, "control")
+        self.drift = read(cb.DriftConfig, ctl, "control")
         reject_unknown(ctl, "control")
         cb.check_model_parameters(pp, mp)
         self.design = design_controller(self.controller_cfg.natural_frequency_hz, self.controller_cfg.zeta,

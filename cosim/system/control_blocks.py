@@ -7,7 +7,8 @@ import math
 from dataclasses import dataclass
 
 from cosim.errors import CosimError
-from cosim.system.block import Block, Port, flag, number, take
+from cosim.config.fields import setting, validate
+from cosim.system.block import Block, Port
 
 #: Offset changes (x, y in m, phi in rad) below which they count as vision noise for drift control.
 OFFSET_NOISE = (0.01, 0.01, 0.02)
@@ -60,31 +61,25 @@ class WheelTractionBlock(Block):
 
 @dataclass(frozen=True)
 class DriftConfig:
-    deadband_m: float = 0.02
-    tau_s: float = 0.05
-    offset_tau_s: float = 1.0
+    """[control] drift_*: drift control's dead band and time constants."""
+
+    deadband_m: float = setting(0.02, "m", ge=0, key="drift_deadband_m",
+                                doc="tracking error the reference may run ahead before it is pulled back")
+    tau_s: float = setting(0.05, "s", gt=0, key="drift_tau_s", doc="time constant of that pull")
+    offset_tau_s: float = setting(1.0, "s", gt=0, doc="low-pass of the odometry offset vision reveals")
     # the dead band while the wheel method's limiter holds the command back (the wheels give all
     # they can): a reference left ahead by the dead band is Kp x 2 cm ~ 20 m/s^2 of feedback, which
     # at the switch to braking outweighs the braking feed-forward (issue 17)
-    limited_deadband_m: float = 0.005
+    limited_deadband_m: float = setting(0.005, "m", ge=0, key="drift_limited_deadband_m",
+                                        doc="the dead band while the wheel method's limiter is active")
     # when the plan turns to braking while the limiter holds the command back, the reference is set
     # to the estimate: the braking is planned from where the robot is and how fast it goes, not from
     # a reference the drift let run ahead or behind (issue 17)
-    brake_from_estimate: bool = True
+    brake_from_estimate: bool = setting(True, key="drift_brake_from_estimate",
+                                        doc="limited and the plan turns to braking: reference := estimate")
 
-    @classmethod
-    def from_section(cls, ctl: dict) -> "DriftConfig":
-        c = take(ctl, ("drift_deadband_m", "drift_tau_s", "offset_tau_s", "drift_limited_deadband_m",
-                       "drift_brake_from_estimate"))
-        cfg = cls(number("control.drift_deadband_m", c.get("drift_deadband_m", 0.02)),
-                  number("control.drift_tau_s", c.get("drift_tau_s", 0.05)),
-                  number("control.offset_tau_s", c.get("offset_tau_s", 1.0)),
-                  number("control.drift_limited_deadband_m", c.get("drift_limited_deadband_m", 0.005)),
-                  flag("control.drift_brake_from_estimate", c.get("drift_brake_from_estimate", True)))
-        if cfg.deadband_m < 0 or cfg.limited_deadband_m < 0 or cfg.tau_s <= 0 or cfg.offset_tau_s <= 0:
-            raise CosimError("control: drift_deadband_m and drift_limited_deadband_m must be >= 0, "
-                             "drift_tau_s and offset_tau_s > 0")
-        return cfg
+    def __post_init__(self):
+        validate(self, "control")
 
 
 class Drift(Block):
@@ -158,22 +153,19 @@ class Drift(Block):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    natural_frequency_hz: float = 5.0
-    zeta: float = 0.8
+    """[control]: the local controller's design (python-control) and its optional acceleration cap."""
+
+    natural_frequency_hz: float = setting(5.0, "Hz", gt=0, lt=125, doc="closed-loop natural frequency (below "
+                                                                      "a quarter of the 1 kHz Nyquist rate)")
+    zeta: float = setting(0.8, "", gt=0, le=2, doc="closed-loop damping ratio")
     # Optional cap (m/s^2, 0 = off) on the acceleration the controller asks for, e.g. the traction
     # limit 0.5 mu_peak g = 3.9 m/s^2. Off by default: measured, it helps the traction-controlled
     # sprint and wet patch but ruins the sprint without traction control (the capped feedback can no
     # longer hold the heading while a spinning wheel corrupts the odometry); see the README.
-    accel_limit: float = 0.0
+    accel_limit: float = setting(0.0, "m/s^2", ge=0, doc="cap on the commanded acceleration (0: off)")
 
-    @classmethod
-    def from_section(cls, ctl: dict) -> "ControllerConfig":
-        c = take(ctl, ("natural_frequency_hz", "zeta", "accel_limit"))
-        cfg = cls(number("control.natural_frequency_hz", c.get("natural_frequency_hz", 5.0)),
-                  number("control.zeta", c.get("zeta", 0.8)), number("control.accel_limit", c.get("accel_limit", 0.0)))
-        if cfg.accel_limit < 0:
-            raise CosimError(f"control.accel_limit: must be >= 0 (0 = off), got {cfg.accel_limit!r}")
-        return cfg
+    def __post_init__(self):
+        validate(self, "control")
 
 
 class Controller(Block):

@@ -4,14 +4,15 @@ and the report's slip test (accelerometer against the command, listing 7.2)."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 from cosim.errors import CosimError
 from observers.odometry_vision import OdometryEstimator, StateEstimate
 from cosim.motion.traction import detect_slip
-from cosim.system.block import Block, Port, choice, flag, number, take
+from cosim.config.fields import Spec, keys, parse, read, reject_unknown
+from cosim.system.block import Block, Port
+from cosim.system.motion_blocks import SlipTestConfig
 
 _ESTIMATE = Port("estimate", "SI", "pose, velocity, acceleration (global), covariance, odometry offset")
 
@@ -28,10 +29,8 @@ class EstimatorConfig:
         est = dict(est)
         kind = est.pop("kind", "observer")
         fused = tuple((k[len("fused."):], est.pop(k)) for k in [k for k in est if k.startswith("fused.")])
-        if est:
-            raise CosimError(f"estimator: unknown field(s) {sorted(est)}")
-        choice("estimator.kind", kind, tuple(ESTIMATORS))
-        return cls(kind, fused)
+        reject_unknown(est, "estimator")
+        return cls(parse("estimator.kind", kind, "", Spec(choices=tuple(ESTIMATORS))), fused)
 
 
 class KalmanEstimator(Block):
@@ -151,11 +150,12 @@ class Fused(Block):
         """FusedParams from the model's values and the scenario's estimator.fused.<name> options."""
         from observers.fused import FusedParams
 
-        known = {f.name for f in dataclasses.fields(FusedParams)} - {"r_wheel", "R", "counts_per_rev", "initial_pose"}
-        for k, _ in opts:
-            if k not in known:
+        section = dict(opts)
+        known = [k for k in keys(FusedParams) if k not in ("r_wheel", "R", "counts_per_rev", "initial_pose")]
+        for k in section:
+            if k not in known:   # (the plant's and the run's values are not options)
                 raise CosimError(f"estimator.fused.{k}: not a fused-observer option (known: {', '.join(sorted(known))})")
-        return FusedParams(**{**model, **dict(opts)})
+        return read(FusedParams, section, "estimator.fused", **{k: v for k, v in model.items() if k not in section})
 
     def step(self, t_ns: int, counts, frames, f, mu_used, current) -> None:
         prev = self.estimate
@@ -169,35 +169,6 @@ class Fused(Block):
 
 #: estimator.kind -> its block (the table's choice)
 ESTIMATORS = {"observer": KalmanEstimator, "odometry": OdometryEstimatorBlock, "truth": TruthEstimator}
-
-
-@dataclass(frozen=True)
-class SlipTestConfig:
-    """[traction] keys of the report's slip test (listing 7.2). The test compares the measured
-    acceleration with a_in, the commanded one, sample by sample. Closed-loop, the robot follows a step
-    of a_in only within the controller's bandwidth and the accelerometer is noisy, so the raw test
-    raises false alarms at every planner switch. Named fixes ("fixed" mode defaults): low-pass both
-    signals with the same first-order filter `filter_s` (equal filters keep a lasting slip difference
-    intact and delay its detection by about filter_s), and `one_sided` (only a shortfall against the
-    command is slip, see detect_slip)."""
-
-    enabled: bool = False
-    slip_source: str = "report"
-    filter_s: float = 0.0
-    one_sided: bool = False
-
-    KEYS = ("enabled", "slip_source", "filter_s", "one_sided")
-
-    @classmethod
-    def from_section(cls, traction: dict, fixed: bool) -> "SlipTestConfig":
-        t = take(traction, cls.KEYS)
-        enabled = flag("traction.enabled", t.get("enabled", False))
-        source = choice("traction.slip_source", t.get("slip_source", "report"), ("report", "observer"))
-        one_sided = flag("traction.one_sided", t.get("one_sided", fixed))
-        filter_s = number("traction.filter_s", t.get("filter_s", 0.02 if fixed else 0.0))
-        if not 0.0 <= filter_s <= 1.0:
-            raise CosimError(f"traction.filter_s: expected 0..1 s, got {filter_s!r}")
-        return cls(enabled, source, filter_s, one_sided)
 
 
 class SlipTest(Block):

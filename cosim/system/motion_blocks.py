@@ -12,7 +12,8 @@ from cosim.motion.parking_brake import parking_brake
 from cosim.motion.phimaker import PhiMaker
 from cosim.motion.planner import TrajectoryPlanner
 from cosim.motion.preprocessor import DRIBBLING, DRIVING, MotionLimits, TrajectoryPreprocessor
-from cosim.system.block import Block, Port, flag, number, take
+from cosim.config.fields import Spec, keys, parse, read, setting, validate
+from cosim.system.block import Block, Port
 
 TRACTION_METHODS = ("report", "fixed", "wheel")
 
@@ -44,46 +45,93 @@ class Inputs(Block):
 
 
 @dataclass(frozen=True)
-class MotionConfig:
-    """[planner] and [traction] as the motion stack reads them: the planner's mode, a_max, v_max and
-    dribbling; traction.method; the rest are the named options of cosim.motion.options (for the
-    "wheel" method, the [traction] rest are its own: cosim.control.wheel_traction)."""
+class PlannerConfig:
+    """[planner]: the mode, the driving limits and dribbling; the section's other keys are the named
+    options of cosim.motion.options."""
 
-    mode: str
+    mode: str = setting("report", choices=MODES, doc="report: the report's behaviour; fixed: every fix on")
+    a_max: float = setting(DRIVING.a_max, "m/s^2", gt=0, le=100,
+                           plausible=(0.01, 50.0, "planner acceleration limit"), doc="driving acceleration limit")
+    v_max: float = setting(DRIVING.v_max, "m/s", gt=0, le=100, plausible=(0.01, 20.0, "planner speed limit"),
+                           doc="driving speed limit")
+    dribbling: bool = setting(False, doc="the dribbling limits instead of the driving ones")
+
+    def __post_init__(self):
+        validate(self, "planner")
+
+
+@dataclass(frozen=True)
+class SlipTestConfig:
+    """[traction] keys of the report's slip test (listing 7.2). The test compares the measured
+    acceleration with a_in, the commanded one, sample by sample. Closed-loop, the robot follows a step
+    of a_in only within the controller's bandwidth and the accelerometer is noisy, so the raw test
+    raises false alarms at every planner switch. Named fixes ("fixed" mode defaults): low-pass both
+    signals with the same first-order filter `filter_s` (equal filters keep a lasting slip difference
+    intact and delay its detection by about filter_s), and `one_sided` (only a shortfall against the
+    command is slip, see detect_slip)."""
+
+    enabled: bool = setting(False, doc="traction control on")
+    slip_source: str = setting("report", choices=("report", "observer"),
+                               doc="the report's accelerometer test, or the observer's")
+    filter_s: float = setting(0.0, "s", ge=0, le=1, doc="low-pass of both signals (fixed mode: 0.02)")
+    one_sided: bool = setting(False, doc="only a shortfall is slip (fixed mode: true)")
+
+    def __post_init__(self):
+        validate(self, "traction")
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """[planner] and [traction], read here and only here: the planner's mode, limits and dribbling
+    (`PlannerConfig`), traction.method, the slip test (`SlipTestConfig`), and the rest of both
+    sections: the named options of cosim.motion.options, or with the "wheel" method the [traction]
+    rest are its own options (cosim.control.wheel_traction.WheelTractionParams)."""
+
+    planner: PlannerConfig
     method: str
-    limits: MotionLimits
-    dribbling: bool
+    slip_test: SlipTestConfig
     options: MotionOptions
-    wheel_opts: dict
+    wheel: object | None   # WheelTractionParams with the wheel method
+
+    @property
+    def mode(self) -> str:
+        return self.planner.mode
+
+    @property
+    def limits(self) -> MotionLimits:
+        return MotionLimits(self.planner.v_max, self.planner.a_max, DRIVING.w_max, DRIVING.dw_max)
+
+    @property
+    def dribbling(self) -> bool:
+        return self.planner.dribbling
 
     @classmethod
     def from_sections(cls, planner: dict, traction: dict) -> "MotionConfig":
-        p = take(planner, ("a_max", "v_max", "mode", "dribbling"))
-        t = take(traction, ("method",))
-        mode = p.get("mode", "report")
+        planner, traction = dict(planner), dict(traction)
+        pc = read(PlannerConfig, planner, "planner")
+        fixed = pc.mode == "fixed"
         # traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in the
         # planner's mode, unchanged; "wheel" = per-wheel slip control (cosim/control/wheel_traction.py)
-        method = t.get("method", mode if mode in MODES else "report")
-        if method not in TRACTION_METHODS:
-            raise CosimError(f"traction.method: expected 'report', 'fixed' or 'wheel', got {method!r}")
-        overrides = {"mode": mode, **{f"planner.{k}": v for k, v in planner.items()}}
-        wheel_opts = {}
-        rest = dict(traction)   # (the slip test's keys are taken already: SlipTestConfig)
+        method = parse("traction.method", traction.pop("method", pc.mode), "", _METHOD)
+        slip = read(SlipTestConfig, traction, "traction",
+                    **{k: v for k, v in (("filter_s", 0.02 if fixed else 0.0), ("one_sided", fixed))
+                       if k not in traction})
+        overrides = {"mode": pc.mode, **{f"planner.{k}": v for k, v in planner.items()}}
+        wheel = None
         if method == "wheel":
-            wheel_opts = rest
+            from cosim.control.wheel_traction import WheelTractionParams
+
+            wheel = read(WheelTractionParams, traction, "traction")
+            for k in traction:
+                raise CosimError(f"traction.{k}: not an option of the wheel method (known: "
+                                 f"{', '.join(sorted(keys(WheelTractionParams)))})")
         else:
-            overrides.update({f"traction.{k}": v for k, v in rest.items()})
-        traction.clear()
-        planner.clear()
+            overrides.update({f"traction.{k}": v for k, v in traction.items()})
         options = apply_overrides(MotionOptions(), overrides)
-        # The scenario's a_max / v_max replace the driving limits of the preprocessor.
-        v_max = number("planner.v_max", p.get("v_max", DRIVING.v_max))
-        a_max = number("planner.a_max", p.get("a_max", DRIVING.a_max))
-        for name, value in (("planner.v_max", v_max), ("planner.a_max", a_max)):
-            if not 0 < value <= 100:
-                raise CosimError(f"{name}: must be in (0, 100], got {value!r}")
-        return cls(mode, method, MotionLimits(v_max, a_max, DRIVING.w_max, DRIVING.dw_max),
-                   flag("planner.dribbling", p.get("dribbling", False)), options, wheel_opts)
+        return cls(pc, method, slip, options, wheel)
+
+
+_METHOD = Spec(choices=TRACTION_METHODS)
 
 
 class Preprocessor(Block):

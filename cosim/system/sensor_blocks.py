@@ -4,35 +4,9 @@ same scenario and seed give the same log."""
 
 from __future__ import annotations
 
-import dataclasses
-
-from cosim.errors import CosimError
 from cosim.sensors import Accelerometer as AccelerometerModel, AccelerometerParams
 from cosim.sensors import Encoders as EncoderModel, Vision as VisionModel, VisionParams
-from cosim.system.block import Block, Port, number
-
-#: Sane ranges of the sensor parameters a scenario may set: (low, high, text for the error).
-SENSOR_RANGES = {
-    "rate_hz": (0.0, 1000.0, "in (0, 1000] Hz"), "latency_s": (0.0, 10.0, "in [0, 10] s"),
-    "sigma_xy": (0.0, 10.0, "in [0, 10] m"), "sigma_phi": (0.0, 3.2, "in [0, pi] rad"),
-    "drop_probability": (0.0, 0.999, "in [0, 0.999]"),
-    "noise_std": (0.0, 100.0, "in [0, 100] m/s^2"), "bias_std": (0.0, 100.0, "in [0, 100] m/s^2"),
-}
-
-
-def sensor_params(sens: dict, prefix: str, cls):
-    """The `prefix`* keys of the [sensors] section (popped) as a `cls` parameter set, range-checked."""
-    known = [f.name for f in dataclasses.fields(cls)]
-    given = {}
-    for key in [k for k in sens if k.startswith(prefix)]:
-        name = key[len(prefix):]
-        if name not in known:
-            raise CosimError(f"sensors.{key}: unknown field; known: {', '.join(prefix + k for k in known)}")
-        given[name] = value = number(f"sensors.{key}", sens.pop(key))
-        lo, hi, rule = SENSOR_RANGES.get(name, (0.0, 1e3, "in [0, 1000]"))
-        if not lo <= value <= hi or (name == "rate_hz" and value == 0):
-            raise CosimError(f"sensors.{key}: must be {rule}, got {value!r}")
-    return cls(**given)
+from cosim.system.block import Block, Port
 
 
 class Encoders(Block):
