@@ -24,8 +24,9 @@ would need a clone per frame in flight, taken at a camera instant the observer d
 dropped), so it was not chosen. Cost: ~70 extra ticks per frame, measured in benchmarks/bench_observer.py.
 
 Backends: "lean" (the default, per-tick path: compiled kernels on arrays, the upper triangle of P,
-cosim.jit) and "filterpy" (three filterpy KalmanFilter objects driven by the Python code below, the
-reference). Both run the same equations; tests check that they agree.
+cosim.jit) and "filterpy" (the reference: the same tick and vision replay, one source, run as Python
+with filterpy's KalmanFilter doing the predict and update steps on the full matrices). Tests check
+that they agree.
 """
 
 from __future__ import annotations
@@ -450,11 +451,10 @@ def _lean_estimate(F, out):
     out[20], out[21] = c * c * vxx + s * s * vyy, s * s * vxx + c * c * vyy
 
 
-class _CompiledCore:
-    """All three axes in arrays, the tick's work in compiled kernels (`_lean_step`, `_lean_vision`,
-    cosim.jit), with the ring buffer of the vision replay. F holds the state (see `_F.X`...): X (3, 4)
-    (o, v, a, b) and P (3, 10), the upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb), are
-    views of it."""
+class _Core:
+    """The observer's state in arrays, the same for both backends: F (see `_F`) holds X (3, 4) (o, v,
+    a, b) and P (3, 10), the upper triangles (oo, ov, oa, ob, vv, va, vb, aa, ab, bb); H is the ring
+    buffer of the vision replay, hv / hnv the frames stored per tick."""
 
     def __init__(self, F, Q, X0, P0, n, r_enc, r_vis, M_inv_step):
         self.T, self.h = float(F[0, 1]), float(F[0, 2])
@@ -482,52 +482,59 @@ class _CompiledCore:
         self.P[:] = [[p[i, j] for i, j in _UPPER] for p in P]
 
 
-class _FilterpyCore:
-    """Three filterpy KalmanFilter objects (dim_x 4, dim_z 1): the reference implementation."""
+# The reference backend: the same tick and replay (`_lean_step`, `_lean_vision`, one source) with
+# the filter's equations done by filterpy on the full matrices instead of the hand-written kernels.
+_KF = KalmanFilter(dim_x=4, dim_z=1)
 
-    def __init__(self, F, Q, X0, P0):
-        self.kfs = []
-        for k in range(3):
-            kf = KalmanFilter(dim_x=4, dim_z=1)
-            kf.F = F.copy()
-            kf.Q = Q[k].copy()
-            kf.H = np.array([[1.0, 0.0, 0.0, 0.0]])
-            kf.x = X0[k].reshape(4, 1).copy()
-            kf.P = P0[k].copy()
-            self.kfs.append(kf)
 
-    def predict(self):
-        for kf in self.kfs:
-            kf.predict()
+def _full(p):
+    P = np.empty((4, 4))
+    for n, (i, j) in enumerate(_UPPER):
+        P[i, j] = P[j, i] = p[n]
+    return P
 
-    def update_odometry(self, z, r):
-        for k, kf in enumerate(self.kfs):
-            kf.update(np.array([[z[k]]]), R=np.array([[r[k]]]))
 
-    def update_axis(self, k, h, z, r, wrap=False):
-        kf = self.kfs[k]
-        H = np.asarray(h, dtype=float).reshape(1, 4)
-        pred = (H @ kf.x).item()
-        innov = z - pred
-        if wrap:
-            innov = wrap_angle(innov)
-        kf.update(np.array([[pred + innov]]), R=np.array([[r]]), H=H)
+def _fp_update(X, P, k, h, z, r, wrap=False):
+    H = np.asarray(h, dtype=float).reshape(1, 4)
+    _KF.x, _KF.P = X[k].reshape(4, 1).copy(), _full(P[k])
+    pred = (H @ _KF.x).item()
+    innov = wrap_angle(z - pred) if wrap else z - pred
+    _KF.update(np.array([[pred + innov]]), R=np.array([[r]]), H=H)
+    X[k] = _KF.x.reshape(4)
+    P[k] = [_KF.P[i, j] for i, j in _UPPER]
 
-    def get(self):
-        X = np.array([kf.x.reshape(4) for kf in self.kfs])
-        P = np.array([kf.P for kf in self.kfs])
-        return X, P
 
-    def set(self, X, P):
-        for k, kf in enumerate(self.kfs):
-            kf.x = X[k].reshape(4, 1).copy()
-            kf.P = P[k].copy()
+def _fp_predict(X, P, Q, T, h):
+    _KF.F = np.array([[1.0, T, h, 0.0], [0.0, 1.0, T, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    for k in range(3):
+        _KF.x, _KF.P, _KF.Q = X[k].reshape(4, 1).copy(), _full(P[k]), _full(Q[k])
+        _KF.predict()
+        X[k] = _KF.x.reshape(4)
+        P[k] = [_KF.P[i, j] for i, j in _UPPER]
 
-    def snapshot(self):
-        return self.get()
 
-    def restore(self, snap):
-        self.set(*snap)
+def _fp_update_odometry(X, P, z0, z1, z2, r):
+    for k, z in enumerate((z0, z1, z2)):
+        _fp_update(X, P, k, (1.0, 0.0, 0.0, 0.0), z, r[k])
+
+
+def _fp_apply_vision(X, P, r_vis, z0, z1, z2, tau):
+    h = (1.0, tau, 0.5 * tau * tau, -1.0)   # p(t_taken) = o + v tau + a tau^2/2 - b
+    for k, z in enumerate((z0, z1, z2)):
+        _fp_update(X, P, k, h, z, r_vis[k], wrap=(k == 2))
+
+
+def _python(fn, **kernels):
+    """`fn`'s Python source run with other kernels in place of the named globals."""
+    import types
+
+    fn = getattr(fn, "py_func", fn)
+    return types.FunctionType(fn.__code__, {**fn.__globals__, **kernels}, fn.__name__, fn.__defaults__)
+
+
+_FP = {"_predict": _fp_predict, "_update_odometry": _fp_update_odometry, "_apply_vision": _fp_apply_vision,
+       "_views": getattr(_views, "py_func", _views)}
+_fp_step, _fp_vision = _python(_lean_step, **_FP), _python(_lean_vision, **_FP)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -543,38 +550,18 @@ class KalmanObserver:
     def __init__(self, params: ObserverParams | None = None):
         self.params = params = params if params is not None else ObserverParams()
         m = params.model
-        self._dt = m.dt
         self._dt_ns = params.dt_ns
-        self._r_enc = tuple(float(v) for v in odometry_pose_var(m))
-        self._r_vis = tuple(float(v) for v in vision_var(m))
-        # counts increment -> local displacement, as rows of floats (a 3x3 product in numpy costs more)
-        self._M_inv_step = tuple(tuple(float(v) for v in row) for row in m.kinematics.M_inv * m.rim_step)
+        r_enc = tuple(float(v) for v in odometry_pose_var(m))
+        r_vis = tuple(float(v) for v in vision_var(m))
         X0 = np.zeros((3, 4))
         X0[:, _O] = params.initial_pose
         n = max(2, int(math.ceil(params.buffer_time / m.dt)) + 1)
-        self._n = n
-        self._lean = params.backend == "lean"
-        if self._lean:
-            self._core = _CompiledCore(transition(m.dt), process_noise(m, params.tuning), X0,
-                                       initial_covariance(params), n, self._r_enc, self._r_vis, self._M_inv_step)
-            self._st = np.zeros(_I.size, dtype=np.int64)
-            self._st[_I.TICK] = -1                                 # no tick yet
-            return
-        self._core = _FilterpyCore(transition(m.dt), process_noise(m, params.tuning), X0,
-                                   initial_covariance(params))
-        # Ring buffer per tick: the core's posterior snapshot, the odometry pose o fed to the filter,
-        # the tick's local increment (to re-rotate it on replay) and the frames applied at that tick.
-        self._hist_snap: list = [None] * n
-        self._hist_z: list = [None] * n
-        self._hist_d: list = [None] * n
-        self._hist_vis: list[list] = [[] for _ in range(n)]
-        self._tick = -1              # index of the last tick
-        self._t0_ns = 0
-        self._counts = None
-        self._odo = tuple(float(v) for v in params.initial_pose)
-        #: Frames that could not be used (older than the buffer, or taken before the first tick).
-        self.vision_rejected = 0
-        self.vision_used = 0
+        self._core = _Core(transition(m.dt), process_noise(m, params.tuning), X0, initial_covariance(params), n,
+                           r_enc, r_vis, m.kinematics.M_inv * m.rim_step)
+        self._st = np.zeros(_I.size, dtype=np.int64)
+        self._st[_I.TICK] = -1                                 # no tick yet
+        lean = params.backend == "lean"
+        self._step_fn, self._vision_fn = (_lean_step, _lean_vision) if lean else (_fp_step, _fp_vision)
 
     # -- public -----------------------------------------------------------------------------------
 
@@ -583,59 +570,29 @@ class KalmanObserver:
         iterable of samples (x, y, phi, t_taken_ns) that arrived in this tick."""
         counts = _counts3(encoder_counts)
         t_ns = int(t_ns)
-        if self._lean:
-            return self._step_lean(t_ns, counts, vision)
-        if self._tick < 0:
-            self._t0_ns = t_ns
-            self._counts = counts
-            self._tick = 0
-            self._store(0, self._odo, (0.0, 0.0, 0.0))
-        else:
-            expected = self._t0_ns + (self._tick + 1) * self._dt_ns
-            if t_ns != expected:
-                raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
-            p = self._counts
-            d0, d1, d2 = counts[0] - p[0], counts[1] - p[1], counts[2] - p[2]
-            d_local = tuple(r0 * d0 + r1 * d1 + r2 * d2 for r0, r1, r2 in self._M_inv_step)
-            self._counts = counts
-            dx, dy, dphi = rotate_increment(*d_local, self._phi_estimate())
-            o = self._odo
-            self._odo = (o[0] + dx, o[1] + dy, o[2] + dphi)
-            self._tick += 1
-            self._core.predict()
-            self._core.update_odometry(self._odo, self._r_enc)
-            self._store(self._tick, self._odo, d_local)
-        if vision is not None:
-            samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
-            for s in samples:
-                self._add_vision(s, t_ns)
-        return self._estimate(t_ns)
-
-    # the compiled observer's counters, as the reference's attributes
-    vision_rejected = property(lambda self: int(self._st[_I.REJ]) if self._lean else self._rejected,
-                               lambda self, v: setattr(self, "_rejected", v))
-    vision_used = property(lambda self: int(self._st[_I.USED]) if self._lean else self._used,
-                           lambda self, v: setattr(self, "_used", v))
-
-    # -- internals --------------------------------------------------------------------------------
-
-    def _step_lean(self, t_ns: int, counts, vision) -> Estimate:
         c = self._core
-        if not _lean_step(c.F, self._st, c.H, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1], counts[2]):
+        if not self._step_fn(c.F, self._st, c.H, c.hnv, c.T, c.h, self._dt_ns, t_ns, counts[0], counts[1],
+                             counts[2]):
             expected = int(self._st[_I.T0] + (self._st[_I.TICK] + 1) * self._dt_ns)
             raise CosimError(f"t_ns: expected the next tick {expected} ns, got {t_ns} ns")
         if vision is not None:
             samples = (vision,) if hasattr(vision, "t_taken_ns") else vision
             for s in samples:
                 z, t_taken = self._check_vision(s, t_ns)
-                while _lean_vision(c.F, self._st, c.H, c.hv, c.hnv, c.T, c.h, self._dt_ns, z[0], z[1], z[2],
-                                   t_taken) < 0:
+                while self._vision_fn(c.F, self._st, c.H, c.hv, c.hnv, c.T, c.h, self._dt_ns, z[0], z[1], z[2],
+                                      t_taken) < 0:
                     c.hv = np.concatenate([c.hv, np.zeros_like(c.hv)], axis=1)   # more frames on one tick
         out = np.empty(25)
         _lean_estimate(c.F, out)
         e = out.tolist()
         return Estimate(t_ns, e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], out[9:18], out[18:20],
                         out[20:22], out[22:25])
+
+    #: Frames that could not be used (older than the buffer, or taken before the first tick), and used.
+    vision_rejected = property(lambda self: int(self._st[_I.REJ]))
+    vision_used = property(lambda self: int(self._st[_I.USED]))
+
+    # -- internals --------------------------------------------------------------------------------
 
     def _check_vision(self, s, t_now_ns: int):
         try:
@@ -647,71 +604,6 @@ class KalmanObserver:
         if t_taken > t_now_ns:
             raise CosimError(f"vision.t_taken_ns: {t_taken} ns is after the current tick {t_now_ns} ns")
         return z, t_taken
-
-    def _phi_estimate(self) -> float:
-        X = self._core.get()[0]
-        return float(X[2][_O] - X[2][_B])
-
-    def _store(self, tick: int, z, d_local) -> None:
-        i = tick % self._n
-        self._hist_snap[i], self._hist_z[i], self._hist_d[i] = self._core.snapshot(), z, d_local
-        self._hist_vis[i] = []
-
-    def _add_vision(self, s, t_now_ns: int) -> None:
-        z, t_taken = self._check_vision(s, t_now_ns)
-        j = (t_taken - self._t0_ns) // self._dt_ns          # stored tick at or just before t_taken
-        if j < 0 or j <= self._tick - self._n:
-            self.vision_rejected += 1                        # too old: keep running without it
-            return
-        tau = (t_taken - self._t0_ns - j * self._dt_ns) * 1e-9
-        entry = (z, tau)
-        i = j % self._n
-        self._hist_vis[i].append(entry)
-        # Roll back to tick j, apply the frame there, re-run to now.
-        core, n = self._core, self._n
-        core.restore(self._hist_snap[i])
-        self._apply_vision(entry)
-        self._hist_snap[i] = core.snapshot()
-        ox, oy, ophi = self._hist_z[i]
-        for k in range(j + 1, self._tick + 1):
-            ik = k % n
-            # The frame changed the heading: rotate the stored local increments again with it,
-            # so that the replay is the filter that had the frame on time.
-            dx, dy, dphi = rotate_increment(*self._hist_d[ik], self._phi_estimate())
-            ox, oy, ophi = ox + dx, oy + dy, ophi + dphi
-            self._hist_z[ik] = (ox, oy, ophi)
-            core.predict()
-            core.update_odometry(self._hist_z[ik], self._r_enc)
-            for e in self._hist_vis[ik]:
-                self._apply_vision(e)
-            self._hist_snap[ik] = core.snapshot()
-        self._odo = (ox, oy, ophi)
-        self.vision_used += 1
-
-    def _apply_vision(self, entry) -> None:
-        z, tau = entry
-        h = (1.0, tau, 0.5 * tau * tau, -1.0)               # p(t_taken) = o + v tau + a tau^2/2 - b
-        for k in range(3):
-            self._core.update_axis(k, h, z[k], self._r_vis[k], wrap=(k == 2))
-
-    def _estimate(self, t_ns: int) -> Estimate:
-        Xa, Pa = self._core.get()
-        X = Xa
-        pos = tuple(float(v) for v in Xa[:, _O] - Xa[:, _B])
-        var = np.concatenate([Pa[:, _O, _O] + Pa[:, _B, _B] - 2.0 * Pa[:, _O, _B], Pa[:, _V, _V],
-                              Pa[:, _A, _A]])
-        phi = float(pos[2])
-        c, s = math.cos(phi), math.sin(phi)
-        ax, ay = float(X[0][_A]), float(X[1][_A])
-        vxx, vyy = float(var[6]), float(var[7])
-        return Estimate(
-            t_ns=t_ns, x=float(pos[0]), y=float(pos[1]), phi=phi,
-            vx=float(X[0][_V]), vy=float(X[1][_V]), phidot=float(X[2][_V]),
-            ax=ax, ay=ay, phiddot=float(X[2][_A]), var=var,
-            a_local=np.array([c * ax + s * ay, -s * ax + c * ay]),
-            var_a_local=np.array([c * c * vxx + s * s * vyy, s * s * vxx + c * c * vyy]),
-            offset=np.array([float(X[0][_B]), float(X[1][_B]), float(X[2][_B])]),
-        )
 
 
 def _counts3(counts) -> tuple[float, float, float]:
