@@ -50,10 +50,10 @@ from observers.kalman import Estimate
 class FusedParams:
     """Tuning of the fused observer. Noise figures are the sensors' (design.md 5); the rest chosen."""
 
-    dt: float = setting(1e-3, "s", gt=0)
-    r_wheel: float = setting(PLANT["r_wheel"], "m", gt=0)
-    R: tuple[float, float, float] = setting(plant_vec3("R"), "m", gt=0)
-    counts_per_rev: float = setting(24000.0, "", gt=0)
+    dt: float = setting(1e-3, "s", gt=0, settable="the run's step")
+    r_wheel: float = setting(PLANT["r_wheel"], "m", gt=0, settable="the plant's value, plant.r_wheel")
+    R: tuple[float, float, float] = setting(plant_vec3("R"), "m", gt=0, settable="the plant's values, plant.R[i]")
+    counts_per_rev: float = setting(24000.0, "", gt=0, settable="the encoders' value")
     acc_noise_std: float = setting(0.05, "m/s^2", gt=0, doc="per sample")
     acc_model_std: float = setting(0.03, "m/s^2", ge=0, doc="mount/lever-arm/bias residual, treated as white")
     # error of the yaw model (contact-force moment); 0.5 until issue 17 let the pushing wheels' slip
@@ -85,7 +85,7 @@ class FusedParams:
     yaw_model_gain: float = setting(1.0, "", ge=0, doc="1: phidot predicted from the contact-force moment; 0: none")
     J_wheel: float = setting(PLANT["J_wheel"], "kg m^2", gt=0, doc="wheel + reflected rotor (the plant's model)")
     J_z: float = setting(PLANT["J_z"], "kg m^2", gt=0)
-    initial_pose: tuple[float, float, float] = setting((0.0, 0.0, 0.0), "m, m, rad")
+    initial_pose: tuple[float, float, float] = setting((0.0, 0.0, 0.0), "m, m, rad", settable="robot.x0, y0, phi0")
 
     def __post_init__(self):
         validate(self, "fused")

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from cosim.cli import main
-from cosim.config import plausibility
+from cosim.config import catalogue, plausibility
 from cosim.config.fields import describe, keys, read, reject_unknown, setting, spec_of, validate
 from cosim.errors import CosimError
 from cosim.motion.options import PlannerOptions, TractionOptions
@@ -17,8 +17,10 @@ from cosim.system.control_blocks import ControllerConfig, DriftConfig
 from cosim.system.motion_blocks import PlannerConfig, SlipTestConfig
 from observers.fused import FusedParams
 
-CONFIGS = (RobotConfig, ControllerConfig, DriftConfig, PlannerConfig, SlipTestConfig, VisionParams,
-           AccelerometerParams, FusedParams, PlannerOptions, TractionOptions)
+# every config of the catalogue (cosim config) but the wheel method's, whose fields are not declared yet
+CONFIGS = tuple(cls for _, _, cls in catalogue.configs() if cls.__name__ != "WheelTractionParams")
+assert {RobotConfig, ControllerConfig, DriftConfig, PlannerConfig, SlipTestConfig, VisionParams,
+        AccelerometerParams, FusedParams, PlannerOptions, TractionOptions} <= set(CONFIGS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,17 +59,20 @@ def test_read_takes_only_its_own_keys_and_the_rest_is_named():
     section = {"gain": 2, "ticks": 3, "typo": 1}
     cfg = read(_Demo, section, "demo")
     assert (cfg.gain, cfg.ticks, cfg.on) == (2.0, 3, False) and section == {"typo": 1}
-    with pytest.raises(CosimError, match=r"demo: unknown field\(s\) \['typo'\]"):
+    with pytest.raises(CosimError, match=r"^demo.typo: unknown field$"):
         reject_unknown(section, "demo")
 
 
 def test_every_config_field_declares_itself_and_its_default_passes_its_own_check():
     for cls in CONFIGS:
         cls()                                 # the defaults are valid
-        for f in dataclasses.fields(cls):
-            assert "spec" in f.metadata, (cls.__name__, f.name)
-        rows = describe(cls, "x")
-        assert len(rows) == len(keys(cls)) and all(r[0].startswith("x.") for r in rows)
+        fields = [f for f in dataclasses.fields(cls) if f.init]
+        for f in fields:
+            assert "spec" in f.metadata or f.metadata.get("listed") is False, (cls.__name__, f.name)
+        rows = describe(cls, "x")   # the settable ones: what `cosim config` lists
+        settable = [spec_of(f).key or f.name for f in fields
+                    if spec_of(f).settable is True and f.metadata.get("listed", True)]
+        assert [r[0] for r in rows] == [f"x.{k}" for k in settable] and set(settable) <= set(keys(cls))
 
 
 def test_plausible_ranges_come_from_the_field_declarations():
@@ -95,4 +100,4 @@ def test_a_value_past_the_plausible_range_needs_allow_unphysical_one_past_the_va
     assert "planner.a_max: must be in (0, 100] m/s^2, got 150" in capsys.readouterr().err
     assert main(base + ["--set", "sensors.vision.rate=30"]) == 2
     err = capsys.readouterr().err
-    assert "sensors: unknown field(s) ['vision.rate']" in err and "vision.rate_hz" in err
+    assert "sensors.vision.rate: unknown field;" in err and "vision.rate_hz" in err

@@ -45,6 +45,7 @@ def test_allow_unphysical_runs_it_and_says_so_in_the_log(tmp_path, fmus):
 def test_every_parameter_of_the_fmus_and_sensors_has_a_range_holding_its_default(fmus):
     import dataclasses
 
+    from cosim.config.catalogue import SET_ELSEWHERE
     from cosim.fmu import FmuInstance
     from cosim.sensors import AccelerometerParams, VisionParams
 
@@ -52,7 +53,8 @@ def test_every_parameter_of_the_fmus_and_sensors_has_a_range_holding_its_default
         for name, default in FmuInstance.default_parameters(fmus[model]).items():
             if name == "n_substeps":   # numerical, not physical: the FMU checks it (1..10000)
                 continue
-            rng = plausibility.RANGES[f"{section}.{name}"]
+            # the start pose is robot.x0, y0, phi0
+            rng = plausibility.RANGES[SET_ELSEWHERE[section].get(name, f"{section}.{name}")]
             assert rng.lo <= default <= rng.hi, (section, name, default)
     for prefix, cls in (("vision", VisionParams), ("accelerometer", AccelerometerParams)):
         for f in dataclasses.fields(cls):
@@ -111,7 +113,7 @@ def test_deeply_nested_toml_is_one_error(tmp_path):
 
 def test_ranges_print_as_the_readme_shows():
     assert plausibility.RANGES["plant.m"].text() == "1 to 500 kg (robot mass)"
-    assert plausibility.RANGES["plant.phi0"].text().startswith("-2 pi to 2 pi rad")
+    assert plausibility.RANGES["robot.phi0"].text().startswith("-2 pi to 2 pi rad")
     assert all(r.lo < r.hi and math.isfinite(r.lo) and math.isfinite(r.hi) for r in plausibility.RANGES.values())
 
 

@@ -43,6 +43,7 @@ COMMAND_MODULES = [
     "cosim.cli.sweep",
     "cosim.cli.export_ssp",
     "cosim.cli.system",
+    "cosim.cli.config",
 ]
 
 

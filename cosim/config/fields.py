@@ -94,6 +94,10 @@ def parse(name: str, value: Any, default: Any, s: Spec = Spec()):
             quoted = ", ".join(repr(a) for a in s.choices[:-1]) + f" or {s.choices[-1]!r}"
             raise CosimError(f"{name}: expected {quoted}, got {value!r}")
         return value
+    if isinstance(default, str):   # (no declared choices: the config's own check names them)
+        if not isinstance(value, str):
+            raise CosimError(f"{name}: expected a string, got {value!r}")
+        return value
     if isinstance(default, int):
         v = value
     elif isinstance(default, tuple):
@@ -150,7 +154,8 @@ def keys(cls, prefix: str = "") -> tuple[str, ...]:
 def reject_unknown(section: dict, section_name: str, hint: str = "") -> None:
     """What no config owned: one line naming the keys."""
     if section:
-        raise CosimError(f"{section_name}: unknown field(s) {sorted(section)}" + (f"; {hint}" if hint else ""))
+        names = ", ".join(f"{section_name}.{k}" for k in sorted(section))
+        raise CosimError(f"{names}: unknown field{'s' if len(section) > 1 else ''}" + (f"; {hint}" if hint else ""))
 
 
 def plausible_ranges(cls, where: str, prefix: str = "") -> dict[str, tuple]:
@@ -165,12 +170,12 @@ def plausible_ranges(cls, where: str, prefix: str = "") -> dict[str, tuple]:
 
 
 def describe(cls, where: str) -> list[tuple[str, Any, str, str, str]]:
-    """(key, default, unit, range, doc) of every field: for the README's and `--help`'s tables."""
+    """(key, default, unit, range, doc) of every settable field (`cosim config`)."""
     rows = []
     for f in dataclasses.fields(cls):
-        if not f.init:
-            continue
         s = spec_of(f)
+        if not f.init or s.settable is not True or not f.metadata.get("listed", True):
+            continue
         default = f.default if f.default is not dataclasses.MISSING else None
         rows.append((f"{where}.{key_of(f)}", default, s.unit, range_text(s) or
                      (" | ".join(map(repr, s.choices)) if s.choices else ""), s.doc))

@@ -65,9 +65,6 @@ RANGES: dict[str, Range] = {
     "plant.g": Range(1.6, 25.0, "m/s2", "gravity, from the Moon's to Jupiter's"),
     **_wheels("plant.acc.r[{}]", Range(-1.0, 1.0, "m", "accelerometer mount, within the robot")),
     **_wheels("plant.acc.rpy[{}]", Range(-TWO_PI, TWO_PI, "rad", "accelerometer mount angle")),
-    "plant.x0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
-    "plant.y0": Range(-50.0, 50.0, "m", "start position, on or near the field"),
-    "plant.phi0": Range(-TWO_PI, TWO_PI, "rad", "start heading"),
     # DCMotor (defaults: Maxon RE 40, 12:1 gearhead, 24 V, 15 A)
     "motor.R": Range(0.01, 100.0, "Ohm", "terminal resistance"),
     "motor.L": Range(1e-6, 1.0, "H", "terminal inductance"),
@@ -99,16 +96,13 @@ RANGES: dict[str, Range] = {
 
 
 def _declared() -> dict[str, Range]:
-    """The plausible ranges the config dataclasses declare for their fields."""
+    """The plausible ranges the config dataclasses declare for their fields (cosim.config.catalogue)."""
+    from cosim.config.catalogue import configs
     from cosim.config.fields import plausible_ranges
-    from cosim.sensors import AccelerometerParams, VisionParams
-    from cosim.system.build import RobotConfig
-    from cosim.system.motion_blocks import PlannerConfig
 
     out = {}
-    for cls, where, prefix in ((VisionParams, "sensors", "vision."), (AccelerometerParams, "sensors", "accelerometer."),
-                               (RobotConfig, "robot", ""), (PlannerConfig, "planner", "")):
-        for name, (lo, hi, unit, what) in plausible_ranges(cls, where, prefix).items():
+    for section, prefix, cls in configs():
+        for name, (lo, hi, unit, what) in plausible_ranges(cls, section, prefix).items():
             out[name] = Range(lo, hi, unit.replace("^", ""), what)
     return out
 

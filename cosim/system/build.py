@@ -43,11 +43,12 @@ class RobotConfig:
 def fmu_parameters(plant: dict, motor: dict, pose0, fmu_paths: dict[str, Path]):
     """FMU parameters: the FMUs' own start values as defaults, the scenario's overrides by name.
     Returns (plant overrides, motor overrides, plant defaults, motor defaults)."""
+    from cosim.config.catalogue import SET_ELSEWHERE
     from cosim.fmu import FmuInstance
 
     # One source of truth for the start pose: [robot] x0, y0, phi0 sets the plant's initial state and
     # the estimator's, so the plant's own x0/y0/phi0 parameters are not settable.
-    for name in ("x0", "y0", "phi0"):
+    for name in SET_ELSEWHERE["plant"]:
         if name in plant:
             raise CosimError(f"plant.{name}: the start pose is set once, as robot.{name} (it sets both "
                              f"the plant and the estimator); remove plant.{name}")

@@ -4,33 +4,17 @@ and the report's slip test (accelerometer against the command, listing 7.2)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from cosim.errors import CosimError
 from observers.odometry_vision import OdometryEstimator, StateEstimate
 from cosim.motion.traction import detect_slip
-from cosim.config.fields import Spec, keys, parse, read, reject_unknown
+from cosim.config.fields import read, reject_unknown, setting, spec_of
 from cosim.system.block import Block, Port
 from cosim.system.motion_blocks import SlipTestConfig
 
 _ESTIMATE = Port("estimate", "SI", "pose, velocity, acceleration (global), covariance, odometry offset")
-
-
-@dataclass(frozen=True)
-class EstimatorConfig:
-    """[estimator]: kind, and fused.<name> for the fused observer's tuning (observers.fused.FusedParams)."""
-
-    kind: str = "observer"
-    fused: tuple = ()   # ((name, value), ...)
-
-    @classmethod
-    def from_section(cls, est: dict) -> "EstimatorConfig":
-        est = dict(est)
-        kind = est.pop("kind", "observer")
-        fused = tuple((k[len("fused."):], est.pop(k)) for k in [k for k in est if k.startswith("fused.")])
-        reject_unknown(est, "estimator")
-        return cls(parse("estimator.kind", kind, "", Spec(choices=tuple(ESTIMATORS))), fused)
 
 
 class KalmanEstimator(Block):
@@ -151,11 +135,10 @@ class Fused(Block):
         from observers.fused import FusedParams
 
         section = dict(opts)
-        known = [k for k in keys(FusedParams) if k not in ("r_wheel", "R", "counts_per_rev", "initial_pose")]
-        for k in section:
-            if k not in known:   # (the plant's and the run's values are not options)
-                raise CosimError(f"estimator.fused.{k}: not a fused-observer option (known: {', '.join(sorted(known))})")
-        return read(FusedParams, section, "estimator.fused", **{k: v for k, v in model.items() if k not in section})
+        params = read(FusedParams, section, "estimator.fused", **{k: v for k, v in model.items() if k not in section})
+        reject_unknown(section, "estimator.fused", "known: " + ", ".join(
+            sorted(f.name for f in dataclasses.fields(FusedParams) if spec_of(f).settable is True)))
+        return params
 
     def step(self, t_ns: int, counts, frames, f, mu_used, current) -> None:
         prev = self.estimate
@@ -169,6 +152,24 @@ class Fused(Block):
 
 #: estimator.kind -> its block (the table's choice)
 ESTIMATORS = {"observer": KalmanEstimator, "odometry": OdometryEstimatorBlock, "truth": TruthEstimator}
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """[estimator]: kind, and fused.<name> for the fused observer's tuning (observers.fused.FusedParams)."""
+
+    kind: str = setting("observer", choices=tuple(ESTIMATORS),
+                        doc="observer: the Kalman observer on encoders and vision; odometry: encoder "
+                            "odometry reset by vision; truth: the plant's state")
+    fused: tuple = field(default=(), metadata={"listed": False})   # ((name, value), ...): FusedParams reads them
+
+    @classmethod
+    def from_section(cls, est: dict) -> "EstimatorConfig":
+        est = dict(est)
+        fused = tuple((k[len("fused."):], est.pop(k)) for k in [k for k in est if k.startswith("fused.")])
+        cfg = read(cls, est, "estimator", fused=fused)
+        reject_unknown(est, "estimator")
+        return cfg
 
 
 class SlipTest(Block):

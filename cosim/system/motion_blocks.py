@@ -12,7 +12,7 @@ from cosim.motion.parking_brake import parking_brake
 from cosim.motion.phimaker import PhiMaker
 from cosim.motion.planner import TrajectoryPlanner
 from cosim.motion.preprocessor import DRIBBLING, DRIVING, MotionLimits, TrajectoryPreprocessor
-from cosim.config.fields import Spec, keys, parse, read, setting, validate
+from cosim.config.fields import keys, read, setting, validate
 from cosim.system.block import Block, Port
 
 TRACTION_METHODS = ("report", "fixed", "wheel")
@@ -81,6 +81,16 @@ class SlipTestConfig:
 
 
 @dataclass(frozen=True)
+class TractionMethod:
+    """traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in that mode;
+    "wheel" = per-wheel slip control (cosim/control/wheel_traction.py). Default: the planner's mode."""
+
+    method: str = setting("report", choices=TRACTION_METHODS,
+                          doc="report | fixed: the report's safety factor; wheel: per-wheel slip control "
+                              "(default: planner.mode)")
+
+
+@dataclass(frozen=True)
 class MotionConfig:
     """[planner] and [traction], read here and only here: the planner's mode, limits and dribbling
     (`PlannerConfig`), traction.method, the slip test (`SlipTestConfig`), and the rest of both
@@ -112,7 +122,8 @@ class MotionConfig:
         fixed = pc.mode == "fixed"
         # traction.method: "report" / "fixed" = the report's safety factor (listings 7.2-7.8) in the
         # planner's mode, unchanged; "wheel" = per-wheel slip control (cosim/control/wheel_traction.py)
-        method = parse("traction.method", traction.pop("method", pc.mode), "", _METHOD)
+        method = read(TractionMethod, traction, "traction", **({} if "method" in traction else
+                                                               {"method": pc.mode})).method
         slip = read(SlipTestConfig, traction, "traction",
                     **{k: v for k, v in (("filter_s", 0.02 if fixed else 0.0), ("one_sided", fixed))
                        if k not in traction})
@@ -131,7 +142,6 @@ class MotionConfig:
         return cls(pc, method, slip, options, wheel)
 
 
-_METHOD = Spec(choices=TRACTION_METHODS)
 
 
 class Preprocessor(Block):
