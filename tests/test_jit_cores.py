@@ -151,7 +151,7 @@ def test_state_layouts_are_declared_once_and_checked():
             pack(lay, **bad)
     with pytest.raises(ValueError, match="size >= 1"):
         layout("test", A=0)
-    for mod, names in (("observers.fused", ("_FS", "_NS", "_K", "_E")), ("observers.kalman", ("_I", "_F", "_H")),
+    for mod, names in (("observers.fused", ("_FS", "_NS", "_K", "_E")), ("observers.kalman.core", ("_I", "_F", "_H")),
                        ("observers.slip_detection", ("_K", "_S")), ("cosim.control.allocation", ("_K",)),
                        ("cosim.control.local_controller", ("_OUT",)), ("cosim.motion.traction", ("_FS", "_NS", "_OPT"))):
         m = importlib.import_module(mod)
