@@ -51,13 +51,19 @@ class Simulation:
     """One run of a scenario. Build it, then `run()`; or drive it yourself with `start()`, `step()`
     and `finish()` (what `run()` does), e.g. to change `inputs` from a script between ticks. Ctrl-C,
     SIGTERM and SIGHUP act only between ticks (cosim.run.interrupts), also in a loop of your own.
-    allow_unphysical: run values outside the physical ranges of cosim/config/plausibility.py."""
+    allow_unphysical: run values outside the physical ranges of cosim/config/plausibility.py.
+    A hanging FMU (cosim/run/watchdog.py): a stop signal, or a call longer than step_timeout (s),
+    finalizes the log, prints one line and ends the process. isolate_fmus: the FMUs run in a
+    process of their own (cosim/fmu/isolated.py), so that one that crashes ends the run, not the
+    process."""
 
     def __init__(self, scenario: Scenario, log_path: str | Path | None = None,
                  fmu_paths: dict[str, Path] | None = None, validate_log: bool = False,
-                 allow_unphysical: bool = False):
-        from cosim.fmu.build import ensure_fmus, fmu_hashes
+                 allow_unphysical: bool = False, step_timeout: float | None = None,
+                 isolate_fmus: bool = False):
+        from cosim.fmu.build import file_sha256, fmu_hashes
         from cosim.system.build import build_system
+        from cosim.system.fmu_blocks import KINDS, run_fmus
 
         self.scenario = sc = scenario
         self.allow_unphysical = bool(allow_unphysical)
@@ -67,12 +73,14 @@ class Simulation:
             check_plausible(sc)
         self.log_path = Path(log_path) if log_path else None
         self.validate_log = validate_log
-        self.fmu_paths = fmu_paths or ensure_fmus()
+        self.fmu_paths = run_fmus(sc, fmu_paths)   # the build, or the scenario's [fmus] (checked)
         # The log target: checked now (never an input file; another run writing it: refused before
         # any work), locked and opened in start().
         self.run_log = RunLog(self.log_path, [scenario_file(sc), *self.fmu_paths.values()]) if self.log_path else None
         self._interrupts = DeferredInterrupts()
         self.fmu_hashes = fmu_hashes()
+        for kind in sc.section("fmus"):   # a user's FMU: its file's checksum, not our sources' digest
+            self.fmu_hashes[KINDS[kind]] = f"file sha256 {file_sha256(self.fmu_paths[KINDS[kind]])}"
         self.rng = np.random.default_rng(sc.seed)
         self.n_ticks = round(sc.duration_s * 1e9) // TICK_NS
         run_inputs = RunInputs()
@@ -86,6 +94,10 @@ class Simulation:
         #: the estimate the log's robot_estimate frame and the callback's TickState show
         self.estimate_block = self.blocks.get("estimator") or self.blocks["fused"]
         self.manipulators = Manipulators(sc.events)
+        self.context.fmu_network().isolate = bool(isolate_fmus)
+        from cosim.run.watchdog import Watchdog
+
+        self._watchdog = Watchdog(self, step_timeout)
         self.plant_params = self.context.plant_params
         self.motor_params = self.context.motor_params
 
@@ -122,9 +134,11 @@ class Simulation:
         # lands inside the log writer, so every finalized log's statistics, index and content agree.
         intr = self._interrupts.install()
         intr.critical = True
+        self._watchdog.start()
         try:
             self._start()
         except BaseException:
+            self._watchdog.stop()
             self.context.network.free()
             try:
                 if self.run_log is not None:
@@ -193,6 +207,7 @@ class Simulation:
         try:
             summary = self._finish(error)
         finally:
+            self._watchdog.stop()
             intr.restore()
         try:
             intr.check()

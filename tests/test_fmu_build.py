@@ -86,7 +86,7 @@ def test_unchanged_sources_are_not_rebuilt(fmus):
     assert {m: p.stat().st_mtime_ns for m, p in again.items()} == before
     hashes = fmu_hashes()
     for m, p in again.items():
-        assert (p.parent / f"{m}.fmu.sha256").read_text().strip() == hashes[m]
+        assert (p.parent / f"{m}.fmu.sha256").read_text().split()[0] == hashes[m]
         assert len(hashes[m]) == 64
 
 

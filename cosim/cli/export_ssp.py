@@ -8,12 +8,12 @@ from cosim.fmu.ssp import export_ssp
 
 
 def cmd_export_ssp(args) -> int:
-    from cosim.fmu.build import ensure_fmus
+    from cosim.system.fmu_blocks import run_fmus
 
     if not str(args.out).endswith(".ssp"):
         raise CosimError(f"export-ssp: the output file must end in .ssp, got {args.out!r}")
     sc = checked_scenario(args)   # the same validation as `cosim run`
-    path = export_ssp(args.out, sc, ensure_fmus())
+    path = export_ssp(args.out, sc, run_fmus(sc))
     print(f"cosim export-ssp: wrote {path} (SSP 1.0: 3 DCMotor + TurtlePlant, scenario {sc.name})")
     return 0
 

@@ -141,8 +141,10 @@ def cmd_run(args) -> int:
     live = _Live(port, speed, args.wait) if args.live else None
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
+    timeout = (_positive_number("--step-timeout", args.step_timeout, 0.0, 86400.0)
+               if args.step_timeout is not None else None)
     try:
-        sim = simulation(sc, out, args.allow_unphysical)
+        sim = simulation(sc, out, args.allow_unphysical, step_timeout=timeout, isolate_fmus=args.isolate_fmus)
     except BaseException:
         if live:
             live.close()
@@ -206,6 +208,11 @@ def register(sub) -> None:
     p.add_argument("--speed", help="with --live: simulated seconds per wall-clock second (default 1)")
     p.add_argument("--wait", action="store_true",
                    help="with --live: start the run when the first client subscribes (see it from t = 0)")
+    p.add_argument("--step-timeout", metavar="S",
+                   help="end the run (exit 1, log finalized) when one FMU call takes longer than S seconds")
+    p.add_argument("--isolate-fmus", action="store_true",
+                   help="run the FMUs in a process of their own: an FMU that crashes ends the run with one "
+                        "line and a finalized log (exit 1) instead of ending cosim; slower")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show the progress line even without a terminal")
     p.add_argument("--quiet", action="store_true", help="no progress line")

@@ -20,6 +20,9 @@ def add_options(p, allow_unphysical: bool = True) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario value, e.g. planner.a_max=6, traction.enabled=false, "
                         "plant.mu.c1=0.5 (repeatable)")
+    p.add_argument("--fmu", action="append", metavar="KIND=PATH",
+                   help="run another FMU for a block: plant=PATH or motor=PATH (repeatable; checked to "
+                        "have the variables the block uses; as the scenario's [fmus] table)")
     if allow_unphysical:
         p.add_argument("--allow-unphysical", action="store_true",
                        help="accept values outside the physical ranges of cosim/config/plausibility.py (a mass "
@@ -58,15 +61,35 @@ def scenario_from_args(args):
         if not _DECIMAL.fullmatch(duration):
             raise CosimError(f"--duration: expected a decimal number of seconds (e.g. 2.5), got {duration!r}")
         overrides.append(f"duration={float(duration)!r}")
-    return scn.apply_overrides(sc, overrides) if overrides else sc
+    sc = scn.apply_overrides(sc, overrides) if overrides else sc
+    return scn.with_fmus(sc, fmu_choices(getattr(args, "fmu", None)))
 
 
-def simulation(sc, out=None, allow_unphysical: bool = False):
+def fmu_choices(items) -> dict[str, str]:
+    """`--fmu KIND=PATH` options as {kind: absolute path} (relative to the working directory); each
+    kind once."""
+    import os
+
+    from cosim.config import scenario as scn
+
+    given: dict[str, str] = {}
+    for item in items or ():
+        kind, eq, path = item.partition("=")
+        kind = kind.strip()
+        if not eq or kind not in scn.FMU_KINDS or not path:
+            raise CosimError(f"--fmu {item!r}: expected plant=PATH or motor=PATH")
+        if kind in given:
+            raise CosimError(f"--fmu {kind}: given twice; give it once")
+        given[kind] = os.path.abspath(path)
+    return given
+
+
+def simulation(sc, out=None, allow_unphysical: bool = False, **kw):
     """The run's `Simulation` of `sc` (logging to `out`, or to nothing): every check a run makes."""
     from cosim.master import Simulation
 
     try:
-        return Simulation(sc, out, allow_unphysical=allow_unphysical)
+        return Simulation(sc, out, allow_unphysical=allow_unphysical, **kw)
     except (ValueError, TypeError, ArithmeticError) as exc:
         # Safety net: a scenario value that the master's own validation let through (it should
         # raise CosimError naming the field). Bad input must not end in a traceback.

@@ -42,7 +42,9 @@ def cmd_sweep(args) -> int:
     if args.scheduler and workers:
         raise CosimError("--workers: not with --scheduler (the cluster has its own workers)")
     spec = load_spec(args.spec)
-    runs = expand(spec)                     # validated: nothing has run yet
+    from cosim.cli.scenario_args import fmu_choices
+
+    runs = expand(spec, fmus=fmu_choices(args.fmu))   # validated: nothing has run yet
     out = Path(args.out) if args.out else Path("sweeps") / f"{spec.name}.parquet"
     executor = make_executor(args.scheduler, workers)
     try:
@@ -122,6 +124,8 @@ def register(sub) -> None:
     p.add_argument("--out", help="table to write (.parquet; CSV beside it; default sweeps/NAME.parquet); "
                                  "with --plot: a folder, or FILE.png with --x")
     p.add_argument("--logs", metavar="DIR", help="write each run's MCAP log into DIR")
+    p.add_argument("--fmu", action="append", metavar="KIND=PATH",
+                   help="every run uses another FMU for a block: plant=PATH or motor=PATH (as `cosim run`)")
     p.add_argument("--workers", help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--retry-errors", action="store_true", help="run again the rows that ended with an error")

@@ -14,6 +14,8 @@ A scenario is a TOML file (built-in ones in scenarios/) or a dict built in code.
     [plant]     FMU parameter overrides by variable name ("m", "mu.c1", "R[1]", ...)
     [motor]     DCMotor parameter overrides for all three motors
     [sensors]   vision.latency_s, accelerometer.noise_std, ...
+    [fmus]      plant = "my/Plant.fmu", motor = "..."   another FMU for that block (relative to the
+                scenario file; checked to have the variables the block uses)
     [[events]]  t = 1.0, then one of:
                 target = {x, y, phi, vx, vy}        new goal for the planner (global frame)
                 surface = {wheels = [1, 2], mu_scale = 0.3}
@@ -51,7 +53,9 @@ EVENT_KINDS = {
 # Sections keyed by FMU/sensor variable names, which contain dots: `mu.c1 = 0.5` in TOML is a nested
 # table, flattened here back to the name "mu.c1".
 FLAT_SECTIONS = ("plant", "motor", "sensors")
-TOP_KEYS = {"name", "description", "duration", "seed", "events", *SECTIONS}
+TOP_KEYS = {"name", "description", "duration", "seed", "events", "fmus", *SECTIONS}
+#: [fmus] plant = "PATH", motor = "PATH": a variant of the plant or motor FMU (cosim/system/fmu_blocks.py)
+FMU_KINDS = ("plant", "motor")
 MAX_DURATION_S = 24 * 3600
 #: Tables nested deeper than this are refused (the deepest real name, "acc.rpy[1]" in [plant], is 3).
 MAX_DEPTH = 16
@@ -171,6 +175,23 @@ def _parse_event(i: int, ev: Any) -> Event:
     return Event(round(t * 1e9), kind, out)
 
 
+def _fmus(table: Any, source: str) -> dict[str, str]:
+    """[fmus]: {kind: absolute path}; a relative path is relative to the scenario file's folder (to
+    the working directory for a scenario built in code)."""
+    if not isinstance(table, dict):
+        raise CosimError(f"fmus: expected a table (plant = \"PATH\", motor = \"PATH\"), got {table!r}")
+    base = Path(source).parent if source not in ("<code>", "<sweep>") and not source.startswith("builtin:") \
+        else Path.cwd()
+    out = {}
+    for kind, path in table.items():
+        if kind not in FMU_KINDS:
+            raise CosimError(f"fmus.{kind}: unknown; allowed: {', '.join(FMU_KINDS)}")
+        if not isinstance(path, str) or not path or "\0" in path:
+            raise CosimError(f"fmus.{kind}: expected the path of an .fmu file, got {path!r}")
+        out[kind] = os.path.abspath(base / path)
+    return out
+
+
 def _last_tick_ns(duration_s: float) -> int:
     """The time of a run's last 1 ms tick (ns): the master runs round(duration / 1 ms) ticks."""
     return (round(duration_s * 1e9) // 1_000_000 - 1) * 1_000_000
@@ -203,6 +224,8 @@ def from_dict(d: dict[str, Any], source: str = "<code>", events_past_end: bool =
         if not isinstance(sec, dict):
             raise CosimError(f"{s}: expected a table, got {sec!r}")
         sections[s] = _flatten_once(s, sec) if s in FLAT_SECTIONS else copy.deepcopy(sec)
+    if "fmus" in d:
+        sections["fmus"] = _fmus(d["fmus"], source)
     events_raw = d.get("events", [])
     if not isinstance(events_raw, list):
         raise CosimError(f"events: expected an array of tables, got {events_raw!r}")
@@ -303,6 +326,16 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
                              f"with SECTION one of {', '.join(SECTIONS)}")
     # a scenario shortened before keeps its later events (they never happen)
     past = shortened or any(e.t_ns > _last_tick_ns(sc.duration_s) for e in sc.events)
+    return from_dict(d, sc.source, events_past_end=past)
+
+
+def with_fmus(sc: Scenario, choices: dict[str, str]) -> Scenario:
+    """The scenario with {kind: path} in its [fmus] table (`--fmu plant=PATH`)."""
+    if not choices:
+        return sc
+    d = sc.to_dict()
+    d["fmus"] = {**d.get("fmus", {}), **choices}
+    past = any(e.t_ns > _last_tick_ns(sc.duration_s) for e in sc.events)
     return from_dict(d, sc.source, events_past_end=past)
 
 

@@ -84,8 +84,41 @@ def _stamp(model: str) -> Path:
 
 
 def _up_to_date(model: str, digest: str) -> bool:
+    """Built from these sources, with the archive's checksum recorded (an older build without it
+    is rebuilt once)."""
     stamp = _stamp(model)
-    return fmu_path(model).is_file() and stamp.is_file() and stamp.read_text().strip() == digest
+    if not (fmu_path(model).is_file() and stamp.is_file()):
+        return False
+    lines = stamp.read_text().split()
+    return len(lines) == 2 and lines[0] == digest
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify_own_build(path: Path) -> None:
+    """If `path` is one of the project's own built FMUs (fmus/build/MODEL.fmu), its archive must be
+    the one `cosim build-fmus` wrote (the sha256 recorded in its stamp): a file corrupted on disk or
+    copied over another (`cp TurtlePlant.fmu DCMotor.fmu`) is refused before its binary is loaded,
+    which could crash the process. FMUs elsewhere (`--fmu`) are the user's and not checked."""
+    path = Path(path)
+    if path.parent.resolve() != BUILD_DIR.resolve() or path.stem not in MODELS or path.suffix != ".fmu":
+        return
+    try:
+        lines = _stamp(path.stem).read_text().split()
+        actual = file_sha256(path)
+    except OSError as exc:
+        raise CosimError(f"fmu_path: {path}: cannot check it against its build record: "
+                         f"{exc.strerror or exc}; rebuild with `cosim build-fmus --force`") from None
+    if len(lines) != 2 or lines[1] != actual:
+        raise CosimError(f"fmu_path: {path}: not the file `cosim build-fmus` built (its sha256 "
+                         f"{actual[:12]} differs from the recorded one); rebuild with "
+                         f"`cosim build-fmus --force`")
 
 
 def _cmake() -> str | None:
@@ -186,7 +219,8 @@ def _build(model: str, digest: str) -> Path:
         archive = Path(tmp) / f"{model}.fmu"
         create_zip_archive(archive, unzipdir)
         os.replace(archive, fmu_path(model))  # atomic: readers never see a half-written FMU
-    _stamp(model).write_text(digest + "\n")
+    # the sources' digest (decides rebuilds) and the archive's checksum (checked before loading)
+    _stamp(model).write_text(f"{digest}\n{file_sha256(fmu_path(model))}\n")
     return fmu_path(model)
 
 

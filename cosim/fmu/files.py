@@ -64,6 +64,9 @@ def model_info(fmu_path) -> _Model:
     key = (str(path), st.st_mtime_ns, st.st_size)
     model = _MODELS.get(key)
     if model is None:
+        from cosim.fmu.build import verify_own_build
+
+        verify_own_build(path)
         if not zipfile.is_zipfile(path):
             raise _broken(path, "not an FMU (not a zip archive)")
         _check_fmi_version(path)

@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from cosim.errors import CosimError, require_finite
 from cosim.fmu.files import REBUILD, _broken, model_info
 from cosim.fmu.refs import ValueRefs
+
+#: An FMU output at or beyond this magnitude (or NaN, inf) ends the run: no quantity of the robot
+#: comes near it, and the log's integers (encoder counts) must stay within 64 bits.
+OUTPUT_LIMIT = 1e15
+_hypot = math.hypot
 
 _STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
 
@@ -259,7 +265,18 @@ class FmuInstance:
         status = self._get_real(self._cp, refs._c_vr, refs._c_n, refs._c_get)
         if status:
             self._check(status, "fmi2GetReal")
-        return refs._c_get[:]
+        values = refs._c_get[:]
+        # every output checked as it is read, ~0.1 us: hypot is NaN or inf if any value is, and
+        # at least the largest magnitude
+        if not _hypot(*values) < OUTPUT_LIMIT:
+            self._check_outputs(refs, values)
+        return values
+
+    def _check_outputs(self, refs, values) -> None:
+        for name, v in zip(refs.names, values):
+            if not abs(v) < OUTPUT_LIMIT:
+                raise FmuError(f"{self.name} ({self.model_identifier}): fmi2GetReal returned {name} = {v!r}"
+                               f"{'' if v != v or abs(v) == math.inf else f' (beyond +-{OUTPUT_LIMIT:g})'}")
 
     def set(self, refs, values) -> None:
         """Set the Real variables `refs` (from `vrs`) to `values`, in one fmi2SetReal call."""

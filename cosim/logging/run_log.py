@@ -6,6 +6,7 @@ events; and the end of the run: a last event saying why it ended, the finalizati
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 
 from cosim.errors import CosimError
@@ -23,6 +24,11 @@ class RunLog:
         self.log = None
         #: the file the run left: the target, or the partial log kept when nothing was finalized
         self.written = path
+        #: held while a tick's messages or the end are written: the watchdog (cosim/run/watchdog.py)
+        #: finalizes the log from its own thread while the main thread hangs inside an FMU, never
+        #: in the middle of a tick's writes
+        self.lock = threading.Lock()
+        self.closed = False
 
     def open(self, metadata: dict, system, estimate_block, validate: bool, start_text: str) -> None:
         from cosim.logging.writer import McapLog
@@ -45,9 +51,14 @@ class RunLog:
         return [*seen, "/tf", "/scene", "/events"]
 
     def event(self, t_ns: int, text: str) -> None:
-        self.log.write_event(t_ns, "info", text)
+        with self.lock:
+            self.log.write_event(t_ns, "info", text)
 
     def observe(self, t_ns: int) -> None:
+        with self.lock:
+            self._observe(t_ns)
+
+    def _observe(self, t_ns: int) -> None:
         L = self.log
         for topic, msg in self.messages(t_ns):
             L.write(topic, t_ns, msg)
@@ -71,6 +82,12 @@ class RunLog:
         error, with the log's own (a full disk: what fit is finalized, or the partial file kept). A
         log that could not be finalized stays as the partial file, for `cosim recover`, and the
         target is left untouched."""
+        with self.lock:
+            return self.close_locked(end_text, error)
+
+    def close_locked(self, end_text: str, error: str | None) -> str | None:
+        """`close` for a caller that holds `lock` (the watchdog)."""
+        self.closed = True
         out, log = self.output, self.log
         try:
             if log is not None:

@@ -402,14 +402,15 @@ def apply_point(base, overrides: list[str], point: dict[str, Any], seed: int | N
     return apply_overrides(base, items)
 
 
-def bases(scenarios: list[str], overrides: list[str], base_dir: Path, where: str) -> dict:
-    """Each named scenario loaded, with the fixed overrides checked on it."""
-    from cosim.config.scenario import apply_overrides
+def bases(scenarios: list[str], overrides: list[str], base_dir: Path, where: str, fmus=None) -> dict:
+    """Each named scenario loaded (with the `--fmu` choices `fmus` in its [fmus] table), with the
+    fixed overrides checked on it."""
+    from cosim.config.scenario import apply_overrides, with_fmus
 
     out = {}
     for i, label in enumerate(scenarios):
         try:
-            sc = _resolve_base(label, base_dir)
+            sc = with_fmus(_resolve_base(label, base_dir), fmus or {})
         except CosimError as exc:
             raise CosimError(f"{where}.scenarios[{i}]: {exc}") from None
         for j, o in enumerate(overrides):
@@ -460,10 +461,10 @@ def _dry_run(base_scenarios, overrides, trials, Simulation, fmu_paths) -> None:
                 raise CosimError(f"{head} on {label}: invalid value: {exc}") from None
 
 
-def expand(spec: SweepSpec, validate: bool = True, fmu_paths=None) -> list[Run]:
+def expand(spec: SweepSpec, validate: bool = True, fmu_paths=None, fmus=None) -> list[Run]:
     """Every run of the sweep, in order (scenario, parameter point, seed), duplicates dropped.
-    With validate, the dry run comes first (see dry_run)."""
-    base_scenarios = bases(spec.scenarios, spec.overrides, spec.base_dir, "sweep")
+    With validate, the dry run comes first (see dry_run). fmus: {kind: path}, as `--fmu`."""
+    base_scenarios = bases(spec.scenarios, spec.overrides, spec.base_dir, "sweep", fmus)
     if validate:
         dry_run(base_scenarios, spec.overrides, spec.params, "params", fmu_paths)
     n = math.prod(len(p.values) for p in spec.params if p.kind in ("grid", "list"))

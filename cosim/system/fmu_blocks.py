@@ -34,6 +34,50 @@ _OUTPUTS = {"plant": PLANT_OUTPUTS, "motor": MOTOR_OUTPUTS}
 _INPUTS = {"plant": PLANT_INPUTS, "motor": MOTOR_INPUTS}
 
 
+#: `--fmu KIND=PATH` / a scenario's [fmus] table: which model each kind of block loads.
+KINDS = {"plant": "TurtlePlant", "motor": "DCMotor"}
+#: The parameters the Python side reads from each model (allocation, controller design, bound).
+_PARAMETERS = {
+    "plant": ["m", "J_z", "r_wheel", "R[1]", "R[2]", "R[3]", "J_wheel", "g", "x0", "y0", "phi0"],
+    "motor": ["R", "L", "k_t", "J_rotor", "gear_ratio", "gear_efficiency", "U_max", "I_max", "b_visc",
+              "tau_coul", "w_coul"],
+}
+
+
+def run_fmus(scenario, defaults: dict[str, Path] | None = None) -> dict[str, Path]:
+    """The FMU files of a run: the project's build (or `defaults`), with the scenario's [fmus]
+    choices (absolute paths, cosim/config/scenario.py) in place of it, each checked to have the
+    variables the blocks use."""
+    from cosim.fmu.build import ensure_fmus
+
+    chosen = scenario.section("fmus")
+    paths = dict(defaults) if defaults else (ensure_fmus() if set(KINDS) - set(chosen) else {})
+    for kind, path in chosen.items():
+        paths[KINDS[kind]] = Path(path)
+    for kind, model in KINDS.items():
+        check_interface(kind, paths[model])
+    return paths
+
+
+def check_interface(kind: str, path: Path) -> None:
+    """The FMU at `path` has every variable a `kind` block connects or reads, with the causality and
+    type it needs: a missing or differently typed one is one line naming it (before any binary is
+    loaded)."""
+    from cosim.errors import CosimError
+    from cosim.fmu.files import model_info
+
+    variables = model_info(path).variables
+    need = ([(n, "input") for n in _INPUTS[kind]] + [(n, "output") for n in _OUTPUTS[kind]]
+            + [(n, "parameter") for n in _PARAMETERS[kind]])
+    for name, causality in need:
+        v = variables.get(name)
+        what = f"fmus.{kind}: {path}: the {kind} block needs the Real {causality} {name!r}"
+        if v is None:
+            raise CosimError(f"{what}; the FMU has no such variable")
+        if v.type != "Real" or v.causality != causality:
+            raise CosimError(f"{what}; the FMU's {name!r} is a {v.type} {v.causality}")
+
+
 def connection_indices() -> dict[str, list[tuple[int, str, int]]]:
     """For each target instance: (input index, source instance, output index) per connection, as
     positions in the batched input/output vectors. Raises if a connection names an unknown variable."""
@@ -55,15 +99,26 @@ class FmuNetwork:
         self.plant_out: list[float] = []
         self.motor_out: list = [None, None, None]
         self.conn = connection_indices()
+        #: --isolate-fmus: the FMUs run in a process of their own (cosim/fmu/isolated.py)
+        self.isolate = False
+        self.host = None
 
     def instantiate(self) -> None:
         """Instantiate the four FMUs (on failure, those made are freed) and resolve the variables."""
+        from functools import partial
+
         from cosim.fmu import FmuInstance
 
+        make = FmuInstance
+        if self.isolate:
+            from cosim.fmu.isolated import FmuHost, IsolatedFmu
+
+            self.host = FmuHost()
+            make = partial(IsolatedFmu, self.host)
         try:
-            self.plant = FmuInstance(self.fmu_paths["TurtlePlant"], "plant", self.plant_params)
+            self.plant = make(self.fmu_paths["TurtlePlant"], "plant", self.plant_params)
             for i in (1, 2, 3):
-                self.motors.append(FmuInstance(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params))
+                self.motors.append(make(self.fmu_paths["DCMotor"], f"motor{i}", self.motor_params))
         except BaseException:
             self.free()
             raise
@@ -102,6 +157,8 @@ class FmuNetwork:
                 f.free()
             except Exception:  # noqa: BLE001 - freeing after an FMU error must not hide the error
                 pass
+        if self.host is not None:
+            self.host.close()
 
 
 class Motors(Block):
