@@ -39,7 +39,10 @@ def _broken(path, what: str) -> CosimError:
     text = " ".join(str(what).split())  # one line: fmpy and the XML schema give several
     if len(text) > 300:
         text = text[:297] + "..."
-    return CosimError(f"fmu_path: {path}: {text}; {REBUILD}")
+    from cosim.fmu.build import BUILD_DIR
+
+    own = Path(path).resolve().parent == BUILD_DIR.resolve()   # a user's FMU (--fmu) is theirs to fix
+    return CosimError(f"fmu_path: {path}: {text}{f'; {REBUILD}' if own else ''}")
 
 
 def model_info(fmu_path) -> _Model:

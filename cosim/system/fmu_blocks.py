@@ -75,7 +75,8 @@ def check_interface(kind: str, path: Path) -> None:
         if v is None:
             raise CosimError(f"{what}; the FMU has no such variable")
         if v.type != "Real" or v.causality != causality:
-            raise CosimError(f"{what}; the FMU's {name!r} is a {v.type} {v.causality}")
+            article = "an" if v.type[0] in "AEIOU" else "a"
+            raise CosimError(f"{what}; the FMU's {name!r} is {article} {v.type} {v.causality}")
 
 
 def connection_indices() -> dict[str, list[tuple[int, str, int]]]:
