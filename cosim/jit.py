@@ -30,5 +30,27 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 
 def njit(fn):
-    """Compile `fn` (lazily, cached on disk) with the project's options."""
-    return numba.njit(cache=True, nogil=True)(fn)
+    """Compile `fn` (lazily, cached on disk) with the project's options. With no folder numba can
+    write its cache to (neither the checkout nor $HOME writable: numba's "no locator available"),
+    the cores are compiled uncached, in every process, after one line saying what to set."""
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError as exc:
+        if "no locator available" not in str(exc):
+            raise
+    _say_uncached()
+    return numba.njit(cache=False, nogil=True)(fn)
+
+
+def _say_uncached() -> None:
+    global _SAID
+    if not _SAID:
+        _SAID = True
+        import sys
+
+        print(f"cosim: note: no writable folder for the compiled cores' cache ({CACHE_ROOT} nor $HOME); "
+              "they are compiled in every run (~20 s): set NUMBA_CACHE_DIR to a writable folder",
+              file=sys.stderr, flush=True)
+
+
+_SAID = False

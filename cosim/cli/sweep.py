@@ -20,6 +20,23 @@ def _workers(text: str | None, option: str = "--workers") -> int | None:
     return n
 
 
+def _writable_folder(path: Path, option: str) -> None:
+    """The folder of an output file exists (made if need be) and takes a new file: checked before
+    any run, so that an unwritable `--out` (or the default `sweeps/` in a read-only working
+    directory) is one line and exit 2, not a failure after the runs."""
+    import tempfile
+
+    folder = path.parent
+    if folder.exists() and not folder.is_dir():
+        raise CosimError(f"{option}: {folder} is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise CosimError(f"{option}: cannot write into {folder}/: {exc.strerror or exc}") from None
+
+
 def _progress(args) -> bool:
     return not args.quiet and sys.stderr.isatty()
 
@@ -46,6 +63,9 @@ def cmd_sweep(args) -> int:
 
     runs = expand(spec, fmus=fmu_choices(args.fmu))   # validated: nothing has run yet
     out = Path(args.out) if args.out else Path("sweeps") / f"{spec.name}.parquet"
+    _writable_folder(out, "--out" if args.out else "sweep (default --out sweeps/)")
+    if args.logs:
+        _writable_folder(Path(args.logs) / "x", "--logs")
     executor = make_executor(args.scheduler, workers)
     try:
         print(f"cosim sweep: {spec.name}: {len(runs)} runs on {executor.description}", flush=True)
@@ -97,6 +117,8 @@ def cmd_tune(args) -> int:
     spec = load_tune_spec(args.spec)        # validated: nothing has run yet
     out = Path(args.out) if args.out else Path("sweeps") / f"{spec.name}-study.parquet"
     storage = Path(args.storage) if args.storage else out.with_name(out.name.removesuffix(".parquet") + ".optuna.log")
+    _writable_folder(out, "--out" if args.out else "tune (default --out sweeps/)")
+    _writable_folder(storage, "--storage")
     if trials is not None:
         spec.trials = trials
     executor = make_executor(args.scheduler, workers)

@@ -264,6 +264,8 @@ def load(name_or_path: str | Path) -> Scenario:
         d = tomllib.loads(p.read_text(encoding="utf-8-sig"))   # a byte-order mark (Notepad) is fine
     except tomllib.TOMLDecodeError as exc:
         raise CosimError(f"scenario {p.name}: invalid TOML: {exc}") from None
+    except ValueError as exc:   # an integer of more than 4300 digits
+        raise CosimError(f"scenario {p.name}: a number too long to read: {str(exc).split(';')[0]}") from None
     except UnicodeDecodeError:
         raise CosimError(f"scenario {p.name}: not a UTF-8 text file") from None
     except RecursionError:
@@ -290,6 +292,10 @@ def builtin_names() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
+def _shown(text: str) -> str:
+    return repr(text) if len(text) <= 40 else repr(text[:30] + "...")
+
+
 def parse_value(text: str) -> Any:
     """A --set value: TOML scalar syntax (numbers, true/false, "strings"), bare words as strings.
 
@@ -299,6 +305,8 @@ def parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except (tomllib.TOMLDecodeError, RecursionError):
         return text
+    except ValueError:   # an integer of more than 4300 digits (Python's limit on int('...'))
+        raise CosimError(f"value {_shown(text)}: a number of {len(text)} characters; too long") from None
 
 
 def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
@@ -310,7 +318,10 @@ def apply_overrides(sc: Scenario, overrides: list[str]) -> Scenario:
             raise CosimError(f"--set {item!r}: expected key=value, e.g. planner.a_max=6")
         key, text = item.split("=", 1)
         key = key.strip()
-        value = parse_value(text.strip())
+        try:
+            value = parse_value(text.strip())
+        except CosimError as exc:
+            raise CosimError(f"--set {key}: {exc}") from None
         if isinstance(value, (dict, list)):
             raise CosimError(f"--set {key}: expected one value (a number, true/false or a \"string\"), "
                              f"got {text.strip()!r}; set each field by its own dotted name")

@@ -224,6 +224,15 @@ class NothingToRecover(CosimError):
     """The file holds no whole message (it was cut inside its first chunk's first block)."""
 
 
+def _disk_full(out: Path) -> bool:
+    """Whether the filesystem of `out` has no room left (the SDK's error does not say why)."""
+    try:
+        st = os.statvfs(out.parent)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 1 << 20
+
+
 def recover(path: str | Path, out: str | Path) -> Recovery:
     """Rewrite every complete chunk of `path` and the whole records of the cut-off one (messages,
     schemas, channels, metadata, byte for byte) into a finalized, indexed log at `out` (with the
@@ -266,17 +275,27 @@ def recover(path: str | Path, out: str | Path) -> Recovery:
         if md.metadata:
             writer.write_metadata(md.name, dict(md.metadata))
 
+    failed = None
     try:
-        _records(path, rec, on_schema, on_channel, on_message, on_metadata)
+        try:
+            _records(path, rec, on_schema, on_channel, on_message, on_metadata)
+        finally:
+            writer.close()
+    except (OSError, RuntimeError) as exc:   # the SDK's writer on a full disk: FoxgloveError
+        failed = exc
     finally:
-        writer.close()
         registry = getattr(getattr(fg, "channel", None), "_channels_by_id", None)
         for wrapper in wrappers:  # as McapLog.close: the SDK's table of channels lets them go
             wrapper.close()
             if isinstance(registry, dict):
                 registry.pop(wrapper.id(), None)
-        if rec.messages == 0:
+        if rec.messages == 0 or failed is not None:
             tmp.unlink(missing_ok=True)
+    if failed is not None:
+        text = getattr(failed, "strerror", None) or str(failed)
+        if "I/O error" in text and _disk_full(out):
+            text = "No space left on device"
+        raise CosimError(f"recover: cannot write {out}: {text}; nothing written") from None
     if rec.messages == 0:
         raise NothingToRecover(f"recover: {path} holds no whole message (it ends inside its first "
                                f"chunk's first compressed block); nothing to recover, nothing written")

@@ -142,6 +142,10 @@ def load_toml(path: str | Path, kind: str) -> dict:
         raise CosimError(f"{kind} spec {p.name}: invalid TOML: {exc}") from None
     except UnicodeDecodeError:
         raise CosimError(f"{kind} spec {p.name}: not a UTF-8 text file") from None
+    except ValueError as exc:   # an integer of more than 4300 digits
+        raise CosimError(f"{kind} spec {p.name}: a number too long to read: {str(exc).split(';')[0]}") from None
+    except OSError as exc:
+        raise CosimError(f"{kind} spec {p.name}: cannot read: {exc.strerror or exc}") from None
 
 
 def parse_common(sec: dict, where: str, allowed: set[str]) -> tuple[list[str], list[int], list[str]]:
