@@ -34,7 +34,18 @@ def test_observer_beats_double_differencing_tenfold_and_figures_are_written(x_mo
     assert 0.0 < c.lag_s["x"] < 0.02                     # the observer lags, by a few ms
     # No slip in x-move: no episode, no false alarm; vision keeps the position under its noise.
     assert not c.episodes and not c.false_alarms
-    assert np.sqrt(np.mean(c.pos_err ** 2, axis=0)).max() < c.vision_std.min()
+    assert c.pos_rms.max() < c.vision_std.min()
+
+
+def test_streamed_in_any_segment_size_the_figures_are_the_same(fmus, tmp_path_factory):
+    """compare streams the log in segments (memory independent of its length); segments of 777
+    ticks (each carrying the lag's and the double differencing's ticks over, a slip episode and
+    its flag runs cut across segments) give the table of one segment for the whole log."""
+    log = _run(tmp_path_factory, "wet-patch", "--duration", "1.5")
+    whole = compare_log(log, segment=10**6)
+    assert whole.episodes and whole.episodes[0].latency_s is not None
+    for size in (777, 301):
+        assert compare_log(log, segment=size).table() == whole.table()
 
 
 def test_slip_on_the_wet_patch_is_detected_within_20_ms(fmus, tmp_path_factory):

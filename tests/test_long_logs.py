@@ -140,6 +140,55 @@ def test_envelope_keeps_every_extreme():
     assert len(short_t) == 100
 
 
+def test_stream_envelope_holds_each_time_bins_extremes_in_any_block_order():
+    """What `cosim plot` draws (and `cosim compare` for its lines), built chunk by chunk: per time
+    bin its min and max with their times, whatever order the blocks come in; NaN skipped, a bin of
+    NaN only a gap; a short series as it is; dots of a flag one per 1/4000 of the span past 4000."""
+    from cosim.logging.columns import StreamEnvelope, StreamMarks
+
+    rng = np.random.default_rng(5)
+    n = 300_000
+    t = np.arange(n) * 1e-3
+    y = rng.normal(size=n)
+    y[123_457] = 50.0
+    y[200_001] = -40.0
+    y[1000:1200] = np.nan                    # bin 6 (150 samples a bin) is NaN only
+    env = StreamEnvelope(t[0], t[-1], bins=2000)
+    blocks = np.array_split(np.arange(n), 97)
+    for k in rng.permutation(len(blocks)):
+        env.add(t[blocks[k]], y[blocks[k]])
+    tt, yy = env.result()
+    assert len(tt) == 4000 and np.all(np.diff(tt) >= 0)
+    assert np.nanmax(yy) == 50.0 and tt[np.nanargmax(yy)] == t[123_457]
+    assert np.nanmin(yy) == -40.0 and tt[np.nanargmin(yy)] == t[200_001]
+    width = (t[-1] - t[0]) / 2000
+    b = np.clip(np.floor((t - t[0]) / width), 0, 1999).astype(int)
+    for k in (0, 17, 500, 1999):
+        seg_t, seg_y = t[b == k], y[b == k]
+        pair_t, pair_y = tt[2 * k: 2 * k + 2], yy[2 * k: 2 * k + 2]
+        if np.isnan(seg_y).all():
+            assert np.isnan(pair_y).all()
+            continue
+        lo, hi = np.nanargmin(seg_y), np.nanargmax(seg_y)
+        assert sorted(pair_y) == [seg_y[lo], seg_y[hi]]
+        assert set(pair_t) == {seg_t[lo], seg_t[hi]}
+    assert np.isnan(yy[2 * b[1100]: 2 * b[1100] + 2]).all()
+    short = StreamEnvelope(0.0, 1.0)
+    short.add(t[50:100], y[50:100])
+    short.add(t[:50], y[:50])
+    st, sy = short.result()
+    np.testing.assert_array_equal(st, t[:100])
+    np.testing.assert_array_equal(sy, y[:100])
+    marks = StreamMarks(t[0], t[-1])
+    flag = np.zeros(n, dtype=bool)
+    flag[10:20] = True
+    marks.add(t, flag)
+    np.testing.assert_array_equal(marks.result(), t[10:20])
+    flag[:] = rng.random(n) < 0.5
+    marks.add(t, flag)
+    assert 3500 < len(marks.result()) <= 4001
+
+
 def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log, capsys):
     from cosim.cli import main
 

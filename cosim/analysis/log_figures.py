@@ -16,7 +16,7 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cosim.logging.columns import envelope, read_columns
+    from cosim.logging.columns import StreamEnvelope, StreamMarks, stream_columns
     from cosim.logging.reader import check_columns, log_summary
 
     summary = log_summary(log)
@@ -25,29 +25,56 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
     missing = [t for t in needed if t not in present]
     if missing:
         raise CosimError(f"log: {log} has no messages on {', '.join(missing)}; cannot draw the figures")
-    # One pass over the log for the fields drawn (a 10-minute log: ~10 s, ~200 MB; see
-    # cosim.logging.columns), then every line is decimated to the min/max of ~2000 time bins, so a
-    # one-tick spike still shows and matplotlib draws a few thousand points per line, not 600 000.
+    # One pass over the log for the fields drawn, streamed (cosim.logging.columns.stream_columns):
+    # each chunk's values go into min/max envelopes of ~2000 time bins of the log's span and are
+    # dropped, so the memory does not grow with the log's length, a one-tick spike still shows and
+    # matplotlib draws a few thousand points per line, not a million.
     wanted = {"/plant/truth": ["ax_local", "ay_local", "vx", "vy"],
               "/planner": ["ax", "ay", "case_x", "case_y", "overshoot_x", "overshoot_y"],
               "/parking_brake": ["ax"], "/traction": ["safety_factor", "a_max", "slip_x"],
               "/plant/wheels": ["slip"]}
     if "/control" in present:
         wanted["/control"] = ["ref_vx", "ref_vy"]
-    # a log of another shape (arrays of other lengths): one line naming topic and field
-    d = {t: check_columns(log, t, cols) for t, cols in read_columns(log, wanted).items()}
-    truth, plan, pb, tr, wh = (d[t] for t in needed)
-    ctl = d.get("/control")
-    for topic, cols in d.items():
-        if not len(cols["t"]):
+    t0, t1 = summary.start_ns * 1e-9, summary.end_ns * 1e-9
+    env: dict[tuple[str, str, int | None], StreamEnvelope] = {}
+    slip_marks = StreamMarks(t0, t1)
+
+    def series(topic, name, col=None):
+        key = (topic, name, col)
+        if key not in env:
+            env[key] = StreamEnvelope(t0, t1)
+        return env[key]
+
+    def on_block(topic, block):
+        # a log of another shape (arrays of other lengths): one line naming topic and field
+        block = check_columns(log, topic, block)
+        for name in wanted[topic]:
+            v = block[name]
+            if topic == "/traction" and name == "slip_x":
+                slip_marks.add(block["t"], v)
+            elif v.ndim == 2:
+                for i in range(v.shape[1]):
+                    series(topic, name, i).add(block["t"], v[:, i])
+            else:
+                series(topic, name).add(block["t"], v)
+
+    counts = stream_columns(log, wanted, on_block)
+    for topic in wanted:
+        if not counts[topic]:
             raise CosimError(f"log: {log} has no messages on {topic}; cannot draw the figures")
+    truth, plan, pb, tr, wh = needed
+    ctl = "/control" if "/control" in wanted else None
 
-    def line(a, cols, name, *fmt, col=None, **kw):
-        y = cols[name] if col is None else cols[name][:, col]
-        a.plot(*envelope(cols["t"], y), *fmt, **kw)
+    def curve(topic, name, col=None):
+        if (topic, name, col) not in env:   # arrays shorter than the catalogue's (checked above)
+            raise CosimError(f"log: {log}: {topic} {name} has no column {col}")
+        return env[(topic, name, col)].result()
 
-    def step(a, cols, name, **kw):
-        a.step(*envelope(cols["t"], cols[name]), where="post", **kw)
+    def line(a, topic, name, *fmt, col=None, **kw):
+        a.plot(*curve(topic, name, col), *fmt, **kw)
+
+    def step(a, topic, name, **kw):
+        a.step(*curve(topic, name), where="post", **kw)
 
     fig, axes = plt.subplots(5, 1, figsize=(10, 13), sharex=True)
     name = summary.metadata.get("scenario", {}).get("name", Path(log).stem)
@@ -70,10 +97,7 @@ def plot_log(log: str | Path, out: str | Path) -> Path:
     a = axes[2]
     line(a, tr, "safety_factor", label="safety factor")
     line(a, tr, "a_max", label="a_max after correction [m/s²]")
-    t_slip = tr["t"][tr["slip_x"].astype(bool)]
-    if len(t_slip) > 4000:   # one dot per 1/4000 of the time axis is all a figure can show
-        width = max(float(tr["t"][-1] - tr["t"][0]), 1e-3) / 4000
-        t_slip = np.unique(np.floor(t_slip / width)) * width
+    t_slip = slip_marks.result()   # more than 4000: one dot per 1/4000 of the time axis
     a.plot(t_slip, np.full(len(t_slip), 0.5), ".", ms=2, label="slip x detected (0.5)")
     a.set_ylabel("traction")
     a.legend(loc="upper right", fontsize=8, ncol=3)

@@ -60,8 +60,9 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 class _Sink:
     """The wanted fields of one topic: rows are buffered per chunk, then moved into numpy arrays."""
 
-    def __init__(self, topic: str, fields: Sequence[str], capacity: int, loads=orjson.loads):
+    def __init__(self, topic: str, fields: Sequence[str], capacity: int, loads=orjson.loads, on_block=None):
         self.topic, self.fields = topic, list(fields)
+        self.on_block = on_block  # streaming: each chunk's block goes to on_block(topic, columns), none kept
         self.loads = loads  # orjson for JSON channels; the schema's decoder for the SDK's Protobuf ones
         self.getter = itemgetter(*self.fields) if len(self.fields) > 1 else (lambda d, k=self.fields[0]: (d[k],))
         self.capacity = max(capacity, 16)
@@ -92,6 +93,15 @@ class _Sink:
     def flush(self) -> None:
         m = len(self.rows)
         if not m:
+            return
+        if self.on_block is not None:
+            t_ns = np.array(self.times, dtype=np.int64) - EPOCH_NS
+            block = {"t_ns": t_ns, "t": t_ns * 1e-9}
+            for j, name in enumerate(self.fields):
+                block[name] = _as_array([r[j] for r in self.rows], f"{self.topic}.{name}")
+            self.n += m
+            self.rows, self.times = [], []
+            self.on_block(self.topic, block)
             return
         if self.n + m > self.capacity:  # statistics smaller than the content: grow
             self.capacity = max(2 * self.capacity, self.n + m)
@@ -160,6 +170,32 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
     bool. A wanted topic that the log does not hold gives empty columns if it is in the catalogue,
     else an error; so does a field a message lacks.
     """
+    by_topic = _scan(path, wanted, None)
+    out = {}
+    for topic, fields in wanted.items():
+        parts = by_topic.get(topic)
+        if not parts:
+            out[topic] = _Sink(topic, fields, 0).result()
+        elif len(parts) == 1:
+            out[topic] = parts[0].result()
+        else:  # one topic on several channels: merge in time order
+            res = [p.result() for p in parts]
+            t_ns = np.concatenate([r["t_ns"] for r in res])
+            order = np.argsort(t_ns, kind="stable")
+            out[topic] = {k: np.concatenate([r[k] for r in res])[order] for k in res[0]}
+    return out
+
+
+def stream_columns(path: str | Path, wanted: Mapping[str, Sequence[str]], on_block) -> dict[str, int]:
+    """The same pass as read_columns, without keeping the columns: every chunk's rows of a wanted
+    topic go to on_block(topic, {"t_ns", "t", field: array}) as soon as they are decoded, so the
+    memory is one chunk's, whatever the log's length. Blocks come in file order (times increase
+    within a block of our logs; chunks of other writers may overlap). Returns {topic: messages}."""
+    by_topic = _scan(path, wanted, on_block)
+    return {topic: sum(s.n for s in by_topic.get(topic, [])) for topic in wanted}
+
+
+def _scan(path, wanted, on_block) -> dict[str, list[_Sink]]:
     with _open_log(path) as (f, reader):
         summary = reader.get_summary()
         if summary is None or summary.statistics is None:
@@ -171,7 +207,8 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
             if channel.topic in wanted:
                 loads = (orjson.loads if channel.message_encoding == "json" else
                          message_decoder(summary.schemas.get(channel.schema_id), channel.message_encoding))
-                sink = _Sink(channel.topic, wanted[channel.topic], counts.get(cid, 0), loads)
+                sink = _Sink(channel.topic, wanted[channel.topic], 0 if on_block else counts.get(cid, 0), loads,
+                             on_block)
                 sinks[cid] = sink
                 by_topic.setdefault(channel.topic, []).append(sink)
         for topic in wanted:
@@ -190,19 +227,7 @@ def read_columns(path: str | Path, wanted: Mapping[str, Sequence[str]]) -> dict[
                 _decode_chunk(data, index, ci, sinks, path)
                 for sink in sinks.values():
                     sink.flush()
-    out = {}
-    for topic, fields in wanted.items():
-        parts = by_topic.get(topic)
-        if not parts:
-            out[topic] = _Sink(topic, fields, 0).result()
-        elif len(parts) == 1:
-            out[topic] = parts[0].result()
-        else:  # one topic on several channels: merge in time order
-            res = [p.result() for p in parts]
-            t_ns = np.concatenate([r["t_ns"] for r in res])
-            order = np.argsort(t_ns, kind="stable")
-            out[topic] = {k: np.concatenate([r[k] for r in res])[order] for k in res[0]}
-    return out
+    return by_topic
 
 
 def _load_chunk(fd: int, ci, path) -> tuple[bytes, bytes]:
@@ -326,3 +351,98 @@ def envelope(t: np.ndarray, y: np.ndarray, bins: int = 2000) -> tuple[np.ndarray
         tt = np.concatenate([tt, t[m:]])
         yy = np.concatenate([yy, y[m:]])
     return tt, yy
+
+
+class StreamEnvelope:
+    """`envelope` for a series that arrives in blocks (`stream_columns`), in memory independent of
+    its length: the minimum and the maximum of each of `bins` equal time bins of [t0, t1] (the
+    log's span), each with its time, drawn in time order; NaN is skipped (a bin of NaN only is a
+    gap). A series of at most 2 * bins points is kept as it is, as `envelope` does. Blocks may
+    come in any time order; a time outside [t0, t1] counts in the first or last bin."""
+
+    def __init__(self, t0: float, t1: float, bins: int = 2000):
+        self.t0, self.bins = float(t0), int(bins)
+        self.width = max(float(t1) - float(t0), 1e-9) / self.bins
+        self.raw_t: list[np.ndarray] | None = []
+        self.raw_y: list[np.ndarray] = []
+        self.n = 0
+        self.count = np.zeros(self.bins, dtype=np.int64)
+        self.lo_key = np.full(self.bins, np.inf)
+        self.hi_key = np.full(self.bins, np.inf)    # the minimum of -y
+        self.lo_t = np.full(self.bins, np.inf)
+        self.hi_t = np.full(self.bins, np.inf)
+        self.lo_y = np.full(self.bins, np.nan)
+        self.hi_y = np.full(self.bins, np.nan)
+
+    def add(self, t, y) -> None:
+        t = np.asarray(t, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if not len(t):
+            return
+        self.n += len(t)
+        if self.raw_t is not None:
+            self.raw_t.append(t)
+            self.raw_y.append(y)
+            if self.n <= 2 * self.bins:
+                return
+            t, y = np.concatenate(self.raw_t), np.concatenate(self.raw_y)
+            self.raw_t = self.raw_y = None
+        b = np.clip(np.floor((t - self.t0) / self.width), 0, self.bins - 1).astype(np.int64)
+        np.add.at(self.count, b, 1)
+        nan = np.isnan(y)
+        # the minimum of y, and the maximum as the minimum of -y; NaN never wins; ties: the earliest
+        for key, best_key, best_t, best_y in ((np.where(nan, np.inf, y), self.lo_key, self.lo_t, self.lo_y),
+                                              (np.where(nan, np.inf, -y), self.hi_key, self.hi_t, self.hi_y)):
+            order = np.lexsort((t, key, b))           # by bin, then value, then time
+            bins_, first = np.unique(b[order], return_index=True)
+            pick = order[first]
+            k, tk = key[pick], t[pick]
+            cur = best_key[bins_]
+            better = (k < cur) | ((k == cur) & (tk < best_t[bins_]))
+            sel = bins_[better]
+            best_key[sel] = k[better]
+            best_t[sel] = tk[better]
+            best_y[sel] = y[pick][better]
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.raw_t is not None:   # a short series: as it is, in time order
+            if not self.raw_t:
+                return np.zeros(0), np.zeros(0)
+            t, y = np.concatenate(self.raw_t), np.concatenate(self.raw_y)
+            order = np.argsort(t, kind="stable")
+            return t[order], y[order]
+        used = np.flatnonzero(self.count)
+        lo_t, hi_t = self.lo_t[used], self.hi_t[used]
+        lo_y, hi_y = self.lo_y[used], self.hi_y[used]
+        lo_first = lo_t <= hi_t
+        tt = np.stack([np.where(lo_first, lo_t, hi_t), np.where(lo_first, hi_t, lo_t)], axis=1).ravel()
+        yy = np.stack([np.where(lo_first, lo_y, hi_y), np.where(lo_first, hi_y, lo_y)], axis=1).ravel()
+        return tt, yy   # a bin of NaN only: its first time, twice, with NaN (a gap in the line)
+
+
+class StreamMarks:
+    """The times of a boolean series' True samples, for dots: kept as they are up to `limit`, then
+    one per 1/limit of [t0, t1] (all a figure can show), in memory independent of the length."""
+
+    def __init__(self, t0: float, t1: float, limit: int = 4000):
+        self.t0, self.limit = float(t0), int(limit)
+        self.width = max(float(t1) - float(t0), 1e-3) / self.limit
+        self.times: list[np.ndarray] | None = []
+        self.kept = 0
+        self.hit = np.zeros(self.limit + 1, dtype=bool)
+
+    def add(self, t, flag) -> None:
+        t = np.asarray(t, dtype=float)[np.asarray(flag, dtype=bool)]
+        if not len(t):
+            return
+        np.put(self.hit, np.clip(np.floor((t - self.t0) / self.width), 0, self.limit).astype(np.int64), True)
+        if self.times is not None:
+            self.times.append(t)
+            self.kept += len(t)
+            if self.kept > self.limit:
+                self.times = None
+
+    def result(self) -> np.ndarray:
+        if self.times is not None:
+            return np.sort(np.concatenate(self.times)) if self.times else np.zeros(0)
+        return self.t0 + np.flatnonzero(self.hit) * self.width
