@@ -39,7 +39,10 @@ def _broken(path, what: str) -> CosimError:
     text = " ".join(str(what).split())  # one line: fmpy and the XML schema give several
     if len(text) > 300:
         text = text[:297] + "..."
-    return CosimError(f"fmu_path: {path}: {text}; {REBUILD}")
+    from cosim.fmu.build import BUILD_DIR
+
+    own = Path(path).resolve().parent == BUILD_DIR.resolve()   # a user's FMU (--fmu) is theirs to fix
+    return CosimError(f"fmu_path: {path}: {text}{f'; {REBUILD}' if own else ''}")
 
 
 def model_info(fmu_path) -> _Model:
@@ -64,6 +67,9 @@ def model_info(fmu_path) -> _Model:
     key = (str(path), st.st_mtime_ns, st.st_size)
     model = _MODELS.get(key)
     if model is None:
+        from cosim.fmu.build import verify_own_build
+
+        verify_own_build(path)
         if not zipfile.is_zipfile(path):
             raise _broken(path, "not an FMU (not a zip archive)")
         _check_fmi_version(path)
