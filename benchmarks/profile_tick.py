@@ -53,7 +53,11 @@ def _instrument(sim: Simulation) -> None:
         _wrap(sim.blocks["plant"], "read", "fmu: plant.read (outputs at t_k)")
         for obs in sim.observers:
             _wrap(obs, "observe", f"observer: {type(obs).__name__}")
-        if sim.log:
+        if sim.log and getattr(sim.run_log, "_fast", False):   # the per-tick writer (issue 18)
+            _wrap(sim.run_log, "_write_tick", "  JSON topics: payloads, encode, SDK log")
+            _wrap(sim.run_log, "_tf_bytes", "  /tf: encode (x2)")
+            _wrap(sim.log, "write_scene", "  McapLog.write_scene")
+        elif sim.log:
             _wrap(sim.run_log, "messages", "  messages (compiled from the topics)")
             _wrap(sim.log, "write", "  McapLog.write (JSON topics)")
             _wrap(sim.log, "write_tf", "  McapLog.write_tf")

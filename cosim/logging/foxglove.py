@@ -14,6 +14,7 @@ tall, the MSL size limit) drawn in the `robot` frame so it follows /tf, an outli
 from __future__ import annotations
 
 import math
+import struct
 
 from foxglove import messages as fm
 
@@ -48,6 +49,65 @@ def frame_transform(time_ns: int, parent: str, child: str, x: float, y: float, p
     """A planar foxglove.FrameTransform: child at (x, y) rotated by phi about z in the parent frame."""
     return fm.FrameTransform(timestamp=timestamp(time_ns), parent_frame_id=parent, child_frame_id=child,
                              translation=fm.Vector3(x=x, y=y, z=0.0), rotation=yaw_quaternion(phi))
+
+
+# ---------------------------------------------------------------- /tf as ready bytes
+# The log writes two FrameTransforms a tick; building the SDK's message objects and encoding them
+# cost ~3.5 us each, these bytes ~1 us. They are the SDK's own encoding, byte for byte (proto3 as
+# prost writes it: fields in number order, a field equal to zero (also -0.0) left out, doubles as 8
+# little-endian bytes, lengths as varints); tests/test_logging_tf_bytes.py checks that on edge cases
+# and random ones against `frame_transform(...).encode()`.
+# translation (field 4, 18 bytes: Vector3 x = 1, y = 2; z = 0 left out), rotation (field 5, 18 bytes:
+# Quaternion z = 3, w = 4; x = y = 0 left out)
+_TAIL = struct.Struct("<BBBdBdBBBdBd")
+_stamp_last: list = [None, b""]   # (time_ns, encoded timestamp field) of the last call
+_varint_cache: dict[int, bytes] = {}
+
+
+def _varint(n: int) -> bytes:
+    b = _varint_cache.get(n)
+    if b is None:
+        out, v = bytearray(), n
+        while v > 0x7F:
+            out.append((v & 0x7F) | 0x80)
+            v >>= 7
+        out.append(v)
+        b = bytes(out)
+        if len(_varint_cache) < 100_000:   # the times of a run: a few thousand distinct values
+            _varint_cache[n] = b
+    return b
+
+
+def _field(tag: int, body: bytes) -> bytes:
+    return bytes((tag,)) + _varint(len(body)) + body
+
+
+def _double(tag: int, value: float) -> bytes:
+    return struct.pack("<Bd", tag, value) if value != 0.0 or value != value else b""
+
+
+def frames_header(parent: str, child: str) -> bytes:
+    """The constant part of a FrameTransform between two frames (fields 2 and 3)."""
+    return _field(0x12, parent.encode()) + _field(0x1A, child.encode()) if parent and child else (
+        (_field(0x12, parent.encode()) if parent else b"") + (_field(0x1A, child.encode()) if child else b""))
+
+
+def frame_transform_bytes(time_ns: int, header: bytes, x: float, y: float, phi: float) -> bytes:
+    """`frame_transform(time_ns, parent, child, x, y, phi).encode()`, without the message objects;
+    `header` = frames_header(parent, child)."""
+    if time_ns == _stamp_last[0]:   # the two transforms of a tick share their time
+        stamp = _stamp_last[1]
+    else:
+        sec, nsec = divmod(time_ns, 1_000_000_000)
+        body = (b"\x08" + _varint(sec) if sec else b"") + (b"\x10" + _varint(nsec) if nsec else b"")
+        stamp = b"\x0a" + _varint(len(body)) + body
+        _stamp_last[:] = (time_ns, stamp)
+    z, w = math.sin(0.5 * phi), math.cos(0.5 * phi)
+    if x and y and z and w:   # the common case (NaN is true too, and the SDK writes it)
+        return stamp + header + _TAIL.pack(0x22, 18, 0x09, x, 0x11, y, 0x2A, 18, 0x19, z, 0x21, w)
+    trans = _double(0x09, x) + _double(0x11, y)
+    rot = _double(0x19, z) + _double(0x21, w)
+    return b"".join((stamp, header, b"\x22", _varint(len(trans)), trans, b"\x2a", _varint(len(rot)), rot))
 
 
 def log_message(time_ns: int, level: int, message: str, name: str = "cosim") -> fm.Log:

@@ -6,6 +6,7 @@ events; and the end of the run: a last event saying why it ended, the finalizati
 from __future__ import annotations
 
 import os
+from functools import partial
 from pathlib import Path
 
 from cosim.errors import CosimError
@@ -25,7 +26,8 @@ class RunLog:
         self.written = path
 
     def open(self, metadata: dict, system, estimate_block, validate: bool, start_text: str) -> None:
-        from cosim.logging.writer import McapLog
+        from cosim.logging import foxglove
+        from cosim.logging.writer import EPOCH_NS, SCENE_PERIOD_NS, McapLog
 
         path = self.output.open()   # refuses a second writer on the same target
         self.log = McapLog(path, metadata, validate=validate, **_log_options())
@@ -35,6 +37,24 @@ class RunLog:
         self.messages = system.messages
         self.plant, self.inputs = b["plant"], b["inputs"]
         self.estimator = estimate_block
+        L = self.log
+        # The per-tick writer: each topic's payload encoded and logged at once, no per-message call of
+        # McapLog's Python (a validating log, for the tests, goes message by message through write()).
+        self._fast = not validate
+        if self._fast:
+            import orjson
+
+            from cosim.logging.writer import _DUMPS_OPTIONS
+
+            sinks = {topic: L.raw_sink(topic) for topic in system.topic_sources()}
+            self._write_tick = system.log_writer(sinks, partial(orjson.dumps, option=_DUMPS_OPTIONS), L.write)
+            self._tf = None   # registered at its first message, as write_tf would (the channels' order)
+            self._tf_bytes = foxglove.frame_transform_bytes
+            self._tf_robot = foxglove.frames_header("world", "robot")
+            self._tf_estimate = foxglove.frames_header("world", "robot_estimate")
+        self._epoch, self._scene_period = EPOCH_NS, SCENE_PERIOD_NS
+        self._scene_t: int | None = None   # the last /scene check: time and target (x, y, phi, ...)
+        self._scene_target = None
 
     def topics(self) -> list[str]:
         """Every topic this run logs (the blocks' declarations, the frames, the scene, the events)."""
@@ -49,14 +69,31 @@ class RunLog:
 
     def observe(self, t_ns: int) -> None:
         L = self.log
-        for topic, msg in self.messages(t_ns):
-            L.write(topic, t_ns, msg)
         p, est = self.plant, self.estimator.estimate
-        L.write_tf(t_ns, "world", "robot", p.x, p.y, p.phi)
-        L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
-        tx, ty, tphi, _, _ = self.inputs.target
-        L.write_scene(t_ns, (tx, ty, tphi))
+        if self._fast:
+            L.advance(t_ns)
+            T = self._epoch + t_ns
+            self._write_tick(t_ns, T)
+            tf, tf_bytes = self._tf or self._tf_sink(), self._tf_bytes   # the SDK's encoding, as bytes
+            tf(tf_bytes(T, self._tf_robot, p.x, p.y, p.phi), T)
+            tf(tf_bytes(T, self._tf_estimate, est.x, est.y, est.phi), T)
+        else:
+            for topic, msg in self.messages(t_ns):
+                L.write(topic, t_ns, msg)
+            L.write_tf(t_ns, "world", "robot", p.x, p.y, p.phi)
+            L.write_tf(t_ns, "world", "robot_estimate", est.x, est.y, est.phi)
+        target = self.inputs.target
+        # /scene at 10 Hz and when the target changes: asked of write_scene only then
+        if (self._scene_t is None or t_ns - self._scene_t >= self._scene_period
+                or target != self._scene_target):
+            tx, ty, tphi, _, _ = target
+            L.write_scene(t_ns, (tx, ty, tphi))
+            self._scene_t, self._scene_target = L._last_scene_ns, tuple(target)
         L.check()   # a write that failed in this tick (a full disk) stops the run here
+
+    def _tf_sink(self):
+        self._tf = self.log.raw_sink("/tf")
+        return self._tf
 
     def abort(self) -> None:
         """The run did not start: close what was opened, remove the partial file."""

@@ -167,6 +167,7 @@ class McapLog:
         #: subscribes later gets them first (cosim.run.live)
         self.latched: dict[str, list[tuple[int, bytes]]] = {"/events": []}
         self._wrappers: list = []  # the SDK's Channel objects, released at close
+        self._tf_headers: dict[tuple[str, str], bytes] = {}
         try:
             for name, record in metadata.items():
                 if record:
@@ -208,6 +209,25 @@ class McapLog:
         channel.log(data, EPOCH_NS + t_ns)
         self._last_ns = t_ns
 
+    # ------------------------------------------------------------------ the master's per-tick path
+    def advance(self, t_ns: int) -> None:
+        """The time of the messages that follow (a tick's), checked once for all of them: the
+        per-tick writer of the run (`cosim.logging.run_log`) logs them through `raw_sink`."""
+        if type(t_ns) is not int:
+            t_ns = _as_time_ns(t_ns)
+        if t_ns < self._last_ns:
+            self._backwards("the tick", t_ns)
+        self._last_ns = t_ns
+
+    def raw_sink(self, topic: str):
+        """`log(data, log_time)` of the topic's channel (registered now if new): bytes logged as
+        they are, with log_time = EPOCH_NS + t_ns. For the per-tick writer: no time check (`advance`
+        does it once a tick), no validation (a validating log is written through `write`)."""
+        channel = self._channels.get(topic) or self._typed.get(topic)
+        if channel is None:
+            channel = self._register(topic, typed=not get_topic(topic).is_custom)
+        return channel.log
+
     def _backwards(self, topic: str, t_ns: int) -> None:
         _as_time_ns(t_ns)  # a negative time gets its own message
         raise CosimError(f"t_ns: {topic} at {t_ns} ns is earlier than the last message "
@@ -243,7 +263,16 @@ class McapLog:
         """Log a planar transform on /tf (e.g. "world" -> "robot" or -> "robot_estimate")."""
         if type(t_ns) is not int:
             t_ns = _as_time_ns(t_ns)
-        self._log_typed("/tf", t_ns, foxglove.frame_transform(EPOCH_NS + t_ns, parent, child, x, y, phi))
+        if t_ns < self._last_ns:
+            self._backwards("/tf", t_ns)
+        channel = self._typed.get("/tf") or self._register("/tf", typed=True)
+        self.check()
+        header = self._tf_headers.get((parent, child))
+        if header is None:
+            header = self._tf_headers[(parent, child)] = foxglove.frames_header(parent, child)
+        # the SDK's encoding of the FrameTransform, written without its message objects (foxglove.py)
+        channel.log(foxglove.frame_transform_bytes(EPOCH_NS + t_ns, header, x, y, phi), EPOCH_NS + t_ns)
+        self._last_ns = t_ns
 
     def write_scene(self, t_ns: int, target: tuple[float, ...] | None = None, *,
                     with_estimate: bool = True, force: bool = False) -> bool:

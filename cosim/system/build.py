@@ -250,7 +250,8 @@ class System:
                 out[topic] = {f: split_source(name, explicit.get(f, f)) for f in entry.field_names()}
         return out
 
-    def _messages_source(self) -> str:
+    def _payloads(self) -> list[tuple[str, str]]:
+        """(topic, the source text of its payload dict) per topic of the run, in log order."""
         items = []
         for topic, fields in self.topic_sources().items():
             parts = []
@@ -258,10 +259,33 @@ class System:
                 if bname not in self.blocks:
                     raise ValueError(f"{topic}.{fname}: its source block {bname!r} is not in this run")
                 parts.append(f"{fname!r}: {self._block(bname)}.{path}")
-            items.append(f"        ({topic!r}, {{{', '.join(parts)}}}),")
-        extra = [f"        *{self._block(n)}.messages(t_ns)," for n, b in self.blocks.items()
-                 if type(b).messages is not Block.messages]
+            items.append((topic, f"{{{', '.join(parts)}}}"))
+        return items
+
+    def _extra_sources(self) -> list[str]:
+        return [self._block(n) for n, b in self.blocks.items() if type(b).messages is not Block.messages]
+
+    def _messages_source(self) -> str:
+        items = [f"        ({topic!r}, {payload})," for topic, payload in self._payloads()]
+        extra = [f"        *{b}.messages(t_ns)," for b in self._extra_sources()]
         return "def messages(t_ns):\n    return [\n" + "\n".join(items + extra) + "\n    ]"
+
+    def log_writer(self, sinks: dict, encode, extra) -> callable:
+        """The log's per-tick writer, `write(t_ns, log_time)`: what `messages(t_ns)` returns, written
+        out without the list: each topic's payload dict is encoded at once (`encode(dict) -> bytes`)
+        and handed to `sinks[topic](data, log_time)`; the blocks' own messages (a vision frame) go to
+        `extra(topic, t_ns, payload)`. The same messages in the same order as `messages`, about half
+        its cost and no per-message call of the log's Python (`source["log_writer"]` shows it)."""
+        lines = []
+        for topic, payload in self._payloads():
+            lines.append(f"    {self._bind(f'K_{len(lines)}', sinks[topic])}(E({payload}), log_time)")
+        for b in self._extra_sources():
+            lines.append(f"    for topic, payload in {b}.messages(t_ns):\n        X(topic, t_ns, payload)")
+        text = "def write(t_ns, log_time):\n" + "\n".join(lines or ["    pass"])
+        self._env["E"], self._env["X"] = encode, extra
+        self.source["log_writer"] = text
+        exec(compile(text, "<system log_writer>", "exec"), self._env)   # noqa: S102 - our own table
+        return self._env["write"]
 
 
 def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) -> tuple[Context, System]:
