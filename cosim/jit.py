@@ -29,6 +29,69 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(CACHE_ROOT / code_hash())
 
 
+#: every core made by `njit`, for `save_signatures` and `preload`
+_CORES: list = []
+
+
 def njit(fn):
     """Compile `fn` (lazily, cached on disk) with the project's options."""
-    return numba.njit(cache=True, nogil=True)(fn)
+    core = numba.njit(cache=True, nogil=True)(fn)
+    _CORES.append(core)
+    return core
+
+
+# The loading of the cached machine code (issue 18). A core's code is loaded from the cache at its
+# first call, inside the first tick of every process (~0.3-0.5 s for the ~35 cores, LLVM's set-up
+# included): the run's own first tick, counted in its real-time factor. The warm-up
+# (cosim.run.warm_up) records the signatures the runs call the cores with; `preload`, called by the
+# master before its timed loop, loads exactly those from the cache. A core whose signature was not
+# recorded still loads (or compiles) at its first call, as before.
+def _names(core) -> str:
+    return f"{core.py_func.__module__}.{core.py_func.__qualname__}"
+
+
+def _signature_file():
+    from pathlib import Path
+
+    return Path(numba.config.CACHE_DIR) / "signatures.pkl"
+
+
+def save_signatures() -> None:
+    """Record the signatures every core of this process was called with (after the warm-up)."""
+    import pickle
+    import tempfile
+
+    sigs = {_names(c): list(c.signatures) for c in _CORES if getattr(c, "signatures", None)}
+    path = _signature_file()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".signatures-")
+        with os.fdopen(fd, "wb") as f:
+            pickle.dump(sigs, f)
+        os.replace(tmp, path)
+    except OSError:   # a read-only cache: the cores load at their first call
+        pass
+
+
+def preload() -> None:
+    """Load the recorded signatures of the imported cores from the cache now (cheap if loaded)."""
+    global _preloaded
+    if _preloaded or not _CORES or not hasattr(_CORES[0], "compile"):   # NUMBA_DISABLE_JIT=1
+        return
+    import pickle
+
+    try:
+        sigs = pickle.loads(_signature_file().read_bytes())
+    except Exception:  # noqa: BLE001 - none recorded (no warm-up yet), or another numba: lazy loading
+        return
+    for core in list(_CORES):
+        for sig in sigs.get(_names(core), ()):
+            if sig not in core.signatures:
+                try:
+                    core.compile(sig)
+                except Exception:  # noqa: BLE001 - a stale signature: the first call decides
+                    pass
+    _preloaded = len(_CORES)
+
+
+_preloaded = 0

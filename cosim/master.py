@@ -152,6 +152,9 @@ class Simulation:
         self.k = 0
         self.summary_observer = SummaryObserver(self.blocks)
         self.observers = [self.summary_observer]
+        from cosim.jit import preload
+
+        preload()   # the compiled cores' machine code from the cache, before the timed loop
         self._wall0 = time.perf_counter()
         if self.run_log is not None:
             self.run_log.open(self.metadata(), self.system, self.estimate_block, self.validate_log,

@@ -34,9 +34,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Iterable, NamedTuple
 
-import control
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from cosim.errors import CosimError, require_finite
 from cosim.jit import njit
@@ -226,6 +224,21 @@ class SteadyStateDesign:
         return math.inf
 
 
+def _dlqe(F, H, Q, R):
+    """control.dlqe(F, I, H, Q, R)'s gain and prior covariance; kept on disk (cosim.results_cache),
+    so that a later run does not import python-control (~1.5 s, it imports matplotlib)."""
+    from cosim.results_cache import cached, key_of
+
+    def compute():
+        import control
+
+        L, P_prior, _ = control.dlqe(F, np.eye(3), H, Q, R)
+        return np.asarray(L), np.asarray(P_prior)
+
+    L, P_prior = cached("dlqe", key_of(F, H, Q, R), compute)
+    return L.copy(), P_prior.copy()
+
+
 def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadyStateDesign:
     """Solve the encoder-rate filter's Riccati equation per axis with python-control's dlqe."""
     F4 = transition(model.dt)
@@ -237,7 +250,7 @@ def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadySta
     for k in range(3):
         # dlqe gives the predictor gain L = F P- H^T / S and the prior P-; turn them into the
         # filter (posterior) gain K = P- H^T / S and covariance P+ = (I - K H) P-.
-        L, P_prior, _ = control.dlqe(F, np.eye(3), H, Q4[k, :3, :3], np.array([[R[k]]]))
+        L, P_prior = _dlqe(F, H, Q4[k, :3, :3], np.array([[R[k]]]))
         K = np.linalg.solve(F, np.asarray(L)).reshape(3)
         Ks.append(K)
         Ps.append((np.eye(3) - np.outer(K, H)) @ np.asarray(P_prior))
@@ -488,6 +501,8 @@ class _FilterpyCore:
     def __init__(self, F, Q, X0, P0):
         self.kfs = []
         for k in range(3):
+            from filterpy.kalman import KalmanFilter   # the reference backend only (imports scipy.stats)
+
             kf = KalmanFilter(dim_x=4, dim_z=1)
             kf.F = F.copy()
             kf.Q = Q[k].copy()

@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
 
 from cosim.errors import CosimError, require_finite
 from cosim.motion.kinematics import Kinematics
@@ -144,7 +143,14 @@ class ObserverTuning:
 def jerk_q(dt: float, q: float) -> np.ndarray:
     """3x3 discrete process noise of (position, velocity, acceleration) for white jerk of density q
     (filterpy's Q_continuous_white_noise: [[dt^5/20, dt^4/8, dt^3/6], ...] * q)."""
-    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
+    from cosim.results_cache import cached, key_of
+
+    def compute():
+        from filterpy.common import Q_continuous_white_noise   # imports scipy.stats: ~1 s
+
+        return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
+
+    return cached("jerk-q", key_of(dt, q), compute).copy()
 
 
 def offset_q(model: SensorModel, tuning: ObserverTuning) -> np.ndarray:

@@ -74,7 +74,14 @@ def design(natural_frequency_hz: float = 5.0, zeta: float = 0.8, ki_ratio: float
            velocity_window: int = 4, tau_e: float = 0.082e-3 / 0.299, ts: float = 1e-3) -> ControllerDesign:
     """Gains for the given natural frequency and damping, with the discrete loop's margins.
     Cached (the result is frozen): the margins cost ~0.25 s, and every run of a process designs the
-    same controller."""
+    same controller. Kept on disk too (cosim.results_cache): a later run does not import python-control."""
+    from cosim.results_cache import cached, key_of
+
+    args = (natural_frequency_hz, zeta, ki_ratio, velocity_window, tau_e, ts)
+    return cached("controller-design", key_of(*args), lambda: _design(*args))
+
+
+def _design(natural_frequency_hz, zeta, ki_ratio, velocity_window, tau_e, ts) -> ControllerDesign:
     import control as ct
 
     if not (0 < natural_frequency_hz < 0.5 / ts / 4):

@@ -16,8 +16,15 @@ def warm_up(fmu_paths=None) -> None:
 
     _drop_old_caches()
     paths = fmu_paths or ensure_fmus()
-    for name in ("x-move", "wet-patch"):   # the report method and the wheel method
-        Simulation(apply_overrides(load(name), ["duration=0.002"]), fmu_paths=paths).run()
+    # The report method and the wheel method, 0.2 s each: long enough for the first vision frames
+    # (70 ms late), whose cores (observers.fused, observers.kalman) compile at their first frame. Two
+    # ticks (as before issue 18) left them to compile inside the first real run's loop: a fresh
+    # clone's first `make run` ran at 0.67x real time, its second at 3.8x.
+    for name in ("x-move", "wet-patch"):
+        Simulation(apply_overrides(load(name), ["duration=0.2"]), fmu_paths=paths).run()
+    from cosim.jit import save_signatures
+
+    save_signatures()   # what the master's start loads before its timed loop (cosim.jit.preload)
 
 
 def _drop_old_caches() -> None:
