@@ -245,11 +245,12 @@ class SlipTest(Block):
             # the imposed error acts on the measured side, as it does in the report's test. The
             # detector compensates the sample with the same mount: its a_acc_local is reused.
             r = self.detector.step(est, f)
-            a_local = (float(r.a_acc_local[0]), float(r.a_acc_local[1]))
-            m0, m1 = float(r.a_acc_matched[0]), float(r.a_acc_matched[1])
+            a_local = tuple(r.a_acc_local.tolist())   # Python floats, as float() of each gave
+            m0, m1 = r.a_acc_matched.tolist()
+            thr0, thr1 = r.threshold.tolist()
             rx = est.ax - (c * m0 - s * m1) * ex
             ry = est.ay - (s * m0 + c * m1) * ey
-            obs_slip = self._debounce(bool(abs(rx) > r.threshold[0]), bool(abs(ry) > r.threshold[1]))
+            obs_slip = self._debounce(abs(rx) > thr0, abs(ry) > thr1)
         else:
             ax, ay, _ = self.comp.compensate_one(f, est.phidot, est.phiddot)
             a_local = (ax, ay)
