@@ -41,7 +41,16 @@ def test_the_tick_writer_writes_what_the_message_by_message_path_writes(tmp_path
     assert a == b                   # every message: topic, times, sequence, bytes
     topics = {t for t, *_ in a}
     assert {"/tf", "/scene", "/events", "/sensors/vision", "/plant/truth", "/motors"} <= topics
-    assert "log_writer" in sim.system.source   # `cosim system --code` can show it
+    assert "log_writer" in sim.system.source
+
+
+def test_cosim_system_code_shows_the_log_writer(fmus, capsys):
+    from cosim.cli import main
+
+    assert main(["system", "wet-patch", "--code"]) == 0
+    out = capsys.readouterr().out
+    assert "def write(t_ns, log_time):" in out and "K_0(E({'counts': B_encoders.counts}), log_time)" in out
+    assert "X(topic, t_ns, payload)" in out   # the vision frames, through McapLog.write
 
 
 def _cases():

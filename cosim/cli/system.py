@@ -16,7 +16,7 @@ def cmd_system(args) -> int:
         sim = simulation(sc, None if args.no_log else Path(tmp) / "system.mcap", args.allow_unphysical)
     system = sim.system
     if args.code:
-        for name in ("tick", "communicate", "messages"):
+        for name in ("tick", "communicate", "messages", "log_writer"):
             print(system.source[name], end="\n\n")
         return 0
     logged = "with a log" if not args.no_log else "without a log"

@@ -184,6 +184,7 @@ class System:
         self.rows, self.blocks = rows, blocks
         order = {r.name: i for i, r in enumerate(rows)}
         self.connections: list[tuple[str, str, str, str, bool]] = []   # src, output, dst, input, delayed
+        self._log_topics: list[str] = []   # the log writer's topics, K_0, K_1, ... (log_writer)
         self._env: dict[str, object] = {}
         calls = {False: [], True: []}
         for i, row in enumerate(rows):
@@ -222,7 +223,10 @@ class System:
                        "communicate": "def communicate(t_ns):\n" + "\n".join(calls[True] or ["    pass"])}
         # the log: only for a logged run (some sources, e.g. the slip test, run only then)
         self.source["messages"] = self._messages_source() if logged else "def messages(t_ns):\n    return []"
+        self.source["log_writer"] = self._log_writer_source() if logged else "def write(t_ns, log_time):\n    pass"
         for name, text in self.source.items():
+            if name == "log_writer":   # compiled by log_writer(), with the log's channels
+                continue
             exec(compile(text, f"<system {name}>", "exec"), self._env)   # noqa: S102 - our own table
         self.tick = self._env["tick"]
         self.communicate = self._env["communicate"]
@@ -276,16 +280,20 @@ class System:
         and handed to `sinks[topic](data, log_time)`; the blocks' own messages (a vision frame) go to
         `extra(topic, t_ns, payload)`. The same messages in the same order as `messages`, about half
         its cost and no per-message call of the log's Python (`source["log_writer"]` shows it)."""
-        lines = []
+        for i, topic in enumerate(self._log_topics):
+            self._bind(f"K_{i}", sinks[topic])
+        self._env["E"], self._env["X"] = encode, extra
+        exec(compile(self.source["log_writer"], "<system log_writer>", "exec"), self._env)   # noqa: S102
+        return self._env["write"]
+
+    def _log_writer_source(self) -> str:
+        lines, self._log_topics = [], []
         for topic, payload in self._payloads():
-            lines.append(f"    {self._bind(f'K_{len(lines)}', sinks[topic])}(E({payload}), log_time)")
+            lines.append(f"    K_{len(lines)}(E({payload}), log_time)   # {topic}")
+            self._log_topics.append(topic)
         for b in self._extra_sources():
             lines.append(f"    for topic, payload in {b}.messages(t_ns):\n        X(topic, t_ns, payload)")
-        text = "def write(t_ns, log_time):\n" + "\n".join(lines or ["    pass"])
-        self._env["E"], self._env["X"] = encode, extra
-        self.source["log_writer"] = text
-        exec(compile(text, "<system log_writer>", "exec"), self._env)   # noqa: S102 - our own table
-        return self._env["write"]
+        return "def write(t_ns, log_time):\n" + "\n".join(lines or ["    pass"])
 
 
 def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) -> tuple[Context, System]:
