@@ -72,12 +72,9 @@ def run_fmus(duration: float, paths: dict) -> tuple[float, int]:
             out = plant.get(p_out)
             t = k * H
             tau = []
-            for i, m in enumerate(motors):
-                m.set(m_in[i], [U[i], out[i_w + i]])
-                m.do_step(t, H)
-                tau.append(m.get(m_out[i])[0])
-            plant.set(p_in, [tau[0], tau[1], tau[2], 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-            plant.do_step(t, H)
+            for i, m in enumerate(motors):   # set, doStep, get: one method, as the master's Motors block
+                tau.append(m.step_with(m_in[i], [U[i], out[i_w + i]], t, H, m_out[i])[0])
+            plant.step_with(p_in, [tau[0], tau[1], tau[2], 1.0, 1.0, 1.0, 0.0, 0.0, 0.0], t, H)
         return CLOCK() - t0, n
     finally:
         for f in (plant, *motors):

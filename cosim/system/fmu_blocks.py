@@ -55,6 +55,8 @@ class FmuNetwork:
         self.plant_out: list[float] = []
         self.motor_out: list = [None, None, None]
         self.conn = connection_indices()
+        self._sources = {target: [(j, -1 if src == "plant" else int(src[-1]) - 1, k) for j, src, k in conns]
+                         for target, conns in self.conn.items()}
 
     def instantiate(self) -> None:
         """Instantiate the four FMUs (on failure, those made are freed) and resolve the variables."""
@@ -93,8 +95,9 @@ class FmuNetwork:
 
     def exchange(self, target: str, inputs: list[float]) -> None:
         """Fill `inputs` of `target` from its sources' latest outputs, per the connection list."""
-        for j, src, k in self.conn[target]:
-            inputs[j] = (self.plant_out if src == "plant" else self.motor_out[int(src[-1]) - 1])[k]
+        plant_out, motor_out = self.plant_out, self.motor_out
+        for j, m, k in self._sources[target]:   # m: -1 for the plant, else the motor's index
+            inputs[j] = (plant_out if m < 0 else motor_out[m])[k]
 
     def free(self) -> None:
         for f in self.instances():
@@ -122,14 +125,13 @@ class Motors(Block):
         self.U_cmd = [0.0, 0.0, 0.0]
 
     def step(self, t_ns: int, U) -> None:
-        net, t = self.net, t_ns * 1e-9
+        net, t, dt = self.net, t_ns * 1e-9, self.dt
+        out = net.motor_out
         for i, m in enumerate(net.motors):
             u = net.motor_in[i]
             u[0] = U[i]
             net.exchange(MOTOR_NAMES[i], u)
-            m.set(net.vr_motor_in[i], u)
-            m.do_step(t, self.dt)
-            net.motor_out[i] = m.get(net.vr_motor_out[i])
+            out[i] = m.step_with(net.vr_motor_in[i], u, t, dt, net.vr_motor_out[i])   # set, doStep, get
         self.U_cmd = U
 
     tau_wheel = property(lambda self: [m[0] for m in self.net.motor_out])
@@ -176,8 +178,7 @@ class Plant(Block):
         p_in[3:6] = mu_scale   # manipulated inputs
         p_in[6:9] = force
         net.exchange("plant", p_in)
-        net.plant.set(net.vr_plant_in, p_in)
-        net.plant.do_step(t_ns * 1e-9, self.dt)
+        net.plant.step_with(net.vr_plant_in, p_in, t_ns * 1e-9, self.dt)   # set, doStep
 
     # the local-frame views of /plant/truth (Rot(phi)^T): the rotation once a tick, in read()
     vx_local = property(lambda self: self._c * self.vx + self._s * self.vy)
