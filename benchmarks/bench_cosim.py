@@ -3,8 +3,12 @@
   full     the default scenario (wet-patch) through `Simulation`, every signal logged to MCAP
   nolog    the same run without a log
   fmus     the bare cost of stepping the four FMUs alone (3 DCMotor + TurtlePlant through
-           cosim.fmu.FmuInstance): per tick the same batched get/set/do_step as the master, with
-           constant motor voltages and the wheel speeds passed through the connections
+           cosim.fmu.FmuInstance): per tick one batched get, set, do_step (and get) per FMU from
+           Python (`step_with`, the master's path before issue 18 and its NUMBA_DISABLE_JIT=1 path),
+           with constant motor voltages and the wheel speeds passed through the connections
+  fmus-c   the same through the master's compiled FMU groups (cosim.fmu.compiled: the plant's get,
+           then one compiled call for the three motors and one for the plant): the FMUs' own cost
+           plus three calls from Python a tick
 
 and the ratios (what the master's Python - sensors, observer, motion stack, controller - and the
 logging cost on top of the FMUs). Real-time factor = simulated time / wall time.
@@ -81,11 +85,38 @@ def run_fmus(duration: float, paths: dict) -> tuple[float, int]:
             f.free()
 
 
+def run_fmus_compiled(duration: float, paths: dict) -> tuple[float, int]:
+    """As run_fmus, through the compiled groups the master's FMU blocks step (cosim.fmu.compiled)."""
+    from cosim.system.fmu_blocks import FmuNetwork
+
+    net = FmuNetwork(paths, {}, {})
+    try:
+        net.instantiate()
+        net.initialize()
+        if net.motor_group is None:
+            raise SystemExit("bench_cosim: the compiled FMU groups are not available (NUMBA_DISABLE_JIT=1?)")
+        io, m_in, p_in = net.io, net._m_in, net._p_in
+        U = (2.0, -2.0, 0.5)
+        n = round(duration * 1000)
+        t0 = CLOCK()
+        for k in range(n):
+            net.read_plant()
+            t = k * H
+            io[m_in[0]], io[m_in[1]], io[m_in[2]] = U
+            net.motor_group.step(t, H)
+            io[p_in + 3:p_in + 9] = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+            net.plant_group.step(t, H)
+        return CLOCK() - t0, n
+    finally:
+        net.free()
+
+
 def side_by_side(duration: float, repeat: int) -> None:
     paths = ensure_fmus()
-    cases = ("full", "nolog", "fmus")
+    cases = ("full", "nolog", "fmus", "fmus-c")
     us: dict[str, list[float]] = {c: [] for c in cases}
     run_master(0.2, None)  # warm-up: imports, FMU extraction, controller design caches
+    run_fmus_compiled(0.05, paths)
     with tempfile.TemporaryDirectory(prefix="bench-cosim-") as tmp:
         for _ in range(repeat):
             for case in cases:
@@ -93,13 +124,16 @@ def side_by_side(duration: float, repeat: int) -> None:
                     wall, n = run_master(duration, Path(tmp))
                 elif case == "nolog":
                     wall, n = run_master(duration, None)
+                elif case == "fmus-c":
+                    wall, n = run_fmus_compiled(duration, paths)
                 else:
                     wall, n = run_fmus(duration, paths)
                 us[case].append(wall / n * 1e6)
         log_size = (Path(tmp) / f"{SCENARIO}.mcap").stat().st_size
     med = {c: statistics.median(v) for c, v in us.items()}
     labels = {"full": f"{SCENARIO}, full MCAP logging", "nolog": f"{SCENARIO}, no log",
-              "fmus": "4 FMUs alone (3 DCMotor + TurtlePlant)"}
+              "fmus": "4 FMUs alone (3 DCMotor + TurtlePlant)",
+              "fmus-c": "4 FMUs alone, compiled groups"}
     print(f"bench_cosim: {duration:g} s simulated per run, median of {repeat} interleaved runs "
           f"(python {sys.version.split()[0]}, {os.cpu_count()} cpus, "
           f"{'CPU time' if CLOCK is time.process_time else 'wall time'})")
@@ -110,6 +144,9 @@ def side_by_side(duration: float, repeat: int) -> None:
     print("  ratios:")
     print(f"    full / fmus   {med['full'] / med['fmus']:5.2f}   (whole loop vs stepping the FMUs)")
     print(f"    nolog / fmus  {med['nolog'] / med['fmus']:5.2f}   (master's Python without logging)")
+    print(f"    full / fmus-c {med['full'] / med['fmus-c']:5.2f}   nolog / fmus-c {med['nolog'] / med['fmus-c']:5.2f}"
+          f"   (against the FMUs' own cost through the compiled groups; fmus-c / fmus "
+          f"{med['fmus-c'] / med['fmus']:.2f})")
     print(f"    full / nolog  {med['full'] / med['nolog']:5.2f}   (logging: {med['full'] - med['nolog']:.1f} us/tick, "
           f"{log_size / duration / 1e6:.2f} MB per simulated s)")
     print(f"    master overhead on top of the FMUs: {med['nolog'] - med['fmus']:.1f} us/tick; "

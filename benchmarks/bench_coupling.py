@@ -31,6 +31,7 @@ def _run(name: str, jacobi: bool):
     if jacobi:
         motors, plant = sim.blocks["motors"], sim.blocks["plant"]
         net = sim.context.network
+        net.use_compiled = False   # the emulation swaps the Python exchange's torques (FmuInstance.step_with)
         step_motors, step_plant = motors.step, plant.step
 
         def motors_step(t_ns, U):

@@ -57,6 +57,10 @@ class FmuNetwork:
         self.conn = connection_indices()
         self._sources = {target: [(j, -1 if src == "plant" else int(src[-1]) - 1, k) for j, src, k in conns]
                          for target, conns in self.conn.items()}
+        #: step the FMUs through one compiled call per block (cosim.fmu.compiled) where numba compiles;
+        #: False (set before `instantiate`): through FmuInstance.step_with, the Python reference
+        self.use_compiled = True
+        self.motor_group = self.plant_group = None
 
     def instantiate(self) -> None:
         """Instantiate the four FMUs (on failure, those made are freed) and resolve the variables."""
@@ -73,6 +77,46 @@ class FmuNetwork:
         self.vr_plant_in = self.plant.vrs(PLANT_INPUTS)
         self.vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
         self.vr_motor_out = [m.vrs(MOTOR_OUTPUTS) for m in self.motors]
+        from cosim.fmu import compiled
+
+        if self.use_compiled and compiled.available():
+            self._compile_groups(compiled)
+
+    def _compile_groups(self, compiled) -> None:
+        """The motors' and the plant's steps as two compiled calls over one `io` array: the plant's
+        outputs (read into io by `read_plant`), each motor's inputs and outputs, the plant's inputs;
+        the exchange along `CONNECTIONS` as links between the slots (cosim.fmu.compiled)."""
+        n_p, n_pi, n_mi, n_mo = len(PLANT_OUTPUTS), len(PLANT_INPUTS), len(MOTOR_INPUTS), len(MOTOR_OUTPUTS)
+        p_out = 0
+        m_in = [n_p + i * (n_mi + n_mo) for i in range(3)]
+        m_out = [a + n_mi for a in m_in]
+        p_in = n_p + 3 * (n_mi + n_mo)
+        size = p_in + n_pi
+        out_slot = {"plant": p_out, **{name: m_out[i] for i, name in enumerate(MOTOR_NAMES)}}
+        in_slot = {"plant": p_in, **{name: m_in[i] for i, name in enumerate(MOTOR_NAMES)}}
+        links = [(in_slot[dst] + j, out_slot[src] + k) for dst, conns in self.conn.items() for j, src, k in conns]
+        self.motor_group = compiled.StepGroup(self.motors, self.vr_motor_in, self.vr_motor_out, m_in, m_out, size,
+                                              [ln for ln in links if ln[0] < p_in])
+        io = self.motor_group.io
+        self.plant_group = compiled.StepGroup([self.plant], [self.vr_plant_in], [None], [p_in], [0], size,
+                                              [ln for ln in links if ln[0] >= p_in])
+        self.plant_group.io = io   # one io for both groups (the plant's links read the motors' outputs)
+        self.io, self._m_in, self._m_out, self._p_in = io, m_in, m_out, p_in
+        import ctypes
+
+        self._plant_out_c = (ctypes.c_double * n_p).from_address(io.ctypes.data + 8 * p_out)
+
+    def read_plant(self) -> list[float]:
+        """The plant's outputs now (one fmi2GetReal), also into the compiled groups' io."""
+        if self.motor_group is None:
+            self.plant_out = self.plant.get(self.vr_plant_out)
+            return self.plant_out
+        p = self.plant
+        status = p._get_real(p._cp, self.vr_plant_out._c_vr, self.vr_plant_out._c_n, self._plant_out_c)
+        if status:
+            p._check(status, "fmi2GetReal")
+        self.plant_out = out = self._plant_out_c[:]
+        return out
 
     def initialize(self) -> None:
         """Start values propagated through the connections before the first step (plant outputs ->
@@ -127,6 +171,17 @@ class Motors(Block):
     def step(self, t_ns: int, U) -> None:
         net, t, dt = self.net, t_ns * 1e-9, self.dt
         out = net.motor_out
+        group = net.motor_group
+        if group is not None:   # one compiled call: each motor's set, doStep, get (cosim.fmu.compiled)
+            io, m_in, m_out = net.io, net._m_in, net._m_out
+            io[m_in[0]], io[m_in[1]], io[m_in[2]] = U
+            try:
+                group.step(t, dt)
+            finally:
+                values = io.tolist()
+                out[0], out[1], out[2] = (values[a:a + 4] for a in m_out)
+            self.U_cmd = U
+            return
         for i, m in enumerate(net.motors):
             u = net.motor_in[i]
             u[0] = U[i]
@@ -166,7 +221,7 @@ class Plant(Block):
 
     def read(self) -> None:
         """The plant's outputs at the start of the tick."""
-        out = self.out = self.net.plant_out = self.net.plant.get(self.net.vr_plant_out)
+        out = self.out = self.net.read_plant()
         (self.x, self.y, self.phi, self.vx, self.vy, self.phidot, self.ax, self.ay, self.phiddot) = out[0:9]
         self.angle, self.w, self.slip, self.F, self.N, self.acc_f = (
             out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27])
@@ -177,6 +232,11 @@ class Plant(Block):
         p_in = net.plant_in
         p_in[3:6] = mu_scale   # manipulated inputs
         p_in[6:9] = force
+        if net.plant_group is not None:   # one compiled call: the torques linked, set, doStep
+            a = net._p_in
+            net.io[a + 3:a + 9] = p_in[3:9]
+            net.plant_group.step(t_ns * 1e-9, self.dt)
+            return
         net.exchange("plant", p_in)
         net.plant.step_with(net.vr_plant_in, p_in, t_ns * 1e-9, self.dt)   # set, doStep
 
