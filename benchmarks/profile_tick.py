@@ -1,12 +1,14 @@
 """Where a tick goes: each block the master calls, timed with perf_counter_ns around its calls.
 
-    .venv/bin/python benchmarks/profile_tick.py [SCENARIO] [--log] [--duration 2] [--repeat 3]
+    .venv/bin/python benchmarks/profile_tick.py [SCENARIO] [--log] [--duration 2] [--repeat 3] [--clock cpu]
 
 Wraps the blocks' steps (the names the system's compiled tick calls), the observers and the log's
 calls on one `Simulation` (nothing is changed) and prints us per tick, the best of `repeat` runs per
 item (a shared machine). Indented items are inside the one
 above; "master's own code" is the step's total minus its timed top-level parts. Each timed call
 costs ~0.3 us of overhead, so the items read a little high. Written for issue 11 (SPEED-NOTES.md).
+--clock cpu times with this thread's CPU clock (thread_time_ns) instead of perf_counter_ns: on a
+machine shared with other jobs, the time the process was not running is not counted.
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ import collections
 import sys
 import tempfile
 from pathlib import Path
-from time import perf_counter_ns as now
+import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.api import Simulation, load_scenario, override  # noqa: E402
 
 acc: collections.Counter = collections.Counter()
+now = time.perf_counter_ns
 
 
 def _timed(f, label: str):
@@ -78,7 +81,11 @@ def main(argv=None) -> int:
     ap.add_argument("--log", action="store_true", help="with the full MCAP log")
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="perf_counter (default) or this thread's CPU time (a shared machine)")
     args = ap.parse_args(argv)
+    global now
+    now = time.thread_time_ns if args.clock == "cpu" else time.perf_counter_ns
     best: dict | None = None
     with tempfile.TemporaryDirectory(prefix="profile-tick-") as tmp:
         Simulation(override(load_scenario(args.scenario), ["duration=0.2"]), None).run()   # warm-up
@@ -93,7 +100,7 @@ def main(argv=None) -> int:
             best = per if best is None else {k: min(v, per.get(k, v)) for k, v in best.items()}
     total = best.pop("TOTAL step()")
     print(f"profile_tick: {args.scenario}, {'full log' if args.log else 'no log'}, {args.duration:g} s, "
-          f"best of {args.repeat}, us/tick")
+          f"best of {args.repeat}, us/tick ({'thread CPU time' if args.clock == 'cpu' else 'wall time'})")
     top = 0.0
     for k, v in sorted(best.items(), key=lambda kv: -kv[1]):
         if not k.startswith(" "):

@@ -24,7 +24,6 @@ bench_fmus.py measures the overhead against fmpy's own FMU2Slave wrappers.
 from cosim.fmu.extraction import clean_stale_extractions
 from cosim.fmu.files import REBUILD, model_info
 from cosim.fmu.instance import FmuError, FmuInstance, FmuState, LogMessage
-from cosim.fmu import compiled  # noqa: E402 - numba only when a group is made
 from cosim.fmu.refs import ValueRefs
 
 __all__ = ["FmuError", "FmuInstance", "FmuState", "LogMessage", "REBUILD", "ValueRefs", "clean_stale_extractions",

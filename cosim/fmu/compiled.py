@@ -23,85 +23,77 @@ from __future__ import annotations
 import ctypes
 import os
 
+import numba
 import numpy as np
+from llvmlite import ir   # numba's own
+from numba.core import types
+from numba.extending import intrinsic
+
+from cosim.jit import njit
 
 _SIZE_OK = ctypes.sizeof(ctypes.c_void_p) == 8 and ctypes.sizeof(ctypes.c_size_t) == 8
 
 # the columns of a group's table, one row per instance in step order
 C_COMP, C_SET, C_STEP, C_GET, C_VR_IN, C_N_IN, C_IN, C_VR_OUT, C_N_OUT, C_OUT, C_LINK0, C_LINK1 = range(12)
 N_COLS = 12
-CALLS = {1: "set", 2: "step", 3: "get"}
 
 
 def available() -> bool:
     """The compiled group can run: numba compiles (not NUMBA_DISABLE_JIT=1) and pointers are 64 bits."""
     if not _SIZE_OK or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return False
-    import numba
-
     return not numba.config.DISABLE_JIT
 
 
-_core = None
+@intrinsic
+def _get_set(typingctx, fn, comp, vr, n, values):
+    """fmi2GetReal / fmi2SetReal(comp, vr, n, values) at address `fn` (all as int64 addresses)."""
+    sig = types.int32(types.int64, types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        i8p, i32p, dblp = ir.IntType(8).as_pointer(), ir.IntType(32).as_pointer(), ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.IntType(32), [i8p, i32p, ir.IntType(64), dblp])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], i8p), builder.inttoptr(args[2], i32p), args[3],
+                                builder.inttoptr(args[4], dblp)])
+
+    return sig, codegen
 
 
-def _make_core():
-    """The numba core and its two intrinsics (made at the first group: numba imported only then)."""
-    from llvmlite import ir
-    from numba.core import types
-    from numba.extending import intrinsic
+@intrinsic
+def _do_step(typingctx, fn, comp, t, h):
+    """fmi2DoStep(comp, t, h, fmi2False) at address `fn`."""
+    sig = types.int32(types.int64, types.int64, types.float64, types.float64)
 
-    from cosim.jit import njit
+    def codegen(context, builder, signature, args):
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fnty = ir.FunctionType(i32, [i8p, ir.DoubleType(), ir.DoubleType(), i32])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], i8p), args[2], args[3], ir.Constant(i32, 0)])
 
-    @intrinsic
-    def _get_set(typingctx, fn, comp, vr, n, values):
-        """fmi2GetReal / fmi2SetReal(comp, vr, n, values) at address `fn` (all as int64 addresses)."""
-        sig = types.int32(types.int64, types.int64, types.int64, types.int64, types.int64)
+    return sig, codegen
 
-        def codegen(context, builder, signature, args):
-            i8p, i32p, dblp = ir.IntType(8).as_pointer(), ir.IntType(32).as_pointer(), ir.DoubleType().as_pointer()
-            fnty = ir.FunctionType(ir.IntType(32), [i8p, i32p, ir.IntType(64), dblp])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            return builder.call(f, [builder.inttoptr(args[1], i8p), builder.inttoptr(args[2], i32p), args[3],
-                                    builder.inttoptr(args[4], dblp)])
 
-        return sig, codegen
-
-    @intrinsic
-    def _do_step(typingctx, fn, comp, t, h):
-        """fmi2DoStep(comp, t, h, fmi2False) at address `fn`."""
-        sig = types.int32(types.int64, types.int64, types.float64, types.float64)
-
-        def codegen(context, builder, signature, args):
-            i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
-            fnty = ir.FunctionType(i32, [i8p, ir.DoubleType(), ir.DoubleType(), i32])
-            f = builder.inttoptr(args[0], fnty.as_pointer())
-            return builder.call(f, [builder.inttoptr(args[1], i8p), args[2], args[3], ir.Constant(i32, 0)])
-
-        return sig, codegen
-
-    def step_group(table, links, io, t, h):
-        """Each row in order: its links copied, set, doStep, get. 0, or at the first status >= 2
-        (row << 16) | (call << 8) | status, call 1 set, 2 doStep, 3 get."""
-        base = io.ctypes.data
-        for r in range(table.shape[0]):
-            for q in range(table[r, C_LINK0], table[r, C_LINK1]):
-                io[links[q, 0]] = io[links[q, 1]]
-            comp = table[r, C_COMP]
-            s = _get_set(table[r, C_SET], comp, table[r, C_VR_IN], table[r, C_N_IN], base + 8 * table[r, C_IN])
+@njit
+def _step_group(table, links, io, t, h):
+    """Each row in order: its links copied, set, doStep, get. 0, or at the first status >= 2
+    (row << 16) | (call << 8) | status, call 1 set, 2 doStep, 3 get."""
+    base = np.int64(io.ctypes.data)
+    for r in range(table.shape[0]):
+        for q in range(table[r, C_LINK0], table[r, C_LINK1]):
+            io[links[q, 0]] = io[links[q, 1]]
+        comp = table[r, C_COMP]
+        s = _get_set(table[r, C_SET], comp, table[r, C_VR_IN], table[r, C_N_IN], base + 8 * table[r, C_IN])
+        if s >= 2:
+            return (r << 16) | (1 << 8) | s
+        s = _do_step(table[r, C_STEP], comp, t, h)
+        if s >= 2:
+            return (r << 16) | (2 << 8) | s
+        if table[r, C_N_OUT] > 0:
+            s = _get_set(table[r, C_GET], comp, table[r, C_VR_OUT], table[r, C_N_OUT], base + 8 * table[r, C_OUT])
             if s >= 2:
-                return (r << 16) | (1 << 8) | s
-            s = _do_step(table[r, C_STEP], comp, t, h)
-            if s >= 2:
-                return (r << 16) | (2 << 8) | s
-            if table[r, C_N_OUT] > 0:
-                s = _get_set(table[r, C_GET], comp, table[r, C_VR_OUT], table[r, C_N_OUT], base + 8 * table[r, C_OUT])
-                if s >= 2:
-                    return (r << 16) | (3 << 8) | s
-        return 0
-
-    step_group.__qualname__ = step_group.__name__ = "step_group"
-    return njit(step_group)
+                return (r << 16) | (3 << 8) | s
+    return 0
 
 
 def _address(fn) -> int:
@@ -117,9 +109,6 @@ class StepGroup:
     input slots hold its destination."""
 
     def __init__(self, instances, inputs, outputs, in_slots, out_slots, io_size: int, links=()):
-        global _core
-        if _core is None:
-            _core = _make_core()
         self.instances = list(instances)
         self.io = np.zeros(io_size)
         self._vrs = []   # the value-reference arrays the table points into, kept alive with it
@@ -150,7 +139,7 @@ class StepGroup:
 
     def step(self, t: float, h: float) -> None:
         """Step every instance of the group from t over h (links, set, doStep, get each)."""
-        code = _core(self.table, self.links, self.io, t, h)
+        code = _step_group(self.table, self.links, self.io, t, h)
         if code:
             self._raise(code, t, h)
 
