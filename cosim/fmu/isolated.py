@@ -155,6 +155,17 @@ class IsolatedFmu(FmuInstance):
     def do_step(self, t: float, h: float) -> None:
         self._host.send(("step", self._id, t, h), self._who, f"fmi2DoStep(t={t:.3f} s, h={h:g} s)")
 
+    def step_with(self, in_refs, values, t: float, h: float, out_refs=None) -> list[float] | None:
+        """`set`, `do_step`, then `get(out_refs)`: FmuInstance.step_with over the host's pipe."""
+        self.set(in_refs, values)
+        self.do_step(t, h)
+        return None if out_refs is None else self.get(out_refs)
+
+    def get_into(self, refs, buf) -> list[float]:
+        values = self.get(refs)
+        buf[:] = values
+        return values
+
     def enter_initialization(self) -> None:
         self._call("enter_initialization", "fmi2EnterInitializationMode")
 

@@ -31,11 +31,12 @@ GRACE_S = 0.3   # a healthy tick returns from any FMU call within microseconds
 
 def _fmu_call_codes() -> dict:
     """{code object: method name} of every method that calls into an FMU (in-process or isolated)."""
+    from cosim.fmu.compiled import StepGroup
     from cosim.fmu.instance import FmuInstance
     from cosim.fmu.isolated import IsolatedFmu
 
     codes = {}
-    for cls in (FmuInstance, IsolatedFmu):
+    for cls in (FmuInstance, IsolatedFmu, StepGroup):
         for name, f in vars(cls).items():
             code = getattr(f, "__code__", None)
             if code is not None and not name.startswith("__"):

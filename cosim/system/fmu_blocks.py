@@ -11,7 +11,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from cosim.fmu.instance import OUTPUT_LIMIT
 from cosim.system.block import Block, Port
+
+_hypot = math.hypot
 
 PLANT_OUTPUTS = (
     ["x", "y", "phi", "vx", "vy", "phidot", "ax", "ay", "phiddot"]
@@ -103,6 +106,12 @@ class FmuNetwork:
         #: --isolate-fmus: the FMUs run in a process of their own (cosim/fmu/isolated.py)
         self.isolate = False
         self.host = None
+        self._sources = {target: [(j, -1 if src == "plant" else int(src[-1]) - 1, k) for j, src, k in conns]
+                         for target, conns in self.conn.items()}
+        #: step the FMUs through one compiled call per block (cosim.fmu.compiled) where numba compiles;
+        #: False (set before `instantiate`): through FmuInstance.step_with, the Python reference
+        self.use_compiled = True
+        self.motor_group = self.plant_group = None
 
     def instantiate(self) -> None:
         """Instantiate the four FMUs (on failure, those made are freed) and resolve the variables."""
@@ -127,6 +136,43 @@ class FmuNetwork:
         self.vr_plant_in = self.plant.vrs(PLANT_INPUTS)
         self.vr_motor_in = [m.vrs(MOTOR_INPUTS) for m in self.motors]
         self.vr_motor_out = [m.vrs(MOTOR_OUTPUTS) for m in self.motors]
+        from cosim.fmu import compiled
+
+        # (isolated FMUs live in another process: no function addresses to call here)
+        if self.use_compiled and not self.isolate and compiled.available():
+            self._compile_groups(compiled)
+
+    def _compile_groups(self, compiled) -> None:
+        """The motors' and the plant's steps as two compiled calls over one `io` array: the plant's
+        outputs (read into io by `read_plant`), each motor's inputs and outputs, the plant's inputs;
+        the exchange along `CONNECTIONS` as links between the slots (cosim.fmu.compiled)."""
+        n_p, n_pi, n_mi, n_mo = len(PLANT_OUTPUTS), len(PLANT_INPUTS), len(MOTOR_INPUTS), len(MOTOR_OUTPUTS)
+        p_out = 0
+        m_in = [n_p + i * (n_mi + n_mo) for i in range(3)]
+        m_out = [a + n_mi for a in m_in]
+        p_in = n_p + 3 * (n_mi + n_mo)
+        size = p_in + n_pi
+        out_slot = {"plant": p_out, **{name: m_out[i] for i, name in enumerate(MOTOR_NAMES)}}
+        in_slot = {"plant": p_in, **{name: m_in[i] for i, name in enumerate(MOTOR_NAMES)}}
+        links = [(in_slot[dst] + j, out_slot[src] + k) for dst, conns in self.conn.items() for j, src, k in conns]
+        self.motor_group = compiled.StepGroup(self.motors, self.vr_motor_in, self.vr_motor_out, m_in, m_out, size,
+                                              [ln for ln in links if ln[0] < p_in])
+        io = self.motor_group.io
+        self.plant_group = compiled.StepGroup([self.plant], [self.vr_plant_in], [None], [p_in], [0], size,
+                                              [ln for ln in links if ln[0] >= p_in])
+        self.plant_group.io = io   # one io for both groups (the plant's links read the motors' outputs)
+        self.io, self._m_in, self._m_out, self._p_in = io, m_in, m_out, p_in
+        import ctypes
+
+        self._plant_out_c = (ctypes.c_double * n_p).from_address(io.ctypes.data + 8 * p_out)
+
+    def read_plant(self) -> list[float]:
+        """The plant's outputs now (one fmi2GetReal), also into the compiled groups' io."""
+        if self.motor_group is None:
+            self.plant_out = self.plant.get(self.vr_plant_out)
+            return self.plant_out
+        self.plant_out = out = self.plant.get_into(self.vr_plant_out, self._plant_out_c)
+        return out
 
     def initialize(self) -> None:
         """Start values propagated through the connections before the first step (plant outputs ->
@@ -149,8 +195,9 @@ class FmuNetwork:
 
     def exchange(self, target: str, inputs: list[float]) -> None:
         """Fill `inputs` of `target` from its sources' latest outputs, per the connection list."""
-        for j, src, k in self.conn[target]:
-            inputs[j] = (self.plant_out if src == "plant" else self.motor_out[int(src[-1]) - 1])[k]
+        plant_out, motor_out = self.plant_out, self.motor_out
+        for j, m, k in self._sources[target]:   # m: -1 for the plant, else the motor's index
+            inputs[j] = (plant_out if m < 0 else motor_out[m])[k]
 
     def free(self) -> None:
         for f in self.instances():
@@ -180,14 +227,27 @@ class Motors(Block):
         self.U_cmd = [0.0, 0.0, 0.0]
 
     def step(self, t_ns: int, U) -> None:
-        net, t = self.net, t_ns * 1e-9
+        net, t, dt = self.net, t_ns * 1e-9, self.dt
+        out = net.motor_out
+        group = net.motor_group
+        if group is not None:   # one compiled call: each motor's set, doStep, get (cosim.fmu.compiled)
+            io, m_in, m_out = net.io, net._m_in, net._m_out
+            io[m_in[0]], io[m_in[1]], io[m_in[2]] = U
+            try:
+                group.step(t, dt)
+            finally:
+                values = io.tolist()
+                out[0], out[1], out[2] = (values[a:a + 4] for a in m_out)
+            if not _hypot(*out[0], *out[1], *out[2]) < OUTPUT_LIMIT:   # each output checked, as `get` does
+                for i, m in enumerate(net.motors):
+                    m._check_outputs(net.vr_motor_out[i], out[i])
+            self.U_cmd = U
+            return
         for i, m in enumerate(net.motors):
             u = net.motor_in[i]
             u[0] = U[i]
             net.exchange(MOTOR_NAMES[i], u)
-            m.set(net.vr_motor_in[i], u)
-            m.do_step(t, self.dt)
-            net.motor_out[i] = m.get(net.vr_motor_out[i])
+            out[i] = m.step_with(net.vr_motor_in[i], u, t, dt, net.vr_motor_out[i])   # set, doStep, get
         self.U_cmd = U
 
     tau_wheel = property(lambda self: [m[0] for m in self.net.motor_out])
@@ -222,7 +282,7 @@ class Plant(Block):
 
     def read(self) -> None:
         """The plant's outputs at the start of the tick."""
-        out = self.out = self.net.plant_out = self.net.plant.get(self.net.vr_plant_out)
+        out = self.out = self.net.read_plant()
         (self.x, self.y, self.phi, self.vx, self.vy, self.phidot, self.ax, self.ay, self.phiddot) = out[0:9]
         self.angle, self.w, self.slip, self.F, self.N, self.acc_f = (
             out[9:12], out[12:15], out[15:18], out[18:21], out[21:24], out[24:27])
@@ -233,9 +293,13 @@ class Plant(Block):
         p_in = net.plant_in
         p_in[3:6] = mu_scale   # manipulated inputs
         p_in[6:9] = force
+        if net.plant_group is not None:   # one compiled call: the torques linked, set, doStep
+            a = net._p_in
+            net.io[a + 3:a + 9] = p_in[3:9]
+            net.plant_group.step(t_ns * 1e-9, self.dt)
+            return
         net.exchange("plant", p_in)
-        net.plant.set(net.vr_plant_in, p_in)
-        net.plant.do_step(t_ns * 1e-9, self.dt)
+        net.plant.step_with(net.vr_plant_in, p_in, t_ns * 1e-9, self.dt)   # set, doStep
 
     # the local-frame views of /plant/truth (Rot(phi)^T): the rotation once a tick, in read()
     vx_local = property(lambda self: self._c * self.vx + self._s * self.vy)

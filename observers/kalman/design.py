@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from observers.kalman.params import _B, ObserverParams
@@ -118,6 +117,21 @@ class SteadyStateDesign:
         return math.inf
 
 
+def _dlqe(F, H, Q, R):
+    """control.dlqe(F, I, H, Q, R)'s gain and prior covariance; kept on disk (cosim.results_cache),
+    so that a later run does not import python-control (~1.5 s, it imports matplotlib)."""
+    from cosim.results_cache import cached, key_of
+
+    def compute():
+        import control
+
+        L, P_prior, _ = control.dlqe(F, np.eye(3), H, Q, R)
+        return np.asarray(L), np.asarray(P_prior)
+
+    L, P_prior = cached("dlqe", key_of(F, H, Q, R), compute)
+    return L.copy(), P_prior.copy()
+
+
 def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadyStateDesign:
     """Solve the encoder-rate filter's Riccati equation per axis with python-control's dlqe."""
     F4 = transition(model.dt)
@@ -129,7 +143,7 @@ def steady_state_design(model: SensorModel, tuning: ObserverTuning) -> SteadySta
     for k in range(3):
         # dlqe gives the predictor gain L = F P- H^T / S and the prior P-; turn them into the
         # filter (posterior) gain K = P- H^T / S and covariance P+ = (I - K H) P-.
-        L, P_prior, _ = control.dlqe(F, np.eye(3), H, Q4[k, :3, :3], np.array([[R[k]]]))
+        L, P_prior = _dlqe(F, H, Q4[k, :3, :3], np.array([[R[k]]]))
         K = np.linalg.solve(F, np.asarray(L)).reshape(3)
         Ks.append(K)
         Ps.append((np.eye(3) - np.outer(K, H)) @ np.asarray(P_prior))
