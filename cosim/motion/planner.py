@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.errors import CosimError, require_finite
-from cosim.jit import njit
+from cosim.jit import layout, njit, pack
 from cosim.motion.options import PlannerOptions, TractionOptions
-from cosim.motion.traction import TractionController, control_core, mask_slip_core, _OPT
+from cosim.motion.traction import _FS, _NS, _OPT, TractionController, control_core, mask_slip_core
 
 #: check_case iterations of calculate_time (N in the listing).
 N_ESTIMATE = 10
@@ -208,24 +208,27 @@ class PlannerOutput:
 _INPUT_NAMES = ("x_ref", "y_ref", "vx_ref", "vy_ref", "x", "y", "vx", "vy", "v_max", "a_max")
 
 
-# Planner state (floats: alpha, last q_x, q_y, eta; ints: flag_x, flag_y, case_x, case_y, ret) and
-# options (one float array) of the compiled core.
-_ALPHA, _LQX, _LQY, _LETA = 0, 1, 2, 3
-_FX, _FY, _CX, _CY, _RET = 0, 1, 2, 3, 4
-(_P_T, _P_EP, _P_EV, _P_EV2, _P_FIX, _P_NOCRUISE, _P_HYST, _P_HBAND, _P_RESCALE, _P_RESET, _P_CLAMP,
- _P_SYNC) = range(12)
+# The compiled core's state (floats, ints), options and outputs, each one array (cosim.jit.layout).
+_PS = layout("planner floats", ALPHA=1, LQX=1, LQY=1, LETA=1)   # alpha, last q_x, q_y, eta
+_PI = layout("planner ints", FX=1, FY=1, CX=1, CY=1, RET=1)       # overshoot flags, last cases, traction ret
+_PO = layout("planner options", T=1, EP=1, EV=1, EV2=1, FIX=1, NOCRUISE=1, HYST=1, HBAND=1, RESCALE=1,
+             RESET=1, CLAMP=1, SYNC=1)
+_OUTF = layout("planner output floats", AX=1, AY=1, ETA=1, ETA_X=1, ETA_Y=1, ALPHA=1, SF=1, DSF=1, AMAX=1)
+_OUTI = layout("planner output ints", CASE_X=1, CASE_Y=1, OVER_X=1, OVER_Y=1, BRANCH=1, ITERS=1, SLIP_X=1,
+               SLIP_Y=1, RMX=1, RMY=1, RET=1)
 
 
 def _options_array(o: PlannerOptions) -> np.ndarray:
-    return np.array([o.sample_time, o.eps_position, o.eps_velocity, o.eps_velocity2, bool(o.eta_unconverged),
-                     bool(o.no_cruise_overshoot), bool(o.hysteresis), o.hysteresis_band, bool(o.rescale_after_snap),
-                     bool(o.reset_overshoot), bool(o.clamp_accel), o.sync_precision], dtype=float)
+    return pack(_PO, T=o.sample_time, EP=o.eps_position, EV=o.eps_velocity, EV2=o.eps_velocity2,
+                FIX=bool(o.eta_unconverged), NOCRUISE=bool(o.no_cruise_overshoot), HYST=bool(o.hysteresis),
+                HBAND=o.hysteresis_band, RESCALE=bool(o.rescale_after_snap), RESET=bool(o.reset_overshoot),
+                CLAMP=bool(o.clamp_accel), SYNC=o.sync_precision)
 
 
 @njit
 def _control(ts, ti, to, pi, a_max, slip):
     a_max, ret = control_core(ts, ti, to, a_max, slip)
-    pi[_RET] = ret
+    pi[_PI.RET] = ret
     return a_max, ret != 0
 
 
@@ -236,13 +239,13 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
     (ax, ay, eta, eta_x, eta_y, alpha, safety_factor, d_safety_factor, a_max) and outi (case_x,
     case_y, overshoot_x, overshoot_y, branch, bisect_iters, slip_x, slip_y, roundmax_x, roundmax_y,
     traction_ret)."""
-    T = po[_P_T]
-    e_p = po[_P_EP]
-    e_v = po[_P_EV]
-    e_v2 = po[_P_EV2]
-    fix = po[_P_FIX] != 0.0
-    cf = not (po[_P_NOCRUISE] != 0.0)
-    reset_overshoot = po[_P_RESET] != 0.0
+    T = po[_PO.T]
+    e_p = po[_PO.EP]
+    e_v = po[_PO.EV]
+    e_v2 = po[_PO.EV2]
+    fix = po[_PO.FIX] != 0.0
+    cf = not (po[_PO.NOCRUISE] != 0.0)
+    reset_overshoot = po[_PO.RESET] != 0.0
     merge = to[_OPT.MERGE] != 0.0
     xf = x_ref - x
     yf = y_ref - y
@@ -251,15 +254,15 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
     xodot = vx
     yodot = vy
     # hysteresis band for the current state only, when the axis cruised (case 3) last tick
-    hyst = po[_P_HYST] != 0.0
-    hx = po[_P_HBAND] if (hyst and pi[_CX] == 3) else 0.0
-    hy = po[_P_HBAND] if (hyst and pi[_CY] == 3) else 0.0
+    hyst = po[_PO.HYST] != 0.0
+    hx = po[_PO.HBAND] if (hyst and pi[_PI.CX] == 3) else 0.0
+    hy = po[_PO.HBAND] if (hyst and pi[_PI.CY] == 3) else 0.0
 
-    slip_x, slip_y = mask_slip_core(ti, to, slip_in_x, slip_in_y, pi[_CX], pi[_CY])
-    pi[_RET] = 0
+    slip_x, slip_y = mask_slip_core(ti, to, slip_in_x, slip_in_y, pi[_PI.CX], pi[_PI.CY])
+    pi[_PI.RET] = 0
 
     # feasibility of the final velocities (also keeps alpha_min <= alpha_max)
-    xfdot, yfdot = _final_velocities(xfdot, yfdot, v_max, e_v2, po[_P_RESCALE] != 0.0)
+    xfdot, yfdot = _final_velocities(xfdot, yfdot, v_max, e_v2, po[_PO.RESCALE] != 0.0)
 
     alpha_min = 0.0
     alpha_max = _HALF_PI
@@ -268,15 +271,15 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
         alpha_max = math.acos(min(abs(xfdot) / v_max, 1.0))
         v_x, v_y = abs(xfdot), math.sin(alpha_max) * v_max
         a_y, a_x = math.sin(alpha_max) * a_max, math.cos(alpha_max) * a_max
-        eta_x_max, _, pi[_FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
-        eta_y_min, _, pi[_FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
+        eta_x_max, _, pi[_PI.FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
+        eta_y_min, _, pi[_PI.FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
     if yfdot != 0.0:
         alpha_min = math.asin(min(abs(yfdot) / v_max, 1.0))
         v_y, v_x = abs(yfdot), math.cos(alpha_min) * v_max
         a_x, a_y = math.cos(alpha_min) * a_max, math.sin(alpha_min) * a_max
-        eta_x_min, _, pi[_FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
-        eta_y_max, _, pi[_FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
-    alpha = ps[_ALPHA]
+        eta_x_min, _, pi[_PI.FX], _, _ = _calculate_time(xf, xodot, xfdot, v_x, a_x, e_p, e_v, T, 0.0, fix, cf)
+        eta_y_max, _, pi[_PI.FY], _, _ = _calculate_time(yf, yodot, yfdot, v_y, a_y, e_p, e_v, T, 0.0, fix, cf)
+    alpha = ps[_PS.ALPHA]
     alpha = alpha_min if alpha < alpha_min else alpha
     alpha = alpha_max if alpha > alpha_max else alpha
 
@@ -285,7 +288,7 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
     case_x = case_y = -1
     eta_x = eta_y = 0.0
     iters = 0
-    q_x, q_y, eta = ps[_LQX], ps[_LQY], ps[_LETA]  # kept if no branch assigns (the listing's "not possible" case)
+    q_x, q_y, eta = ps[_PS.LQX], ps[_PS.LQY], ps[_PS.LETA]  # kept if no branch assigns (the listing's "not possible" case)
 
     if conv_x and conv_y and abs(yf) < e_p:  # listing 7.4: both converged
         branch = 1
@@ -301,28 +304,28 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
         eta_y = (yfdot - yodot) / q_y if q_y != 0.0 else 0.0
         eta = eta_x if eta_x > eta_y else eta_y
         if reset_overshoot:
-            pi[_FX] = pi[_FY] = 0
+            pi[_PI.FX] = pi[_PI.FY] = 0
     elif conv_x:  # listing 7.5: only x converged
         branch = 2
         a_max, controlled = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
         q_x = _clip((xfdot - xodot) / T, a_max)
         if not controlled and not merge:
             a_max, controlled = _control(ts, ti, to, pi, a_max, slip_y)
-        eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
+        eta_y, q_y, pi[_PI.FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
         eta = eta_y
         if reset_overshoot:
-            pi[_FX] = 0
+            pi[_PI.FX] = 0
     elif conv_y:  # listing 7.6: only y converged
         branch = 3
         a_max, controlled = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
         eta_x, q_x, flag, case_x, _ = _calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
         eta = eta_x
-        pi[_FX] = 0 if controlled else flag
+        pi[_PI.FX] = 0 if controlled else flag
         if not controlled and not merge:
             a_max, controlled = _control(ts, ti, to, pi, a_max, slip_y)
         q_y = _clip((yfdot - yodot) / T, a_max)
         if reset_overshoot:
-            pi[_FY] = 0
+            pi[_PI.FY] = 0
     else:  # listing 7.7: no direction converged, synchronise if possible
         branch = 4
         a_max, controlled_x = _control(ts, ti, to, pi, a_max, (slip_x or slip_y) if merge else slip_x)
@@ -331,8 +334,8 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
         syncable = False
         zero_x = zero_y = False
         if robot_id == 1:  # keeper: each axis on its own with the full limits
-            eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
-            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
+            eta_x, q_x, pi[_PI.FX], case_x, _ = _calculate_time(xf, xodot, xfdot, v_max, a_max, e_p, e_v, T, hx, fix, cf)
+            eta_y, q_y, pi[_PI.FY], case_y, _ = _calculate_time(yf, yodot, yfdot, v_max, a_max, e_p, e_v, T, hy, fix, cf)
             eta = eta_x if eta_x > eta_y else eta_y
         elif xfdot != 0.0 and yfdot != 0.0:
             if eta_y_min <= eta_x_max and eta_x_min <= eta_y_max:
@@ -359,28 +362,28 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
             syncable = True
         if zero_x:  # y cannot make it in time: all effort to y at alpha_max, x output 0
             sa = math.sin(alpha)
-            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(
+            eta_y, q_y, pi[_PI.FY], case_y, _ = _calculate_time(
                 yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
             )
             eta = eta_y
             q_x = 0.0
             if reset_overshoot:
-                pi[_FX] = 0
+                pi[_PI.FX] = 0
         elif zero_y:
             ca = math.cos(alpha)
-            eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(
+            eta_x, q_x, pi[_PI.FX], case_x, _ = _calculate_time(
                 xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
             )
             eta = eta_x
             q_y = 0.0
             if reset_overshoot:
-                pi[_FY] = 0
+                pi[_PI.FY] = 0
         elif syncable:
             ca, sa = math.cos(alpha), math.sin(alpha)
             eta_x, q_x, flag, case_x, _ = _calculate_time(xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf)
-            pi[_FX] = 0 if controlled_x else flag
-            eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf)
-            prec = po[_P_SYNC]
+            pi[_PI.FX] = 0 if controlled_x else flag
+            eta_y, q_y, pi[_PI.FY], case_y, _ = _calculate_time(yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf)
+            prec = po[_PO.SYNC]
             if abs(eta_x - eta_y) > prec:  # renew alpha by bisection in [alpha_min, alpha_max]
                 while abs(eta_x - eta_y) > prec:
                     if eta_x < eta_y:
@@ -390,10 +393,10 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
                         alpha_max = alpha
                         alpha = 0.5 * alpha + 0.5 * alpha_min
                     ca, sa = math.cos(alpha), math.sin(alpha)
-                    eta_x, q_x, pi[_FX], case_x, _ = _calculate_time(
+                    eta_x, q_x, pi[_PI.FX], case_x, _ = _calculate_time(
                         xf, xodot, xfdot, ca * v_max, ca * a_max, e_p, e_v, T, hx, fix, cf
                     )
-                    eta_y, q_y, pi[_FY], case_y, _ = _calculate_time(
+                    eta_y, q_y, pi[_PI.FY], case_y, _ = _calculate_time(
                         yf, yodot, yfdot, sa * v_max, sa * a_max, e_p, e_v, T, hy, fix, cf
                     )
                     iters += 1
@@ -401,17 +404,18 @@ def _planner_core(ps, pi, po, ts, ti, to, x_ref, y_ref, vx_ref, vy_ref, x, y, vx
                         break
             eta = 0.5 * (eta_x + eta_y)
 
-    if po[_P_CLAMP] != 0.0:  # listing 4.1
+    if po[_PO.CLAMP] != 0.0:  # listing 4.1
         q_x = _clip(q_x, a_max)
         q_y = _clip(q_y, a_max)
-    ps[_ALPHA] = alpha
-    pi[_CX] = case_x
-    pi[_CY] = case_y
-    ps[_LQX], ps[_LQY], ps[_LETA] = q_x, q_y, eta
-    outf[0], outf[1], outf[2], outf[3], outf[4], outf[5] = q_x, q_y, eta, eta_x, eta_y, alpha
-    outf[6], outf[7], outf[8] = ts[0], ts[1], a_max
-    outi[0], outi[1], outi[2], outi[3], outi[4], outi[5] = case_x, case_y, pi[_FX], pi[_FY], branch, iters
-    outi[6], outi[7], outi[8], outi[9], outi[10] = slip_x, slip_y, ti[0], ti[1], pi[_RET]
+    ps[_PS.ALPHA] = alpha
+    pi[_PI.CX] = case_x
+    pi[_PI.CY] = case_y
+    ps[_PS.LQX], ps[_PS.LQY], ps[_PS.LETA] = q_x, q_y, eta
+    outf[_OUTF.AX], outf[_OUTF.AY], outf[_OUTF.ETA], outf[_OUTF.ETA_X], outf[_OUTF.ETA_Y] = q_x, q_y, eta, eta_x, eta_y
+    outf[_OUTF.ALPHA], outf[_OUTF.SF], outf[_OUTF.DSF], outf[_OUTF.AMAX] = alpha, ts[_FS.SF], ts[_FS.DSF], a_max
+    outi[_OUTI.CASE_X], outi[_OUTI.CASE_Y], outi[_OUTI.OVER_X], outi[_OUTI.OVER_Y] = case_x, case_y, pi[_PI.FX], pi[_PI.FY]
+    outi[_OUTI.BRANCH], outi[_OUTI.ITERS], outi[_OUTI.SLIP_X], outi[_OUTI.SLIP_Y] = branch, iters, slip_x, slip_y
+    outi[_OUTI.RMX], outi[_OUTI.RMY], outi[_OUTI.RET] = ti[_NS.RX], ti[_NS.RY], pi[_PI.RET]
 
 
 def _pstate(kind, i):
@@ -429,26 +433,28 @@ class TrajectoryPlanner:
     Both are read when the planner is made and at `reset()`.
     """
 
-    alpha = _pstate("f", _ALPHA)
-    flag_x = _pstate("i", _FX)
-    flag_y = _pstate("i", _FY)
-    case_x = _pstate("i", _CX)
-    case_y = _pstate("i", _CY)
+    alpha = _pstate("f", _PS.ALPHA)
+    flag_x = _pstate("i", _PI.FX)
+    flag_y = _pstate("i", _PI.FY)
+    case_x = _pstate("i", _PI.CX)
+    case_y = _pstate("i", _PI.CY)
 
     def __init__(self, options: PlannerOptions | None = None, traction: TractionOptions | None = None):
         self.opt = options if options is not None else PlannerOptions()
         self.traction = TractionController(traction)
-        self._ps = np.zeros(4)
-        self._pi = np.zeros(5, dtype=np.int64)
-        self._outf = np.zeros(9)
-        self._outi = np.zeros(11, dtype=np.int64)
+        self._ps = np.zeros(_PS.size)
+        self._pi = np.zeros(_PI.size, dtype=np.int64)
+        self._outf = np.zeros(_OUTF.size)
+        self._outi = np.zeros(_OUTI.size, dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Initial state: alpha = pi/4, flags 0, cases -1, traction factor 1."""
         self._po = _options_array(self.opt)
-        self._ps[:] = (0.25 * math.pi, 0.0, 0.0, 0.0)
-        self._pi[:] = (0, 0, -1, -1, 0)
+        self._ps[:] = 0.0
+        self._ps[_PS.ALPHA] = 0.25 * math.pi
+        self._pi[:] = 0
+        self._pi[_PI.CX] = self._pi[_PI.CY] = -1
         self.traction.reset()
 
     def step(
@@ -481,9 +487,10 @@ class TrajectoryPlanner:
         _planner_core(self._ps, self._pi, self._po, tc._ts, tc._ti, tc._to, float(x_ref), float(y_ref),
                       float(vx_ref), float(vy_ref), float(x), float(y), float(vx), float(vy), float(v_max),
                       float(a_max), int(robot_id), bool(slip[0]), bool(slip[1]), outf, outi)
-        f, i = outf.tolist(), outi.tolist()
-        return PlannerOutput(f[0], f[1], f[2], f[3], f[4], f[5], i[0], i[1], i[2], i[3], i[4], i[5],
-                             i[6] != 0, i[7] != 0, f[6], f[7], f[8], i[8], i[9], i[10])
+        f, i, F, I = outf.tolist(), outi.tolist(), _OUTF, _OUTI
+        return PlannerOutput(f[F.AX], f[F.AY], f[F.ETA], f[F.ETA_X], f[F.ETA_Y], f[F.ALPHA], i[I.CASE_X],
+                             i[I.CASE_Y], i[I.OVER_X], i[I.OVER_Y], i[I.BRANCH], i[I.ITERS], i[I.SLIP_X] != 0,
+                             i[I.SLIP_Y] != 0, f[F.SF], f[F.DSF], f[F.AMAX], i[I.RMX], i[I.RMY], i[I.RET])
 
 
 def final_velocities(xfdot: float, yfdot: float, v_max: float, e_v2: float,
