@@ -224,3 +224,40 @@ def test_a_script_may_replace_the_inputs_between_ticks(fmus):
     assert sims[0][1] > 0.05 and abs(sims[0][0]) < 0.01   # it went for (0, 0.5), not for x = 2
     with pytest.raises(Exception, match="inputs: expected a cosim.run.manipulators.RunInputs"):
         Simulation(override(load_scenario("x-move"), ["duration=1"]), fmu_paths=fmus).inputs = (1, 2)
+
+
+def test_a_block_sees_only_the_blocks_it_declares_and_they_are_built_first(fmus):
+    """`Block.uses`: the build order is declared. A table that builds a used block later is refused
+    naming both; a from_context that reads a block it does not declare finds nothing."""
+    import numpy as np
+
+    from cosim.config.scenario import load
+    from cosim.system.build import Context, build_blocks
+    from cosim.system.table import system_table
+
+    ctx = Context(load("wet-patch"), fmus, None, np.random.default_rng(1), 1e-3)
+    assert ctx.wheel_method
+    rows = system_table(ctx.method, "observer", True)
+    names = [r.name for r in rows]
+    assert names.index("encoders") < names.index("fused")
+    built = build_blocks(ctx, rows)
+    assert list(built) == names and ctx.blocks is built
+    for row in rows:   # every declared use is a block of the table built before it
+        for use in row.implementation.uses:
+            if use.rstrip("?") in names:
+                assert names.index(use.rstrip("?")) < names.index(row.name), (row.name, use)
+
+    late = [r for r in rows if r.name != "encoders"]
+    late.insert(late.index(next(r for r in late if r.name == "fused")) + 1, rows[names.index("encoders")])
+    ctx = Context(load("wet-patch"), fmus, None, np.random.default_rng(1), 1e-3)
+    with pytest.raises(ValueError, match=r"estimator \(KalmanEstimator\) uses block 'encoders'"):
+        build_blocks(ctx, late)
+
+    class Peeker(Block):   # reads a block it does not declare
+        @classmethod
+        def from_context(cls, ctx):
+            return ctx.blocks["encoders"]
+
+    ctx = Context(load("wet-patch"), fmus, None, np.random.default_rng(1), 1e-3)
+    with pytest.raises(KeyError, match="encoders"):
+        build_blocks(ctx, [*rows[:2], Row("peek", Peeker)])

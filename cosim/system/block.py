@@ -57,6 +57,10 @@ class Block:
     #: True: `step` does nothing (the outputs are set from outside, or constant for the run); the
     #: compiled tick does not call it
     passive: ClassVar[bool] = False
+    #: the blocks `from_context` reads (`ctx.blocks[name]`), by table name, built before this one;
+    #: "name?" where it may be absent. The build lets `from_context` see only these and refuses a
+    #: table that builds one of them later, so the build order is declared, not found by accident.
+    uses: ClassVar[tuple[str, ...]] = ()
     name: str = ""
 
     def step(self, t_ns: int, *inputs) -> None:  # pragma: no cover - every block has its own

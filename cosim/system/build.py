@@ -294,6 +294,24 @@ def build_system(scenario, fmu_paths, run_inputs, rng, dt: float, logged: bool) 
     are instantiated later, by the master's start (`ctx.network.instantiate()`)."""
     ctx = Context(scenario, fmu_paths, run_inputs, rng, dt)
     rows = system_table(ctx.method if ctx.wheel_method else "report", ctx.estimator.kind, logged)
+    return ctx, System(rows, build_blocks(ctx, rows), logged)
+
+
+def build_blocks(ctx: Context, rows) -> dict[str, Block]:
+    """Each row's block from its class's `from_context`, in table order; while a block is built,
+    `ctx.blocks` holds only the blocks it declares in `uses` (a ValueError names a used block that
+    the table builds later or not at all)."""
+    built: dict[str, Block] = {}
     for row in rows:
-        ctx.blocks[row.name] = row.implementation.from_context(ctx)
-    return ctx, System(rows, ctx.blocks, logged)
+        impl, visible = row.implementation, {}
+        for use in impl.uses:
+            name = use.rstrip("?")
+            if name in built:
+                visible[name] = built[name]
+            elif not use.endswith("?"):
+                raise ValueError(f"system table: {row.name} ({impl.__name__}) uses block {name!r}, "
+                                 "which the table does not build before it")
+        ctx.blocks = visible
+        built[row.name] = impl.from_context(ctx)
+    ctx.blocks = built
+    return built

@@ -38,6 +38,8 @@ class WheelTractionBlock(Block):
                                    "f": "controller:controller.last_limit.f",
                                    "scale": "controller:controller.last_limit.scale", "a_max": "planner:a_max"}}
 
+    uses = ("fused?",)   # the fused observer's slip floor (absent with ground truth)
+
     @classmethod
     def from_context(cls, ctx) -> "WheelTractionBlock":
         # the slip's denominator floor: the fused observer's, or the plant's own (ground truth)
@@ -183,6 +185,8 @@ class Controller(Block):
                            "err_x": "out.err_local[0]", "err_y": "out.err_local[1]", "err_phi": "out.err_local[2]",
                            "a_ff_local": "out.a_ff_local", "u_fb_local": "out.u_fb_local", "w_ref": "out.w_ref",
                            "U": "out.U"}}
+
+    uses = ("wheel_traction?",)   # its force limits, with the wheel method
 
     @classmethod
     def from_context(cls, ctx) -> "Controller":

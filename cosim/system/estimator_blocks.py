@@ -26,6 +26,8 @@ class KalmanEstimator(Block):
                                                                  "ay", "phiddot", "var", "a_local")},
                             "slip_x": "slip_test:obs_slip[0]", "slip_y": "slip_test:obs_slip[1]"}}
 
+    uses = ("accelerometer", "encoders")   # the mount and the encoders' resolution
+
     @classmethod
     def from_context(cls, ctx) -> "KalmanEstimator":
         from observers.noise_models import SensorModel
@@ -54,6 +56,8 @@ class OdometryEstimatorBlock(Block):
 
     inputs = KalmanEstimator.inputs
     outputs = (_ESTIMATE,)
+
+    uses = ("encoders",)   # the encoders' resolution
 
     @classmethod
     def from_context(cls, ctx) -> "OdometryEstimatorBlock":
@@ -112,6 +116,8 @@ class Fused(Block):
                Port("ground", "m/s", "contact-point speeds along the drive directions"))
     topics = {"/fused": {f: f"estimate.{f}" for f in ("x", "y", "phi", "vx", "vy", "phidot", "ax", "ay",
                                                       "rim", "ground", "slip", "gated", "innovation")}}
+
+    uses = ("encoders", "accelerometer")   # the encoders' resolution, the accelerometer's compensation
 
     @classmethod
     def from_context(cls, ctx) -> "Fused":
@@ -184,6 +190,8 @@ class SlipTest(Block):
     outputs = (Port("a_body_x", "m/s^2"), Port("a_body_y", "m/s^2"), Port("slip", "", "raw slip flags (x, y)"),
                Port("obs_slip", "", "observer slip flags (x, y)"), Port("a_meas", "m/s^2"),
                Port("a_in_cmp", "m/s^2"), Port("source", "", "slip detector"))
+
+    uses = ("estimator?", "accelerometer")   # the Kalman observer's model, the accelerometer's mount
 
     @classmethod
     def from_context(cls, ctx) -> "SlipTest":
