@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import signal
 import subprocess
@@ -13,24 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from cosim import cli
+from cli_helpers import assert_one_error, run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _main(*argv) -> tuple[int, str]:
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        rc = cli.main([str(a) for a in argv])
-    return rc, err.getvalue()
-
-
-def _one_error(rc, err, *fragments, code=2):
-    assert rc == code and "Traceback" not in err and "internal error" not in err, (rc, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("cosim: error: "), err
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
+_main, _one_error = run_cli, assert_one_error
 
 
 def test_a_set_value_of_100000_digits(tmp_path):

@@ -2,32 +2,18 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import signal
 
 import numpy as np
 import pytest
 
-from cosim import cli
+from cli_helpers import assert_one_error, run_cli
 from cosim.logging.reader import read_messages, read_topics_arrays
 from cosim.logging.writer import McapLog
 
 
-def _main(*argv) -> tuple[int, str]:
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        rc = cli.main([str(a) for a in argv])
-    return rc, err.getvalue()
-
-
-def _one_error(rc, err, *fragments, code=2):
-    assert rc == code and "Traceback" not in err, (rc, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("cosim: error: "), err
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
+_main, _one_error = run_cli, assert_one_error
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +127,8 @@ def test_a_bug_is_one_line_and_cosim_debug_shows_it(monkeypatch):
         return ns
 
     monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse)
-    _one_error(*_main("scenarios"), "internal error", "TypeError: unsupported operand", code=1)
+    _one_error(*_main("scenarios"), "internal error", "TypeError: unsupported operand", code=1,
+               internal=True)
     monkeypatch.setenv("COSIM_DEBUG", "1")
     with pytest.raises(TypeError):
         _main("scenarios")

@@ -294,19 +294,9 @@ class FmuInstance:
 
     def step_with(self, in_refs, values, t: float, h: float, out_refs=None) -> list[float] | None:
         """`set(in_refs, values)`, `do_step(t, h)`, then `get(out_refs)` if given: a Gauss-Seidel
-        step of this FMU in one method (the same three FMI calls and checks, ~1 us less Python a
-        tick for the four FMUs than three methods each)."""
-        if type(in_refs) is not ValueRefs or in_refs._model_key != self._model.key:
-            in_refs = self._refs(in_refs)
-        buf = in_refs._c_set
-        try:
-            buf[:] = values
-        except (TypeError, ValueError):
-            values = list(values)
-            raise CosimError(f"{self.name}: set {list(in_refs.names)} needs {in_refs.n} numbers, got {values!r}") from None
-        status = self._set_real(self._cp, in_refs._c_vr, in_refs._c_n, buf)
-        if status:
-            self._check(status, f"fmi2SetReal({', '.join(in_refs.names)})")
+        step of this FMU in one method (the same three FMI calls and checks). The blocks step
+        through it where the compiled groups (cosim.fmu.compiled) do not run."""
+        self.set(in_refs, values)
         status = self._do_step(self._c, t, h, 0)
         if status:
             self._check(status, f"fmi2DoStep(t={t!r}, h={h!r})")
