@@ -107,7 +107,7 @@ def save_signatures() -> None:
 def preload() -> None:
     """Load the recorded signatures of the imported cores from the cache now (cheap if loaded)."""
     global _preloaded
-    if _preloaded or not _CORES or not hasattr(_CORES[0], "compile"):   # NUMBA_DISABLE_JIT=1
+    if _preloaded == len(_CORES) or not hasattr(_CORES[0], "compile"):   # NUMBA_DISABLE_JIT=1
         return
     import pickle
 
@@ -115,7 +115,7 @@ def preload() -> None:
         sigs = pickle.loads(_signature_file().read_bytes())
     except Exception:  # noqa: BLE001 - none recorded (no warm-up yet), or another numba: lazy loading
         return
-    for core in list(_CORES):
+    for core in _CORES[_preloaded:]:   # those imported since the last preload
         for sig in sigs.get(_names(core), ()):
             if sig not in core.signatures:
                 try:

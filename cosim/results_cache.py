@@ -63,7 +63,10 @@ def cached(kind: str, key: str, compute: Callable[[], T]) -> T:
     if os.environ.get("COSIM_NO_RESULTS_CACHE"):
         return compute()
     try:
-        path = _folder() / f"{kind}-{key_of(key, _versions())}.pkl"
+        from cosim.code_version import code_hash
+
+        # the code's hash too: a user's NUMBA_CACHE_DIR replaces the per-version folder
+        path = _folder() / f"{kind}-{key_of(key, _versions(), code_hash())}.pkl"
         return pickle.loads(path.read_bytes())
     except Exception:  # noqa: BLE001 - missing, unreadable, from another library version: compute
         pass

@@ -7,6 +7,7 @@ reaches a `cosim` subprocess and the FMU process of --isolate-fmus):
         hang     fmi2DoStep never returns          segv     fmi2DoStep dereferences NULL
         abort    fmi2DoStep calls abort()           exit     fmi2DoStep calls exit(3)
         nan / inf / huge    fmi2GetReal returns NaN / +inf / 1e300 for the output x
+        ghang    fmi2GetReal never returns
     COSIM_TEST_MARKER=PATH         created when fmi2DoStep starts to misbehave
 """
 
@@ -63,6 +64,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         if (!strcmp(mode, "nan")) v[0] = NAN;
         if (!strcmp(mode, "inf")) v[0] = INFINITY;
         if (!strcmp(mode, "huge")) v[0] = 1e300;
+        if (!strcmp(mode, "ghang")) for (;;) usleep(1000);
     }
     return s;
 }

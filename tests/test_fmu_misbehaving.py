@@ -77,17 +77,44 @@ def test_a_hanging_fmu_is_ended_by_a_stop_signal(bad_plant, tmp_path, sig, times
     assert not (tmp_path / "run.mcap.partial").exists()
 
 
-@pytest.mark.parametrize("isolate", [False])   # isolated: the same watchdog (the SIGTERM case above)
-def test_step_timeout_ends_a_hanging_fmu_unasked(bad_plant, tmp_path, isolate):
+# the compiled FMU groups (default), the Python path (NUMBA_DISABLE_JIT=1: FmuInstance.step_with):
+# each names the FMI call that hangs; isolated FMUs: the same watchdog (the SIGTERM case above)
+# (a read that hangs at 0.050 s: the log ends with the tick before, 0.049 s)
+@pytest.mark.parametrize("mode, env, shown, last", [
+    ("hang", {}, "plant (TurtlePlant) in fmi2DoStep(t=0.050 s", 0.050),
+    ("ghang", {}, "plant (TurtlePlant) in fmi2GetReal", 0.049),
+    ("hang", {"NUMBA_DISABLE_JIT": "1"}, "plant (TurtlePlant) in fmi2DoStep(t=0.050 s", 0.050)])
+def test_step_timeout_ends_a_hanging_fmu_unasked(bad_plant, tmp_path, mode, env, shown, last):
     out = tmp_path / "run.mcap"
     proc = _start(["run", "x-move", "--duration", "5", "--fmu", f"plant={bad_plant}", "--out", out, "--quiet",
-                   "--step-timeout", "0.3", *(["--isolate-fmus"] if isolate else [])],
-                  {"COSIM_TEST_MISBEHAVE": "hang@0.05"}, tmp_path)
-    _, err = proc.communicate(timeout=120)
+                   "--step-timeout", "0.3"], {"COSIM_TEST_MISBEHAVE": f"{mode}@0.05", **env}, tmp_path)
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err
     line = _one_line(err)
-    assert "plant (TurtlePlant) in fmi2DoStep(t=0.050 s" in line and "--step-timeout" in line, line
-    assert abs(_last_s(out) - 0.050) < 1e-9
+    assert shown in line and "--step-timeout" in line, line
+    assert abs(_last_s(out) - last) < 1e-9
+
+
+def test_the_compiled_group_is_loaded_before_the_run_and_counts_per_fmi_call(fmus):
+    """The group's core is compiled or loaded when the group is made, not inside the first tick
+    (where --step-timeout would take the compile for a hanging FMU), and between FMI calls the
+    watchdog sees no call in progress."""
+    from cosim.fmu import compiled
+    from cosim.system.fmu_blocks import FmuNetwork
+
+    if not compiled.available():
+        pytest.skip("NUMBA_DISABLE_JIT=1: no compiled groups")
+    net = FmuNetwork(fmus, {}, {})
+    net.instantiate()
+    try:
+        assert net.motor_group is not None and compiled._step_group.signatures
+        assert net.motor_group.progress() is None and net.plant_group.progress() is None
+        net.initialize()
+        net.read_plant()
+        net.motor_group.step(0.0, 1e-3)
+        assert net.motor_group.progress() is None   # (row, call) only while a call runs
+    finally:
+        net.free()
 
 
 @pytest.mark.parametrize("mode, how", [("segv", "SIGSEGV"), ("abort", "SIGABRT"), ("exit", "status 3")])

@@ -258,6 +258,25 @@ def test_a_block_sees_only_the_blocks_it_declares_and_they_are_built_first(fmus)
         def from_context(cls, ctx):
             return ctx.blocks["encoders"]
 
+    # an optional use ("wheel_traction?" of the controller) the table builds later is refused too
+    ctl = [r for r in rows if r.name != "wheel_traction"]
+    ctl.insert(names.index("controller"), rows[names.index("wheel_traction")])
+    ctx = Context(load("wet-patch"), fmus, None, np.random.default_rng(1), 1e-3)
+    with pytest.raises(ValueError, match=r"controller \(Controller\) uses block 'wheel_traction'"):
+        build_blocks(ctx, ctl)
+
     ctx = Context(load("wet-patch"), fmus, None, np.random.default_rng(1), 1e-3)
     with pytest.raises(KeyError, match="encoders"):
         build_blocks(ctx, [*rows[:2], Row("peek", Peeker)])
+
+
+def test_a_value_the_log_cannot_encode_names_its_topic(fmus, tmp_path, monkeypatch):
+    """The per-tick log writer (one generated call for every topic) names the topic whose payload
+    JSON cannot hold, as McapLog.write does, and the log stays readable."""
+    from cosim.logging.reader import log_summary
+
+    sim = Simulation(override(load_scenario("x-move"), ["duration=0.05"]), tmp_path / "x.mcap", fmu_paths=fmus)
+    monkeypatch.setattr(fmu_blocks.Motors, "P_elec", property(lambda self: [2 ** 70, 0.0, 0.0]))
+    summary = sim.run()
+    assert not summary.completed and summary.error.startswith("/motors: payload cannot be encoded as JSON")
+    assert log_summary(tmp_path / "x.mcap").message_count > 0   # finalized, readable

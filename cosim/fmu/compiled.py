@@ -143,12 +143,21 @@ class StepGroup:
                 raise ValueError(f"{f.name}: its slots lie outside io ({io_size})")
         self.table = table
         self._names = [", ".join(vi.names) for vi in inputs]
+        # the core compiled or loaded now, not inside the first tick (where the watchdog would time
+        # it as an FMU call): a call over no rows
+        _step_group(table[:0], self.links, self.io, self.where, 0.0, 0.0)
 
     def step(self, t: float, h: float) -> None:
         """Step every instance of the group from t over h (links, set, doStep, get each)."""
         code = _step_group(self.table, self.links, self.io, self.where, t, h)
         if code:
             self._raise(code, t, h)
+
+    def progress(self):
+        """(row, call) of the FMI call the compiled step is in, None between calls (the watchdog
+        counts a hang per call, as for FmuInstance's own calls)."""
+        r, call = int(self.where[0]), int(self.where[1])
+        return None if call == 0 else (r, call)
 
     def describe_wait(self, method: str, loc) -> str:
         """For the watchdog (cosim/run/watchdog.py): the instance and the FMI call the compiled step

@@ -62,6 +62,18 @@ class RunLog:
         self._scene_t: int | None = None   # the last /scene check: time and target (x, y, phi, ...)
         self._scene_target = None
 
+    def _unencodable(self, t_ns: int, exc: TypeError):
+        import orjson
+
+        from cosim.logging.writer import _DUMPS_OPTIONS
+
+        for topic, msg in self.messages(t_ns):
+            try:
+                orjson.dumps(msg, option=_DUMPS_OPTIONS)
+            except TypeError as e:
+                raise CosimError(f"{topic}: payload cannot be encoded as JSON: {e}") from None
+        raise exc
+
     def topics(self) -> list[str]:
         """Every topic this run logs (the blocks' declarations, the frames, the scene, the events)."""
         seen = {}
@@ -84,7 +96,10 @@ class RunLog:
         if self._fast:
             L.advance(t_ns)
             T = self._epoch + t_ns
-            self._write_tick(t_ns, T)
+            try:
+                self._write_tick(t_ns, T)
+            except TypeError as exc:   # orjson's JSONEncodeError: name the topic, as McapLog.write does
+                self._unencodable(t_ns, exc)
             tf, tf_bytes = self._tf or self._tf_sink(), self._tf_bytes   # the SDK's encoding, as bytes
             tf(tf_bytes(T, self._tf_robot, p.x, p.y, p.phi), T)
             tf(tf_bytes(T, self._tf_estimate, est.x, est.y, est.phi), T)

@@ -142,7 +142,11 @@ class Watchdog:
         while frame is not None:
             name = self._codes.get(frame.f_code)
             if name is not None:
-                return (k, frame.f_code, frame.f_lasti, id(frame)), frame
+                progress = getattr(frame.f_locals.get("self"), "progress", None)
+                if progress is None:
+                    return (k, frame.f_code, frame.f_lasti, id(frame)), frame
+                at = progress()   # a compiled group: which of its FMI calls, if any
+                return None if at is None else ((k, frame.f_code, id(frame), at), frame)
             frame = frame.f_back
         return None
 
@@ -199,14 +203,15 @@ def _describe(frame) -> str:
         if describe is not None:
             return describe(frame.f_code.co_name, loc)
         call = _CALLS.get(frame.f_code.co_name, frame.f_code.co_name)
-        if frame.f_code.co_name == "do_step":
+        if frame.f_code.co_name in ("do_step", "step_with"):   # step_with's own frame: its doStep
+            # (its set and get are frames of their own)
             call = f"fmi2DoStep(t={loc.get('t', float('nan')):.3f} s, h={loc.get('h', float('nan')):g} s)"
         return f"{inst.name} ({inst.model_identifier}) in {call}"
     except Exception:  # noqa: BLE001 - a line without details beats no line
         return "an FMU"
 
 
-_CALLS = {"get": "fmi2GetReal", "set": "fmi2SetReal", "enter_initialization": "fmi2EnterInitializationMode",
+_CALLS = {"get": "fmi2GetReal", "get_into": "fmi2GetReal", "set": "fmi2SetReal", "enter_initialization": "fmi2EnterInitializationMode",
           "exit_initialization": "fmi2ExitInitializationMode", "terminate": "fmi2Terminate",
           "free": "fmi2FreeInstance", "reset": "fmi2Reset", "get_state": "fmi2GetFMUstate",
           "set_state": "fmi2SetFMUstate", "__init__": "fmi2Instantiate"}

@@ -302,13 +302,14 @@ def build_blocks(ctx: Context, rows) -> dict[str, Block]:
     `ctx.blocks` holds only the blocks it declares in `uses` (a ValueError names a used block that
     the table builds later or not at all)."""
     built: dict[str, Block] = {}
+    in_table = {row.name for row in rows}
     for row in rows:
         impl, visible = row.implementation, {}
         for use in impl.uses:
             name = use.rstrip("?")
             if name in built:
                 visible[name] = built[name]
-            elif not use.endswith("?"):
+            elif name in in_table or not use.endswith("?"):   # "?": may be absent, never later
                 raise ValueError(f"system table: {row.name} ({impl.__name__}) uses block {name!r}, "
                                  "which the table does not build before it")
         ctx.blocks = visible
