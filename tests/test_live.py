@@ -349,7 +349,7 @@ def test_a_signal_acts_within_100_ms_at_any_speed(tmp_path, fmus, sig, speed, wa
     # Before: SIGINT took 8 s at --speed 0.001, and nothing for 10 min at 1e-9. The pacing now sleeps
     # in 10 ms slices that a pending signal ends. On this shared 2-core machine the scheduler alone
     # can add tens of ms, a loaded one seconds: the latency is measured (printed here, and by
-    # benchmarks/bench_interrupts.py); what is asserted is the behaviour: the run ends inside its
+    # benchmarks/bench_signal_latency.py); what is asserted is the behaviour: the run ends inside its
     # pacing sleep (at most 11 ms simulated, _signal_once) with a finalized log, and well before the
     # seconds or minutes the sleep alone would take.
     t_line, t_exit = _signal_once(tmp_path, sig, speed, wait)
