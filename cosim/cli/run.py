@@ -9,6 +9,7 @@ from pathlib import Path
 
 from cosim.cli.scenario_args import add_options, scenario_from_args, simulation
 from cosim.errors import CosimError
+from cosim.run.live_run import LiveRun
 from cosim.run.output import default_log_path
 
 
@@ -47,59 +48,6 @@ def _progress(stream):
     return show
 
 
-class _Live:
-    """--live: serve the run's log over the Foxglove WebSocket protocol (cosim.run.live: the SDK's server
-    behind a relay for both subprotocols) from before the first tick, and pace the loop to wall-clock
-    time times `speed`. The port is bound at construction, before anything is built. With `wait`, the
-    run starts when the first client subscribes. The pacing sleeps in short slices that a stop signal
-    cuts short, so Ctrl-C and SIGTERM act within a few ms at any speed (even 1e-9)."""
-
-    SLICE_S = 0.01
-
-    def __init__(self, port: int, speed: float, wait: bool):
-        from cosim.run.live import LiveServer
-
-        self.server = LiveServer(port=port)   # a busy port: one line, exit 2, nothing built
-        self.speed, self.wait = speed, wait
-        self.sim = None
-        self.t0 = None
-
-    def on_start(self, sim) -> None:
-        """After the log is opened, before the first tick: every channel advertised, the server on."""
-        self.sim = sim
-        log = sim.log
-        log.declare(sim.run_log.topics())
-        log.serve(live=self.server)
-        from cosim.logging.layout import LAYOUT_FILES, for_topics
-
-        try:
-            layout = LAYOUT_FILES[for_topics(sim.run_log.topics())]
-            layout = f"; layout {layout.relative_to(layout.parent.parent)}"
-        except ValueError:
-            layout = ""
-        print(f"cosim run: live on ws://127.0.0.1:{self.server.port} (Foxglove or Lichtblick: Open "
-              f"connection > Foxglove WebSocket{layout}), {self.speed:g}x real time",
-              file=sys.stderr, flush=True)
-        if self.wait:
-            print("cosim run: waiting for a client to subscribe (--wait); Ctrl-C to stop",
-                  file=sys.stderr, flush=True)
-            self.server.wait_for_subscriber()
-        self.t0 = time.perf_counter()
-
-    def close(self) -> None:
-        self.server.stop(flush_s=0.0)
-
-    def __call__(self, state) -> None:
-        if state.k % 10 == 0:  # pace every 10 ms of simulated time
-            intr = self.sim._interrupts
-            end = self.t0 + state.t_ns * 1e-9 / self.speed
-            while intr.pending is None:
-                ahead = end - time.perf_counter()
-                if ahead <= 0:
-                    break
-                time.sleep(min(ahead, self.SLICE_S))
-
-
 def _positive_number(name: str, text: str, low: float, high: float) -> float:
     try:
         value = float(text)
@@ -120,15 +68,6 @@ def _port(text: str) -> int:
     return port
 
 
-def _summary_dict(summary, sc) -> dict:
-    return {"scenario": summary.scenario, "description": sc.description, "seed": summary.seed,
-            "simulated_s": summary.sim_time_s, "wall_s": summary.wall_time_s,
-            "real_time_factor": summary.real_time_factor, "completed": summary.completed,
-            "time_to_target_s": summary.time_to_target_s, "final_error_m": summary.final_error_m,
-            "peak_wheel_slip": summary.peak_wheel_slip, "lowest_safety_factor": summary.lowest_safety_factor,
-            "log": summary.log_path, "error": summary.error}
-
-
 def cmd_run(args) -> int:
     sc = scenario_from_args(args)
     speed = _positive_number("--speed", args.speed, 0.0, 1000.0) if args.speed is not None else 1.0
@@ -138,7 +77,7 @@ def cmd_run(args) -> int:
     if args.wait and not args.live:
         raise CosimError("--wait goes with --live")
     # --live: the port is bound now, before anything is built (a busy port: one line, nothing on disk)
-    live = _Live(port, speed, args.wait) if args.live else None
+    live = LiveRun(port, speed, args.wait) if args.live else None
     # The default name comes from the scenario's name, sanitized so that it stays in logs/.
     out = Path(args.out) if args.out else default_log_path(sc.name)
     timeout = (_positive_number("--step-timeout", args.step_timeout, 0.0, 86400.0)
@@ -164,7 +103,7 @@ def cmd_run(args) -> int:
             live.close()
     if summary is not None:
         if args.json:
-            print(json.dumps(_summary_dict(summary, sc), indent=2))
+            print(json.dumps(summary.as_dict(sc.description), indent=2))
         else:
             print(f"cosim run: {sc.name} - {sc.description}")
             print(summary.table())

@@ -50,6 +50,15 @@ class Summary:
             ("log", self.log_path or "(none)"),
         ]
 
+    def as_dict(self, description: str = "") -> dict:
+        """The summary as `cosim run --json` prints it."""
+        return {"scenario": self.scenario, "description": description, "seed": self.seed,
+                "simulated_s": self.sim_time_s, "wall_s": self.wall_time_s,
+                "real_time_factor": self.real_time_factor, "completed": self.completed,
+                "time_to_target_s": self.time_to_target_s, "final_error_m": self.final_error_m,
+                "peak_wheel_slip": self.peak_wheel_slip, "lowest_safety_factor": self.lowest_safety_factor,
+                "log": self.log_path, "error": self.error}
+
     def table(self) -> str:
         w = max(len(k) for k, _ in self.rows())
         return "\n".join(f"  {k:<{w}}  {v}" for k, v in self.rows())
