@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.errors import CosimError, require_finite, require_vec3
+from cosim.config.fields import setting, validate
 from cosim.config.physical import PLANT, plant_vec3
 from cosim.motion.kinematics import Kinematics
 
@@ -30,50 +30,26 @@ DEFAULT_ACC_R = plant_vec3("acc.r")
 DEFAULT_ACC_RPY = plant_vec3("acc.rpy")
 
 
-def _positive(name: str, value) -> float:
-    v = require_finite(name, value)
-    if v <= 0.0:
-        raise CosimError(f"{name}: expected a value > 0, got {value!r}")
-    return v
-
-
-def _nonneg(name: str, value) -> float:
-    v = require_finite(name, value)
-    if v < 0.0:
-        raise CosimError(f"{name}: expected a value >= 0, got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class SensorModel:
     """The sensor models of design.md 5, with their defaults. Validated on construction."""
 
-    dt: float = 1e-3                        # s, encoder / accelerometer / observer period
-    counts_per_rev: float = 24000.0         # encoder counts per wheel turn (2000 per motor turn x 12)
-    r_wheel: float = PLANT["r_wheel"]       # m
-    R: tuple[float, float, float] = plant_vec3("R")   # m, wheel distances to the centre
-    vision_std_xy: float = 0.010            # m
-    vision_std_phi: float = math.radians(0.5)   # rad
-    vision_latency: float = 0.070           # s (nominal; each sample carries its own t_taken)
-    vision_rate: float = 30.0               # Hz
-    acc_noise_std: float = 0.05             # m/s^2 per sample, per axis
-    acc_bias_std: float = 0.10              # m/s^2, std of the constant per-axis bias
-    acc_r: tuple[float, float, float] = DEFAULT_ACC_R      # m, mount position in the local frame
-    acc_rpy: tuple[float, float, float] = DEFAULT_ACC_RPY  # rad, mount rotation (roll, pitch, yaw)
-    g: float = PLANT["g"]                   # m/s^2
+    dt: float = setting(1e-3, "s", gt=0, doc="encoder / accelerometer / observer period")
+    counts_per_rev: float = setting(24000.0, gt=0, doc="encoder counts per wheel turn (2000 per motor turn x 12)")
+    r_wheel: float = setting(PLANT["r_wheel"], "m", gt=0)
+    R: tuple[float, float, float] = setting(plant_vec3("R"), "m", gt=0, doc="wheel distances to the centre")
+    vision_std_xy: float = setting(0.010, "m", gt=0)
+    vision_std_phi: float = setting(math.radians(0.5), "rad", gt=0)
+    vision_latency: float = setting(0.070, "s", ge=0, doc="nominal; each sample carries its own t_taken")
+    vision_rate: float = setting(30.0, "Hz", gt=0)
+    acc_noise_std: float = setting(0.05, "m/s^2", ge=0, doc="per sample, per axis")
+    acc_bias_std: float = setting(0.10, "m/s^2", ge=0, doc="std of the constant per-axis bias")
+    acc_r: tuple[float, float, float] = setting(DEFAULT_ACC_R, "m", doc="mount position in the local frame")
+    acc_rpy: tuple[float, float, float] = setting(DEFAULT_ACC_RPY, "rad", doc="mount rotation (roll, pitch, yaw)")
+    g: float = setting(PLANT["g"], "m/s^2", gt=0)
 
     def __post_init__(self):
-        for name in ("dt", "counts_per_rev", "r_wheel", "vision_std_xy", "vision_std_phi",
-                     "vision_rate", "g"):
-            _positive(name, getattr(self, name))
-        for name in ("vision_latency", "acc_noise_std", "acc_bias_std"):
-            _nonneg(name, getattr(self, name))
-        R = require_vec3("R", self.R)
-        if min(R) <= 0.0:
-            raise CosimError(f"R: expected three wheel distances > 0 m, got {self.R!r}")
-        object.__setattr__(self, "R", R)
-        object.__setattr__(self, "acc_r", require_vec3("acc_r", self.acc_r))
-        object.__setattr__(self, "acc_rpy", require_vec3("acc_rpy", self.acc_rpy))
+        validate(self, "")   # cosim.config.fields: the ranges above, three numbers where a tuple
 
     @property
     def rim_step(self) -> float:
@@ -121,15 +97,11 @@ class ObserverTuning:
         back to under 5 % (three time constants). Sets the offset's random walk; see `offset_q`.
     """
 
-    jerk_psd: tuple[float, float, float] = (1.0, 1.0, 12.5)
-    offset_recovery_time: float = 0.5
+    jerk_psd: tuple[float, float, float] = setting((1.0, 1.0, 12.5), gt=0, doc="white jerk density x, y, phi")
+    offset_recovery_time: float = setting(0.5, "s", gt=0)
 
     def __post_init__(self):
-        q = require_vec3("jerk_psd", self.jerk_psd)
-        if min(q) <= 0.0:
-            raise CosimError(f"jerk_psd: expected three values > 0, got {self.jerk_psd!r}")
-        object.__setattr__(self, "jerk_psd", q)
-        _positive("offset_recovery_time", self.offset_recovery_time)
+        validate(self, "")
 
 
 def jerk_q(dt: float, q: float) -> np.ndarray:
