@@ -23,7 +23,8 @@ def test_all_builtins_load_and_are_ordered():
     "d, message",
     [
         ({"duration": -1}, "duration: must be in"),
-        ({"duration": "long"}, "duration: expected a finite number"),
+        ({"duration": "long"}, "duration: expected a number, got 'long'"),
+        ({"duration": float("inf")}, "duration: expected a finite number"),
         ({"seed": 1.5}, "seed: expected a non-negative integer"),
         ({"bogus": 1}, "unknown top-level field"),
         ({"events": [{"target": {"x": 1}}]}, r"events\[0\].t: missing"),

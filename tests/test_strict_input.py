@@ -56,7 +56,7 @@ def test_toml_strings_are_not_numbers_but_toml_integers_are(capsys, fmus, tmp_pa
     bad.write_text('duration = 0.05\n[planner]\na_max = "6"\n')
     _refused(capsys, ["run", str(bad), "--out", str(tmp_path / "b.mcap")], "planner.a_max: expected a number, got '6'")
     bad.write_text('duration = "0.05"\n')
-    _refused(capsys, ["run", str(bad), "--out", str(tmp_path / "b.mcap")], "duration: expected a finite number")
+    _refused(capsys, ["run", str(bad), "--out", str(tmp_path / "b.mcap")], "duration: expected a number, got '0.05'")
     bad.write_text('duration = 0.05\n[[events]]\nt = 0.01\nsurface = {wheels = [1.0], mu_scale = 0.5}\n')
     _refused(capsys, ["run", str(bad), "--out", str(tmp_path / "b.mcap")], "events[0].surface.wheels")
     # The same variable as a dotted name and as a nested table: given twice, refused.

@@ -30,7 +30,6 @@ A scenario is a TOML file (built-in ones in scenarios/) or a dict built in code.
 from __future__ import annotations
 
 import copy
-import math
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -39,7 +38,7 @@ from typing import Any
 
 from cosim.code_version import ROOT
 from cosim.config.dotted import flatten as _flatten
-from cosim.errors import CosimError
+from cosim.errors import CosimError, require_finite
 
 BUILTIN_DIR = ROOT / "scenarios"
 
@@ -104,9 +103,7 @@ class Scenario:
 
 
 def _number(path: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CosimError(f"{path}: expected a finite number, got {v!r}")
-    return float(v)
+    return require_finite(path, v)   # the one number check: a string, a bool, nan or inf is refused
 
 
 def _flatten_once(section: str, sec: dict[str, Any]) -> dict[str, Any]:
