@@ -230,7 +230,67 @@ def test_brake_hold_keeps_the_planned_deceleration_while_the_wheels_can_give_it(
     ("share_floor", 1, "traction.share_floor: expected true or false"),
     ("brake_hold", "yes", "traction.brake_hold: expected true or false"),
     ("recovery_tau", -0.01, "traction.recovery_tau: must be >= 0"),
+    ("h_cog_min", 0.3, "traction.h_cog_min: must be -1 (off) or in [0, h_cog]"),
+    ("drive_margin", 2.0, "traction.drive_margin: must be 0 (off) or in (0, 1.5]"),
+    ("push_slip_target", 0.6, "traction.push_slip_target: must be 0 (off) or in (0, 0.5)"),
+    ("push_turn", 1, "traction.push_turn: expected true or false"),
+    ("spin_cap", -1.0, "traction.spin_cap: must be >= 0"),
 ])
 def test_issue_17_options_get_field_named_errors(opt, value, text):
     with pytest.raises(CosimError, match=re.escape(text)):
         WheelTractionParams(**{opt: value})
+
+
+# -- issue 17, second round: spins on a far worse floor, driving apart from braking, the height range
+def test_spin_pushed_a_wheel_that_spins_with_a_small_share_of_its_limit_is_evidence():
+    """A wheel on a floor far below its estimate spins while commanded a small share of a limit that
+    is too high: not "pushed" (half its limit), so before spin_pushed its estimate never fell."""
+    for sp, falls in ((0.0, False), (0.3, True)):
+        w = make(slip_target=0.1, spin_pushed=sp)
+        for _ in range(50):                               # wheel 2 asked for 10 % of its limit, spinning
+            w.update((0.0, 0.8, 0.0), (0.0, 0.0), (0.0, 2.0, 0.0))
+            w.limit([1.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+        assert (w.mu[1] < 0.5) is falls, (sp, w.mu)
+    low = make(slip_target=0.1, spin_pushed=0.3)
+    for _ in range(50):                                   # a slip read high below the threshold: nothing
+        low.update((0.0, 0.25, 0.0), (0.0, 0.0), (0.0, 2.0, 0.0))
+        low.limit([1.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+    assert low.mu[1] == pytest.approx(0.8)
+
+
+def test_spin_cap_limits_a_spinning_wheel_to_the_force_it_delivers():
+    for cap in (0.0, 2.0):
+        w = make(slip_target=0.1, spin_cap=cap, mu_min=0.05)
+        _push_x(w, 0.0, 0.0)
+        _push_x(w, 0.5, 3.0)                              # past 2 x the target, delivering 3 N
+        if cap:
+            assert w._f_lim[1] == pytest.approx(3.0)
+        else:
+            assert w._f_lim[1] == pytest.approx(max(0.05, w.mu[1] - 3.0 * 0.4) * w.N[1])
+        _push_x(w, 0.15, 3.0)                             # past the target, short of 2 x: the estimate's
+        assert w._f_lim[1] > 3.0
+
+
+def test_drive_margin_gives_the_accelerating_phases_their_own_limit():
+    off = make(h_cog=0.2)
+    a = off.planner_a_max(6.0, (5.0, 0.0), 0.0)
+    assert off.a_drive == pytest.approx(a)                # one a_max both ways
+    on = make(h_cog=0.2, drive_margin=1.0, plan_margin=0.9)
+    b = on.planner_a_max(6.0, (5.0, 0.0), 0.0)
+    assert b == pytest.approx(0.9 * on.available_accel(-1.0, 0.0))    # braking alone decides when to brake
+    assert on.a_drive == pytest.approx(on.available_accel(1.0, 0.0))  # driving: all the wheels give
+
+
+def test_h_cog_min_plans_with_the_lower_of_the_two_heights_load_transfer():
+    """A friction learnt while driving, through the load model of h_cog, predicts a braking limit that
+    a lower centre of mass does not give: with h_cog_min the planner takes the lower."""
+    res = {}
+    for hlo in (-1.0, 0.05):
+        w = make(h_cog=0.2, h_cog_min=hlo, slip_target=0.1)
+        ax = 2.0
+        for _ in range(100):                              # every wheel past its target while driving +x
+            w.update((0.2, 0.2, 0.2), (ax, 0.0), (5.0, 30.0, 5.0))
+            w.limit([40.0, 0.0, 0.0], (0.0, 0.0, 0.0))
+        res[hlo] = (w.planner_a_max(6.0, (5.0, 0.0), 0.0), w.mu)
+    assert res[-1.0][1] == pytest.approx(res[0.05][1])    # the same estimates
+    assert res[0.05][0] < res[-1.0][0]                    # a lower (more careful) plan

@@ -97,6 +97,41 @@ class WheelTractionParams:
     share_floor: bool = True      # a wheel with no recent evidence of its own plans with the lowest
                                   # friction a wheel measured lately, if lower (the floor is one
                                   # floor until a wheel shows otherwise); false: each its own
+    h_cog_min: float = -1.0       # m, the lowest centre of mass height the robot may have (-1: h_cog,
+                                  # off). A friction learnt through the load model with h_cog is
+                                  # biased by the true height's load transfer, and the bias reverses
+                                  # when the acceleration does: a wheel unloaded while driving is
+                                  # loaded while braking, and both errors then say "more grip". The
+                                  # planner's limits are the lower of h_cog's and h_cog_min's (the
+                                  # same force at the learning moment, other loads), so the braking
+                                  # limit holds for any height in the range before the braking starts
+    drive_margin: float = 0.0     # the driving limit apart from the braking one (0: off, one a_max
+                                  # both ways, margin x the lower): accelerating phases of the plan
+                                  # get drive_margin x what the wheels transmit driving, while the
+                                  # planner decides when to brake with the braking limit. >= 1 holds
+                                  # the driving wheels at their limit, so the estimate learns the
+                                  # grip of a better floor (evidence below the slip target)
+    spin_pushed: float = 0.0      # a wheel whose slip in the direction of its force is above this counts
+                                  # as pushed whatever its share of the limit (0: off): a wheel on a
+                                  # far worse floor than its estimate spins with a small share of a
+                                  # limit that is too high, and was never taken as evidence
+    spin_cap: float = 0.0         # x slip_target: above this slip a wheel's limit is at most the force it
+                                  # delivers (the motor current's contact force), so the rim-speed
+                                  # loop's torque brings the rim back whatever the estimate (0: off;
+                                  # a limit floored at mu_min is above the sliding friction of a
+                                  # 0.14 floor and kept such a wheel spinning near standstill)
+    push_turn: bool = False       # push mode: while an external force pushes the robot (m a - sum of the
+                                  # wheels' contact forces, from the accelerometer and the motor
+                                  # currents, above push_force for 30 ms), the heading reference turns
+                                  # by the offset (within +-60 deg) at which the wheels can transmit
+                                  # most force against it, and back when the push ends (false: off)
+    push_slip_target: float = 0.0  # the slip target while a push lasts (0: off, slip_target): the
+                                  # report's "hold the wheels at their peak, not below it"; the
+                                  # tyres' peaks of the floors 0.4-1.0 lie at slips 0.14-0.18
+    push_force: float = 60.0      # N, the external force that counts as a push (push_turn,
+                                  # push_slip_target)
+    rise_below: float = 0.5       # x slip_target: a wheel held at its limit below this slip is evidence
+                                  # of more grip (the estimate rises, no faster than recover_rate)
 
     def __post_init__(self):
         for f in fields(self):
@@ -105,7 +140,7 @@ class WheelTractionParams:
                 if v not in ESTIMATES:
                     raise CosimError(f"traction.estimate: expected one of {', '.join(map(repr, ESTIMATES))}, got {v!r}")
                 continue
-            if f.name in ("share_floor", "brake_hold"):
+            if f.name in ("share_floor", "brake_hold", "push_turn"):
                 if not isinstance(v, bool):
                     raise CosimError(f"traction.{f.name}: expected true or false, got {v!r}")
                 continue
@@ -116,7 +151,7 @@ class WheelTractionParams:
             raise CosimError(f"traction.slip_target: must be in (0, 0.5), got {self.slip_target!r}")
         if not self.slip_target < self.slip_flag <= 1.0:
             raise CosimError(f"traction.slip_flag: must be in (slip_target, 1], got {self.slip_flag!r}")
-        for name in ("kp", "ki", "recover_rate", "h_cog", "recovery_tau"):
+        for name in ("kp", "ki", "recover_rate", "h_cog", "recovery_tau", "spin_pushed", "spin_cap", "push_force"):
             if getattr(self, name) < 0:
                 raise CosimError(f"traction.{name}: must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 < self.mu_min <= self.mu_prior <= self.mu_max <= 3.0:
@@ -124,6 +159,14 @@ class WheelTractionParams:
                              f"got {self.mu_min!r}, {self.mu_prior!r}, {self.mu_max!r}")
         if not 0.0 < self.plan_margin <= 1.5:
             raise CosimError(f"traction.plan_margin: must be in (0, 1.5], got {self.plan_margin!r}")
+        if not (self.h_cog_min == -1.0 or 0.0 <= self.h_cog_min <= self.h_cog):
+            raise CosimError(f"traction.h_cog_min: must be -1 (off) or in [0, h_cog], got {self.h_cog_min!r}")
+        if not 0.0 <= self.drive_margin <= 1.5:
+            raise CosimError(f"traction.drive_margin: must be 0 (off) or in (0, 1.5], got {self.drive_margin!r}")
+        if not (self.push_slip_target == 0.0 or 0.0 < self.push_slip_target < 0.5):
+            raise CosimError(f"traction.push_slip_target: must be 0 (off) or in (0, 0.5), got {self.push_slip_target!r}")
+        if not 0.0 < self.rise_below <= 1.0:
+            raise CosimError(f"traction.rise_below: must be in (0, 1], got {self.rise_below!r}")
 
     @classmethod
     def from_section(cls, section: dict) -> "WheelTractionParams":
@@ -143,12 +186,12 @@ class WheelTractionOutput:
 
 
 # State of the compiled kernels: floats s, ints n, parameters k (one array each).
-_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _NS = (
-    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34)
+_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _QLO, _ADRV, _NS = (
+    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34, 37, 38)
 _ENG, _ATL, _ETK, _FLG, _FRUN, _AGE, _NN = 0, 3, 6, 9, 12, 15, 18
 (_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR,
- _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _NK) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36,
-                                               37)
+ _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _HLO, _DMARG, _RISE, _SPUSH, _SCAP, _NK) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42)
 
 
 @njit
@@ -158,6 +201,13 @@ def _loads(s, k, ax_l, ay_l):
     for i in range(3):
         a = _AINV + 3 * i
         s[_LOAD + i] = max(0.0, k[a] * b0 + k[a + 1] * b1 + k[a + 2] * b2)
+
+
+@njit
+def _load_h(k, i, ax_l, ay_l, h):
+    m = k[_MASS]
+    a = _AINV + 3 * i
+    return max(0.0, k[a] * m * k[_G] - k[a + 1] * h * m * ax_l - k[a + 2] * h * m * ay_l)
 
 
 @njit
@@ -190,7 +240,8 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1
         # limit before the slip's own cut: with the cut (floored at mu_min), any slip would count as
         # pushed, and a wheel whose slip reads high took its estimate down with the force it was
         # allowed, to nothing (measured: a robot driving 5 m past its target on the -y wet patch)
-        pushed = sg != 0.0 and s[_FCMD + i] * sg >= PUSHED * s[_MUE + i] * Ni
+        pushed = sg != 0.0 and (s[_FCMD + i] * sg >= PUSHED * s[_MUE + i] * Ni
+                                or (k[_SPUSH] > 0.0 and lam > k[_SPUSH]))
         if measured:
             if lam > BAND_HI * lt and pushed:
                 # past the peak: |F| / N is the sliding friction, below the peak; cut as the slip
@@ -216,17 +267,22 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1
             # seen on a wheel that pushes; a wheel that carries no force, whose slip reads high
             # while the robot turns, has nothing to say about the floor)
             mu += k[_KI] * (lt - lam) * dt
-        elif n[_ETK + i] >= EVIDENCE_TICKS and lam < 0.5 * lt:
+        elif n[_ETK + i] >= EVIDENCE_TICKS and lam < k[_RISE] * lt:
             # held at its limit for a while and clearly below the target: the floor gives more;
             # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
             # Near the target is no evidence: a motor that cannot quite deliver looks the same.
-            mu += min(k[_KI] * (0.5 * lt - lam), k[_REC]) * dt
+            mu += min(k[_KI] * (k[_RISE] * lt - lam), k[_REC]) * dt
         elif mu < k[_MUPR] and mu_meas >= PROBE_USAGE * mu and lam < 0.5 * lt:
             # pushing hard and still below the slip target: probe back up toward the prior
             # (after a wet patch the grip is found again); above the prior only with evidence
             mu = min(k[_MUPR], mu + k[_REC] * dt)
         # else: no evidence (cruising, standing): the estimate is kept, not forgotten
         mu = min(k[_MUMAX], max(k[_MUMIN], mu))
+        if mu != s[_MU + i] and k[_HLO] >= 0.0:
+            # learnt now, at these loads: the same force with h_cog_min's load transfer
+            nlo = _load_h(k, i, ax_l, ay_l, k[_HLO])
+            if nlo > 0.0:
+                s[_QLO + i] = Ni / nlo
         s[_MU + i] = mu
         # the rim-speed loop: a wheel past its target has its rim driven back to the target's speed
         dw = 0.0
@@ -255,22 +311,33 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1
         s[_MUP + i] = min(mu, s[_MUP + i] + k[_PREL] * dt)
         sle = s[_SLE + i]
         cut = k[_KP] * (sle - lt) if sle > lt else 0.0
-        s[_FLIM + i] = max(k[_MUMIN], mu - cut) * s[_LOAD + i]
+        flim = max(k[_MUMIN], mu - cut) * s[_LOAD + i]
+        if k[_SCAP] > 0.0 and sle > k[_SCAP] * lt:
+            flim = min(flim, s[_MUU + i] * s[_LOAD + i])   # what the floor takes now
+        s[_FLIM + i] = flim
 
 
 @njit
-def _available_core(s, k, ux, uy):
-    h, m, g = k[_H], k[_MASS], k[_G]
+def _available_h(s, k, ux, uy, h, lo):
+    m, g = k[_MASS], k[_G]
     best = math.inf
     for i in range(3):
         a = _AINV + 3 * i
         f = abs(k[_FT + 2 * i] * ux + k[_FT + 2 * i + 1] * uy)
         n0 = k[a] * m * g
         dn = -h * m * (k[a + 1] * ux + k[a + 2] * uy)   # dN_i per m/s^2 along u
-        mu = s[_MUP + i]
+        mu = s[_MUP + i] * (s[_QLO + i] if lo else 1.0)
         den = f - mu * dn
         if den > 1e-9:
             best = min(best, mu * n0 / den)
+    return best
+
+
+@njit
+def _available_core(s, k, ux, uy):
+    best = _available_h(s, k, ux, uy, k[_H], False)
+    if k[_HLO] >= 0.0:
+        best = min(best, _available_h(s, k, ux, uy, k[_HLO], True))
     return best
 
 
@@ -281,13 +348,20 @@ def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
         return a_max
     c, sn = math.cos(phi), math.sin(phi)
     ux, uy = (c * gx + sn * gy) / n, (-sn * gx + c * gy) / n
-    avail = min(_available_core(s, k, ux, uy), _available_core(s, k, -ux, -uy))
+    drive = _available_core(s, k, ux, uy)
+    avail = _available_core(s, k, -ux, -uy)   # braking
+    if k[_DMARG] > 0.0:
+        s[_ADRV] = drive * k[_DMARG]   # the accelerating phases' own limit
+    else:
+        avail = min(drive, avail)
     a = avail * k[_PMARG]
     if braking:
         # the braking was planned with s[_APLAN]: kept while the wheels can still give it (the
         # margin is for this), as a plan finished with less a_max than it started with overshoots
         a = min(s[_APLAN], avail) if k[_BHOLD] != 0.0 else min(a, s[_APLAN])
     s[_APLAN] = a
+    if k[_DMARG] <= 0.0:
+        s[_ADRV] = a
     return min(a_max, a)
 
 
@@ -361,6 +435,8 @@ class WheelTraction:
         st[_MUE:_MUE + 3] = p.mu_prior
         st[_LOAD:_LOAD + 3] = ap.m * g / 3.0
         st[_APLAN] = math.inf
+        st[_QLO:_QLO + 3] = 1.0
+        st[_ADRV] = math.inf
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
         # Load model: [1 1 1; p_x; p_y] N = [m g; -h m ax; -h m ay], p_i the wheel positions
         # (p_ix, p_iy) = (R_i d_iy, -R_i d_ix) (as in the plant's moment balance, design.md 4).
@@ -378,7 +454,8 @@ class WheelTraction:
                            + [v for row in self._Ainv for v in row] + [v for f in self._ft for v in f]
                            + list(self._fr)
                            + [p.recovery_tau, float(ESTIMATES.index(p.estimate)), float(p.share_floor), slip_v_eps,
-                              float(p.brake_hold)], dtype=float)
+                              float(p.brake_hold), p.h_cog_min, p.drive_margin, p.rise_below,
+                              p.spin_pushed, p.spin_cap], dtype=float)
         assert self._k.shape[0] == _NK
         self._out = np.zeros(10)
 
@@ -392,8 +469,14 @@ class WheelTraction:
     mu_used = property(lambda self: self._s[_MUU:_MUU + 3].tolist(), doc="|f_i| / N_i delivered")
     _f_lim = property(lambda self: self._s[_FLIM:_FLIM + 3].tolist())
     flags = property(lambda self: [bool(v) for v in self._n[_FLG:_FLG + 3]], doc="slip episode per wheel")
+    a_drive = property(lambda self: float(self._s[_ADRV]),
+                       doc="m/s^2, the accelerating phases' limit of the last planner_a_max (drive_margin)")
     rim_correction = property(lambda self: self._s[_DW:_DW + 3].tolist(),
                               doc="m/s^2, the rim-speed loop's rim acceleration per wheel (0: inactive)")
+
+    def set_slip_target(self, target: float) -> None:
+        """The slip target from the next update on (the push mode's; `p.slip_target` otherwise)."""
+        self._k[_ST] = float(target)
 
     # -- loads and friction ------------------------------------------------------------------------
     def loads(self, ax_l: float, ay_l: float) -> list[float]:

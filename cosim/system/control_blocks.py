@@ -31,7 +31,9 @@ class WheelTractionBlock(Block):
               Port("rim", "m/s", "rim speeds (the rim-speed loop)"),
               Port("ground", "m/s", "contact-point speeds along the drive directions (the rim-speed loop)"))
     outputs = (Port("a_floor", "m/s^2", "what the wheels can transmit along the way"),
-               Port("mu_used", "", "friction the delivered forces use"))
+               Port("mu_used", "", "friction the delivered forces use"),
+               Port("a_drive", "m/s^2", "the accelerating phases' limit (traction.drive_margin; a_floor if off)"),
+               Port("phi_offset", "rad", "the push mode's heading offset (traction.push_turn; 0 if off)"))
     topics = {"/traction/wheels": {"slip": "tc.slip_e", "mu": "tc.mu", "N": "tc.N", "flag": "tc.flags",
                                    "f_lim": "controller:controller.last_limit.f_lim",
                                    "f": "controller:controller.last_limit.f",
@@ -48,14 +50,79 @@ class WheelTractionBlock(Block):
 
         self.tc = WheelTraction(params, alloc, g=g, dt=dt, slip_v_eps=slip_v_eps)
         self.a_floor = math.inf
+        self.phi_offset = 0.0
+        self.push = (PushDetector(params.push_force, self.tc.m, dt)
+                     if params.push_turn or params.push_slip_target > 0.0 else None)
 
     mu_used = property(lambda self: self.tc.mu_used)
+    a_drive = property(lambda self: self.tc.a_drive)
 
     def step(self, t_ns: int, slip, a_local, force, target, ref_p, ref_v, a_ref, estimate, rim, ground) -> None:
         tc = self.tc
         tc.update(slip, a_local, force, rim, ground)
         braking = is_braking(a_ref, ref_v)   # last tick's plan
         self.a_floor = tc.planner_a_max(math.inf, (target[0] - ref_p[0], target[1] - ref_p[1]), estimate.phi, braking)
+        if self.push is not None:
+            p, was = tc.p, self.push.pushing
+            off = self.push.step(tc, a_local, force, estimate.phi, target[2])
+            self.phi_offset = off if p.push_turn else 0.0
+            if p.push_slip_target > 0.0 and self.push.pushing != was:
+                tc.set_slip_target(p.push_slip_target if self.push.pushing else p.slip_target)
+
+
+#: Heading offsets (rad) the push mode tries: -60..60 deg in 5 deg steps (the robot's three-fold
+#: symmetry repeats every 120 deg).
+PUSH_OFFSETS = tuple(math.radians(d) for d in range(-60, 61, 5))
+
+
+class PushDetector:
+    """The push mode of the wheel method (traction.push_turn, the report's closing recommendation):
+    the external force is what the accelerometer sees beyond the wheels' contact forces,
+    F_ext = m a - sum_i F_i d_i (local, 20 ms low-pass). Above `force` for 30 ms it is a push: the
+    heading offset becomes the one (within +-60 deg of the goal's heading, 5 deg steps) at which the
+    wheels can transmit most acceleration against it (`WheelTraction.available_accel`, the friction
+    estimates and the load transfer), kept while the push lasts; below half of `force` for 100 ms
+    the push has ended and the offset returns to 0."""
+
+    def __init__(self, force: float, m: float, dt: float):
+        from cosim.motion.kinematics import DRIVE_DIRECTIONS
+
+        self.force, self.m, self.dt = force, m, dt
+        self.d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
+        self.f = [0.0, 0.0]   # global, filtered
+        self.on = 0
+        self.off = 0
+        self.pushing = False
+        self.offset = 0.0
+
+    def step(self, tc, a_local, force, phi: float, phi_goal: float) -> float:
+        d, m = self.d, self.m
+        fx = m * a_local[0] - sum(force[i] * d[i][0] for i in range(3))
+        fy = m * a_local[1] - sum(force[i] * d[i][1] for i in range(3))
+        c, s = math.cos(phi), math.sin(phi)
+        gx, gy = c * fx - s * fy, s * fx + c * fy
+        g = min(1.0, self.dt / 0.02)
+        self.f[0] += g * (gx - self.f[0])
+        self.f[1] += g * (gy - self.f[1])
+        mag = math.hypot(*self.f)
+        self.on = self.on + 1 if mag > self.force else 0
+        self.off = self.off + 1 if mag < 0.5 * self.force else 0
+        if not self.pushing and self.on >= 30:
+            self.pushing = True
+        elif self.pushing and self.off >= 100:
+            self.pushing = False
+            self.offset = 0.0
+        if self.pushing and self.on >= 30 and self.on % 10 == 0:
+            ux, uy = -self.f[0] / mag, -self.f[1] / mag   # against the push, global
+            best, best_a = 0.0, -1.0
+            for off in PUSH_OFFSETS:
+                h = phi_goal + off
+                ch, sh = math.cos(h), math.sin(h)
+                a = tc.available_accel(ch * ux + sh * uy, -sh * ux + ch * uy)
+                if a > best_a * 1.0001 or (abs(a - best_a) <= 1e-4 * best_a and abs(off) < abs(best)):
+                    best, best_a = off, a
+            self.offset = best
+        return self.offset
 
 
 @dataclass(frozen=True)

@@ -142,12 +142,20 @@ class Planner(Block):
                                      self.robot_id, slip)
 
 
+#: Planner cases that accelerate toward the goal (appendix C: 21 to v_max, 22 to a peak speed).
+ACCEL_CASES = (21, 22)
+
+
 class ParkingBrake(Block):
     """The parking brake: an axis with overshootflag 3 gets its acceleration amplified (x gain); the
-    result is capped at a_limit where a limit is connected (the floor gives no more, wheel method)."""
+    result is capped at a_limit where a limit is connected (the floor gives no more, wheel method).
+    With a_drive connected (traction.drive_margin), a plan that accelerates (cases 21/22, none
+    braking) is scaled from the planner's a_max to a_drive: the planner decides when to brake with
+    the braking limit, the robot accelerates with what the wheels give driving."""
 
     inputs = (Port("plan", "", "planner output"),
-              Port.optional("a_limit", math.inf, "m/s^2", "what the floor can give"))
+              Port.optional("a_limit", math.inf, "m/s^2", "what the floor can give"),
+              Port.optional("a_drive", math.inf, "m/s^2", "the accelerating phases' limit"))
     outputs = (Port("ax", "m/s^2"), Port("ay", "m/s^2"))
     topics = {"/parking_brake": {}}
 
@@ -159,8 +167,17 @@ class ParkingBrake(Block):
         self.gain = gain
         self.ax = self.ay = 0.0
 
-    def step(self, t_ns: int, plan, a_limit) -> None:
+    def step(self, t_ns: int, plan, a_limit, a_drive) -> None:
         ax, ay = parking_brake(plan.ax, plan.ay, plan.overshoot_x, plan.overshoot_y, self.gain)
+        cx, cy = plan.case_x, plan.case_y
+        if (a_drive != a_limit and math.isfinite(a_drive) and (cx in ACCEL_CASES or cy in ACCEL_CASES)
+                and cx in (-1, *ACCEL_CASES) and cy in (-1, *ACCEL_CASES)
+                and plan.overshoot_x == 0 and plan.overshoot_y == 0 and plan.a_max > 0.0):
+            if plan.a_max < a_limit:   # the scenario's a_max binds the accelerating phases too
+                a_drive = min(a_drive, plan.a_max)
+            f = a_drive / plan.a_max
+            ax, ay = ax * f, ay * f
+            a_limit = a_drive
         n = math.hypot(ax, ay)
         if n > a_limit:
             ax, ay = ax * a_limit / n, ay * a_limit / n
@@ -172,7 +189,8 @@ class Phimaker(Block):
     rate of the last tick."""
 
     inputs = (Port("target", "rad", "goal (phi = target[2])"), Port("ref_p", "rad"), Port("ref_v", "rad/s"),
-              Port("limits", "", "preprocessor limits"))
+              Port("limits", "", "preprocessor limits"),
+              Port.optional("phi_offset", 0.0, "rad", "heading offset on the goal's (the wheel method's push mode)"))
     outputs = (Port("out", "", "cosim.motion.phimaker.PhiOutput"),)
     topics = {"/phimaker": {"target_phi": "inputs:target[2]", "phi_ref": "drift:ref_p[2]",
                             "phidot_ref": "drift:ref_v[2]", "phiddot": "out.phiddot", "case": "out.case"}}
@@ -185,5 +203,5 @@ class Phimaker(Block):
         self.phimaker = PhiMaker(options.planner)
         self.out = None
 
-    def step(self, t_ns: int, target, ref_p, ref_v, limits) -> None:
-        self.out = self.phimaker.step(target[2], ref_p[2], ref_v[2], limits.w_max, limits.dw_max)
+    def step(self, t_ns: int, target, ref_p, ref_v, limits, phi_offset) -> None:
+        self.out = self.phimaker.step(target[2] + phi_offset, ref_p[2], ref_v[2], limits.w_max, limits.dw_max)
