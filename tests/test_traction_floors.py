@@ -36,3 +36,44 @@ def test_the_low_floor_sprint_still_gets_there(runs):
     s = runs["now"]
     assert s.error is None and s.time_to_target_s is not None
     assert s.max_lateral_m < 0.03
+
+
+# -- issue 17, second round: a wheel on a strip of a far worse floor; the push ---------------------
+SPLIT = ["plant.mu.c1=0.4", "duration=8.0"]
+SPIN_OFF = ["traction.spin_pushed=0", "traction.spin_cap=0"]
+SPIN_ON = ["traction.spin_pushed=0.3", "traction.spin_cap=2"]
+
+
+@pytest.fixture(scope="module")
+def split_runs(fmus):
+    """The sprint on mu.c1 = 0.4 with wheel 3 on x0.35 of it all the way (sliding friction 0.016,
+    below the limit's floor mu_min 0.05) and the heading the target's."""
+    from cosim.config.scenario import from_dict
+
+    d = load_scenario("sprint").to_dict()
+    d["events"] = [{"t": 0.0, "target": {"x": 5.0, "y": 0.0, "phi": 0.0}},
+                   {"t": 0.0, "surface": {"wheels": [3], "mu_scale": 0.35}}]
+    sc = override(from_dict(d, "split-0.4"), SPLIT)
+    return {name: Simulation(override(sc, sets), None, fmu_paths=fmus).run()
+            for name, sets in (("off", SPIN_OFF), ("on", SPIN_ON))}
+
+
+def test_a_wheel_spinning_with_a_small_share_of_a_too_high_limit_is_brought_back(split_runs):
+    # Without the spin options wheel 3 spins near standstill at the end for ~0.9 s (its limit floored
+    # at mu_min 0.05 is 3x the sliding friction, and a wheel asked for a small share of its limit
+    # was no evidence) and the target is not reached in 8 s. With them the target is reached; what is
+    # left is the start (wheel 3's slip -0.5..-1 at ground speeds below 0.15 m/s, ~0.3 s).
+    off, on = split_runs["off"], split_runs["on"]
+    assert off.time_to_target_s is None and off.longest_spin_s > 0.6
+    assert on.error is None and on.time_to_target_s is not None
+    assert on.longest_spin_s < 0.5 * off.longest_spin_s
+    assert on.overshoot_m < 0.1 and on.max_lateral_m < 0.05
+
+
+def test_the_push_held_at_the_peak_gives_back_less(fmus):
+    sc = load_scenario("push")
+    res = {v: Simulation(override(sc, [f"traction.push_slip_target={v}"]), None, fmu_paths=fmus).run()
+           for v in (0.0, 0.16)}
+    # slip target 0.10 while pushed gives back ~0.28 m, the peak's 0.16 ~0.15 m (seed 1)
+    assert res[0.16].given_back_m < 0.75 * res[0.0].given_back_m
+    assert res[0.16].max_lateral_m < 0.02 and res[0.16].heading_excursion_rad < 0.03
