@@ -11,24 +11,28 @@ import pytest
 from cosim.api import Simulation, load_scenario, override
 
 LOW_FLOOR = ["plant.mu.c1=0.4", "duration=7.0"]
+#: The spin options' defaults set back (issue 17, second round: spin_pushed 0.3, spin_cap 2 by default).
+SPIN_OFF = ["traction.spin_pushed=0", "traction.spin_cap=0"]
 BEFORE_17 = ['traction.estimate="pi"', "traction.share_floor=false", "traction.recovery_tau=0",
              "traction.mu_min=0.15", "estimator.fused.slip_v_eps=0.3", "traction.brake_hold=false",
-             "estimator.fused.phiddot_std=0.5"]
+             "estimator.fused.phiddot_std=0.5", *SPIN_OFF, "traction.push_slip_target=0"]
 
 
 @pytest.fixture(scope="module")
 def runs(fmus):
     sc = override(load_scenario("sprint"), LOW_FLOOR)
     return {name: Simulation(override(sc, sets), None, fmu_paths=fmus).run()
-            for name, sets in (("now", []), ("before", BEFORE_17))}
+            for name, sets in (("now", []), ("spin-off", SPIN_OFF), ("before", BEFORE_17))}
 
 
 def test_the_spin_of_a_floor_of_half_the_grip_is_ended(runs):
-    # Before issue 17 wheel 2 spun for 3.4 s from the start. Issue 17's target (no |true slip| > 0.5
-    # for more than 50 ms) is still missed on this floor, at the end: the robot overshoots by ~0.3 m
-    # and, as it reverses at walking pace, wheel 2's rim runs a few cm/s against the ground (unified
-    # slip 1-2 at these speeds) for ~0.14 s. The bound here says what is held: no long spin.
-    assert runs["now"].longest_spin_s <= 0.2
+    # Before issue 17 wheel 2 spun for 3.4 s from the start. With the first round's options (the
+    # rim-speed loop, the pushed-wheels estimate, mu_min 0.05) but not the spin options, wheel 2 still
+    # spins ~0.17 s where the robot reverses at walking pace after a ~0.3 m overshoot (its limit, a
+    # share of a too high estimate, was no evidence). With spin_pushed and spin_cap (the defaults)
+    # issue 17's definition holds: no |true slip| > 0.5 for more than 50 ms.
+    assert runs["now"].longest_spin_s <= 0.05
+    assert runs["spin-off"].longest_spin_s > 0.1
     assert runs["before"].longest_spin_s > 1.0     # the same floor with every issue-17 option off
 
 
@@ -40,7 +44,6 @@ def test_the_low_floor_sprint_still_gets_there(runs):
 
 # -- issue 17, second round: a wheel on a strip of a far worse floor; the push ---------------------
 SPLIT = ["plant.mu.c1=0.4", "duration=8.0"]
-SPIN_OFF = ["traction.spin_pushed=0", "traction.spin_cap=0"]
 SPIN_ON = ["traction.spin_pushed=0.3", "traction.spin_cap=2"]
 
 

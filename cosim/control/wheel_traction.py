@@ -111,11 +111,12 @@ class WheelTractionParams:
                                   # planner decides when to brake with the braking limit. >= 1 holds
                                   # the driving wheels at their limit, so the estimate learns the
                                   # grip of a better floor (evidence below the slip target)
-    spin_pushed: float = 0.0      # a wheel whose slip in the direction of its force is above this counts
-                                  # as pushed whatever its share of the limit (0: off): a wheel on a
-                                  # far worse floor than its estimate spins with a small share of a
-                                  # limit that is too high, and was never taken as evidence
-    spin_cap: float = 0.0         # x slip_target: above this slip a wheel's limit is at most the force it
+    spin_pushed: float = 0.3      # a wheel whose slip in the direction of its force is above this counts
+                                  # as pushed whatever its share of the limit (0: off, as before issue
+                                  # 17's second round): a wheel on a far worse floor than its estimate
+                                  # spins with a small share of a limit that is too high, and was
+                                  # never taken as evidence
+    spin_cap: float = 2.0         # x slip_target: above this slip a wheel's limit is at most the force it
                                   # delivers (the motor current's contact force), so the rim-speed
                                   # loop's torque brings the rim back whatever the estimate (0: off;
                                   # a limit floored at mu_min is above the sliding friction of a
@@ -125,9 +126,10 @@ class WheelTractionParams:
                                   # currents, above push_force for 30 ms), the heading reference turns
                                   # by the offset (within +-60 deg) at which the wheels can transmit
                                   # most force against it, and back when the push ends (false: off)
-    push_slip_target: float = 0.0  # the slip target while a push lasts (0: off, slip_target): the
-                                  # report's "hold the wheels at their peak, not below it"; the
-                                  # tyres' peaks of the floors 0.4-1.0 lie at slips 0.14-0.18
+    push_slip_target: float = 0.16  # the slip target while a push lasts (0: off, slip_target, as before
+                                  # issue 17's second round): the report's "hold the wheels at their
+                                  # peak, not below it"; the tyres' peaks of the floors 0.4-1.0 lie
+                                  # at slips 0.14-0.18 (0.18 gave back more on the built-in push)
     push_force: float = 60.0      # N, the external force that counts as a push (push_turn,
                                   # push_slip_target)
     rise_below: float = 0.5       # x slip_target: a wheel held at its limit below this slip is evidence
