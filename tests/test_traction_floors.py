@@ -80,3 +80,25 @@ def test_the_push_held_at_the_peak_gives_back_less(fmus):
     # slip target 0.10 while pushed gives back ~0.28 m, the peak's 0.16 ~0.15 m (seed 1)
     assert res[0.16].given_back_m < 0.75 * res[0.0].given_back_m
     assert res[0.16].max_lateral_m < 0.02 and res[0.16].heading_excursion_rad < 0.03
+
+
+def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus):
+    """The sprint on mu.c1 = 0.85 with the whole floor at x0.4 from 0.5 s (while accelerating): the
+    braking is planned with the friction learnt at the slip target 0.10 (95 % of the peak), which
+    the wheels then cannot quite give, and each re-plan stops later. Braking at the peak's slip
+    (traction.brake_slip_target 0.15) gives the plan its grip: seed 1 overshoots 124 mm at 0.10, 70 mm
+    at 0.15 (the causal bound's own overshoot is 0)."""
+    from cosim.config.scenario import from_dict
+
+    d = load_scenario("sprint").to_dict()
+    d["duration"] = 6.0
+    d.setdefault("plant", {})["mu.c1"] = 0.85
+    d["events"] = [{"t": 0.0, "target": {"x": 5.0, "y": 0.0, "phi": 0.0}},
+                   {"t": 0.5, "surface": {"wheels": [1, 2, 3], "mu_scale": 0.4}}]
+    sc = from_dict(d, "loss-accel-0.85")
+    res = {v: Simulation(override(sc, [f"traction.brake_slip_target={v}"]), None, fmu_paths=fmus).run()
+           for v in (0.0, 0.15)}
+    assert res[0.15].time_to_target_s is not None and res[0.0].time_to_target_s is not None
+    assert res[0.15].overshoot_m < 0.7 * res[0.0].overshoot_m
+    assert res[0.15].time_to_target_s < res[0.0].time_to_target_s
+    assert res[0.15].longest_spin_s <= 0.05

@@ -130,6 +130,13 @@ class WheelTractionParams:
                                   # issue 17's second round): the report's "hold the wheels at their
                                   # peak, not below it"; the tyres' peaks of the floors 0.4-1.0 lie
                                   # at slips 0.14-0.18 (0.18 gave back more on the built-in push)
+    brake_slip_target: float = 0.0  # the slip target while the reference brakes (0: off, slip_target):
+                                  # the peak's slip gives the braking the last few per cent of grip
+                                  # that the plan, made with the friction at slip_target, lacks. Off:
+                                  # on the main grid (seed 1) 0.15 / 0.13 halve the overshoot of a grip
+                                  # loss while accelerating on the 0.7-1.0 floors but spin or lock a
+                                  # wheel > 50 ms in 13 / 12 more cells on the 0.4 / 0.55 floors (their
+                                  # peaks lie at 0.137 / 0.151, the target too near or past them)
     push_force: float = 60.0      # N, the external force that counts as a push (push_turn,
                                   # push_slip_target)
     rise_below: float = 0.5       # x slip_target: a wheel held at its limit below this slip is evidence
@@ -167,6 +174,8 @@ class WheelTractionParams:
             raise CosimError(f"traction.drive_margin: must be 0 (off) or in (0, 1.5], got {self.drive_margin!r}")
         if not (self.push_slip_target == 0.0 or 0.0 < self.push_slip_target < 0.5):
             raise CosimError(f"traction.push_slip_target: must be 0 (off) or in (0, 0.5), got {self.push_slip_target!r}")
+        if not (self.brake_slip_target == 0.0 or 0.0 < self.brake_slip_target < 0.5):
+            raise CosimError(f"traction.brake_slip_target: must be 0 (off) or in (0, 0.5), got {self.brake_slip_target!r}")
         if not 0.0 < self.rise_below <= 1.0:
             raise CosimError(f"traction.rise_below: must be in (0, 1], got {self.rise_below!r}")
 

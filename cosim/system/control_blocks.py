@@ -51,6 +51,7 @@ class WheelTractionBlock(Block):
         self.tc = WheelTraction(params, alloc, g=g, dt=dt, slip_v_eps=slip_v_eps)
         self.a_floor = math.inf
         self.phi_offset = 0.0
+        self.slip_target = params.slip_target
         self.push = (PushDetector(params.push_force, self.tc.m, dt)
                      if params.push_turn or params.push_slip_target > 0.0 else None)
 
@@ -62,12 +63,20 @@ class WheelTractionBlock(Block):
         tc.update(slip, a_local, force, rim, ground)
         braking = is_braking(a_ref, ref_v)   # last tick's plan
         self.a_floor = tc.planner_a_max(math.inf, (target[0] - ref_p[0], target[1] - ref_p[1]), estimate.phi, braking)
+        p = tc.p
         if self.push is not None:
-            p, was = tc.p, self.push.pushing
             off = self.push.step(tc, a_local, force, estimate.phi, target[2])
             self.phi_offset = off if p.push_turn else 0.0
-            if p.push_slip_target > 0.0 and self.push.pushing != was:
-                tc.set_slip_target(p.push_slip_target if self.push.pushing else p.slip_target)
+        # the slip target of this tick: the push's while pushed, the braking's while the reference
+        # brakes (traction.brake_slip_target), the tuned one otherwise
+        lt = p.slip_target
+        if self.push is not None and self.push.pushing and p.push_slip_target > 0.0:
+            lt = p.push_slip_target
+        elif braking and p.brake_slip_target > 0.0:
+            lt = p.brake_slip_target
+        if lt != self.slip_target:
+            tc.set_slip_target(lt)
+            self.slip_target = lt
 
 
 #: Heading offsets (rad) the push mode tries: -60..60 deg in 5 deg steps (the robot's three-fold
