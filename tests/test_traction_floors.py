@@ -82,12 +82,8 @@ def test_the_push_held_at_the_peak_gives_back_less(fmus):
     assert res[0.16].max_lateral_m < 0.02 and res[0.16].heading_excursion_rad < 0.03
 
 
-def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus):
-    """The sprint on mu.c1 = 0.85 with the whole floor at x0.4 from 0.5 s (while accelerating): the
-    braking is planned with the friction learnt at the slip target 0.10 (95 % of the peak), which
-    the wheels then cannot quite give, and each re-plan stops later. Braking at the peak's slip
-    (traction.brake_slip_target 0.15) gives the plan its grip: seed 1 overshoots 124 mm at 0.10, 70 mm
-    at 0.15 (the causal bound's own overshoot is 0)."""
+def _loss_while_accelerating():
+    """The sprint on mu.c1 = 0.85, the whole floor x0.4 from 0.5 s (while accelerating)."""
     from cosim.config.scenario import from_dict
 
     d = load_scenario("sprint").to_dict()
@@ -95,10 +91,34 @@ def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus):
     d.setdefault("plant", {})["mu.c1"] = 0.85
     d["events"] = [{"t": 0.0, "target": {"x": 5.0, "y": 0.0, "phi": 0.0}},
                    {"t": 0.5, "surface": {"wheels": [1, 2, 3], "mu_scale": 0.4}}]
-    sc = from_dict(d, "loss-accel-0.85")
+    return from_dict(d, "loss-accel-0.85")
+
+
+def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus):
+    """The sprint on mu.c1 = 0.85 with the whole floor at x0.4 from 0.5 s (while accelerating): the
+    braking is planned with the friction learnt at the slip target 0.10 (95 % of the peak), which
+    the wheels then cannot quite give, and each re-plan stops later. Braking at the peak's slip
+    (traction.brake_slip_target 0.15) gives the plan its grip: seed 1 overshoots 124 mm at 0.10, 70 mm
+    at 0.15 (the causal bound's own overshoot is 0)."""
+    sc = _loss_while_accelerating()
     res = {v: Simulation(override(sc, [f"traction.brake_slip_target={v}"]), None, fmu_paths=fmus).run()
            for v in (0.0, 0.15)}
     assert res[0.15].time_to_target_s is not None and res[0.0].time_to_target_s is not None
     assert res[0.15].overshoot_m < 0.7 * res[0.0].overshoot_m
     assert res[0.15].time_to_target_s < res[0.0].time_to_target_s
     assert res[0.15].longest_spin_s <= 0.05
+
+
+def test_the_estimate_that_follows_the_delivered_grip_plans_a_braking_it_can_make(fmus):
+    """The same grip loss: wheel 2 is held at the slip target by the rim-speed loop, so the integral
+    sees a slip error of a few thousandths and its estimate stays at ~0.34 while it delivers ~0.30
+    (seed 1, 1.0-1.4 s); the braking planned on it overshoots 124 mm. With traction.follow_delivered
+    the estimate of a wheel commanded to its limit follows what it delivers past its target (not while
+    the reference brakes): 62 mm, and the target is reached sooner."""
+    sc = _loss_while_accelerating()
+    res = {v: Simulation(override(sc, [f"traction.follow_delivered={v}"]), None, fmu_paths=fmus).run()
+           for v in (0.0, 0.05)}
+    assert res[0.05].time_to_target_s is not None and res[0.0].time_to_target_s is not None
+    assert res[0.05].overshoot_m < 0.7 * res[0.0].overshoot_m
+    assert res[0.05].time_to_target_s < res[0.0].time_to_target_s
+    assert res[0.05].longest_spin_s <= 0.05 and res[0.05].max_lateral_m < 0.02

@@ -236,6 +236,8 @@ def test_brake_hold_keeps_the_planned_deceleration_while_the_wheels_can_give_it(
     ("push_turn", 1, "traction.push_turn: expected true or false"),
     ("spin_cap", -1.0, "traction.spin_cap: must be >= 0"),
     ("brake_slip_target", 0.5, "traction.brake_slip_target: must be 0 (off) or in (0, 0.5)"),
+    ("follow_delivered", -0.1, "traction.follow_delivered: must be 0 (off) or in (0, 10] s"),
+    ("follow_delivered", "fast", "traction.follow_delivered: expected a number"),
 ])
 def test_issue_17_options_get_field_named_errors(opt, value, text):
     with pytest.raises(CosimError, match=re.escape(text)):

@@ -137,6 +137,18 @@ class WheelTractionParams:
                                   # loss while accelerating on the 0.7-1.0 floors but spin or lock a
                                   # wheel > 50 ms in 13 / 12 more cells on the 0.4 / 0.55 floors (their
                                   # peaks lie at 0.137 / 0.151, the target too near or past them)
+    follow_delivered: float = 0.0  # s ("pi", "pushed-pi"): the estimate of a pushed wheel past its slip
+                                  # target follows the friction it delivers (|F| / N, from the motor
+                                  # current) down with this time constant, except while the reference
+                                  # brakes (a plan made is kept; 0: off). The rim-speed loop holds such a
+                                  # wheel at the target, so the slip error the integral learns from is
+                                  # a few thousandths and the estimate stays above the floor's grip
+                                  # for seconds (the sprint on 0.85 after a x0.4 loss: 0.34 planned
+                                  # on, 0.30 delivered; the braking planned on it overshoots 0.12 m).
+                                  # Off: 0.05 s helps the main grid (seed 1: ratio <= 1.15 in 71 -> 77
+                                  # cells, reached 166 -> 168) but not the check grid's turning moves
+                                  # (mean 1.285 -> 1.318, no spin 47 -> 45 of 51; the -y turn on 0.45
+                                  # with the wet patch: a spinning wheel follows its sliding friction)
     push_force: float = 60.0      # N, the external force that counts as a push (push_turn,
                                   # push_slip_target)
     rise_below: float = 0.5       # x slip_target: a wheel held at its limit below this slip is evidence
@@ -176,6 +188,8 @@ class WheelTractionParams:
             raise CosimError(f"traction.push_slip_target: must be 0 (off) or in (0, 0.5), got {self.push_slip_target!r}")
         if not (self.brake_slip_target == 0.0 or 0.0 < self.brake_slip_target < 0.5):
             raise CosimError(f"traction.brake_slip_target: must be 0 (off) or in (0, 0.5), got {self.brake_slip_target!r}")
+        if not 0.0 <= self.follow_delivered <= 10.0:
+            raise CosimError(f"traction.follow_delivered: must be 0 (off) or in (0, 10] s, got {self.follow_delivered!r}")
         if not 0.0 < self.rise_below <= 1.0:
             raise CosimError(f"traction.rise_below: must be in (0, 1], got {self.rise_below!r}")
 
@@ -197,12 +211,12 @@ class WheelTractionOutput:
 
 
 # State of the compiled kernels: floats s, ints n, parameters k (one array each).
-_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _QLO, _ADRV, _NS = (
-    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34, 37, 38)
+_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _QLO, _ADRV, _BRK, _NS = (
+    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34, 37, 38, 39)
 _ENG, _ATL, _ETK, _FLG, _FRUN, _AGE, _NN = 0, 3, 6, 9, 12, 15, 18
 (_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR,
- _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _HLO, _DMARG, _RISE, _SPUSH, _SCAP, _NK) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42)
+ _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _HLO, _DMARG, _RISE, _SPUSH, _SCAP, _FOLD, _NK) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43)
 
 
 @njit
@@ -278,6 +292,15 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1
             # seen on a wheel that pushes; a wheel that carries no force, whose slip reads high
             # while the robot turns, has nothing to say about the floor)
             mu += k[_KI] * (lt - lam) * dt
+            if (k[_FOLD] > 0.0 and s[_BRK] == 0.0 and n[_ATL + i] != 0 and pushed and force * sg > 0.0
+                    and mu_meas < mu):
+                # follow_delivered (not while the reference brakes): past the target the rim-speed
+                # loop holds the slip at it, so the slip error the integral learns from stays a
+                # few thousandths while the estimate is above what the floor gives there; what a
+                # wheel commanded to its limit delivers past its target is what the floor holds
+                # at it (a wheel commanded below its limit, whose slip reads high while the robot
+                # turns, says nothing)
+                mu += (mu_meas - mu) * min(1.0, dt / k[_FOLD])
         elif n[_ETK + i] >= EVIDENCE_TICKS and lam < k[_RISE] * lt:
             # held at its limit for a while and clearly below the target: the floor gives more;
             # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
@@ -354,6 +377,7 @@ def _available_core(s, k, ux, uy):
 
 @njit
 def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
+    s[_BRK] = 1.0 if braking else 0.0   # for follow_delivered (the next update)
     n = math.hypot(gx, gy)
     if n < 1e-9:
         return a_max
@@ -466,7 +490,7 @@ class WheelTraction:
                            + list(self._fr)
                            + [p.recovery_tau, float(ESTIMATES.index(p.estimate)), float(p.share_floor), slip_v_eps,
                               float(p.brake_hold), p.h_cog_min, p.drive_margin, p.rise_below,
-                              p.spin_pushed, p.spin_cap], dtype=float)
+                              p.spin_pushed, p.spin_cap, p.follow_delivered], dtype=float)
         assert self._k.shape[0] == _NK
         self._out = np.zeros(10)
 
