@@ -17,8 +17,8 @@ from cosim.system.control_blocks import ControllerConfig, DriftConfig
 from cosim.system.motion_blocks import PlannerConfig, SlipTestConfig
 from observers.fused import FusedParams
 
-# every config of the catalogue (cosim config) but the wheel method's, whose fields are not declared yet
-CONFIGS = tuple(cls for _, _, cls in catalogue.configs() if cls.__name__ != "WheelTractionParams")
+# every config of the catalogue (cosim config)
+CONFIGS = tuple(cls for _, _, cls in catalogue.configs())
 assert {RobotConfig, ControllerConfig, DriftConfig, PlannerConfig, SlipTestConfig, VisionParams,
         AccelerometerParams, FusedParams, PlannerOptions, TractionOptions} <= set(CONFIGS)
 

@@ -99,7 +99,9 @@ def test_pi_estimate_a_spinning_wheel_loses_friction_and_grip_comes_back():
     ("slip_target", 0.0, "traction.slip_target"),
     ("kp", -1.0, "traction.kp: must be >= 0"),
     ("plan_margin", 0.0, "traction.plan_margin"),
-    ("mu_prior", 5.0, "traction.mu_min, mu_prior, mu_max"),
+    ("mu_prior", 5.0, "traction.mu_prior: must be in (0, 3], got 5.0"),
+    ("mu_prior", 0.04, "traction.mu_min, mu_prior, mu_max: need 0 < mu_min <= mu_prior <= mu_max <= 3"),
+    ("slip_flag", 0.05, "traction.slip_flag: must be in (slip_target, 1]"),
     ("ki", "fast", "traction.ki: expected a number"),
     ("ki", math.nan, "traction.ki"),
 ])
@@ -109,8 +111,10 @@ def test_bad_options_get_field_named_errors(opt, value, text):
 
 
 def test_unknown_option_is_named():
+    from cosim.system.motion_blocks import MotionConfig
+
     with pytest.raises(CosimError, match="traction.eps_slip: not an option of the wheel method"):
-        WheelTractionParams.from_section({"eps_slip": 0.2})
+        MotionConfig.from_sections({}, {"method": "wheel", "eps_slip": 0.2})
 
 
 import re  # noqa: E402
@@ -226,17 +230,17 @@ def test_brake_hold_keeps_the_planned_deceleration_while_the_wheels_can_give_it(
 
 
 @pytest.mark.parametrize("opt, value, text", [
-    ("estimate", "guess", "traction.estimate: expected one of"),
+    ("estimate", "guess", "traction.estimate: expected 'measured', 'pi' or 'pushed-pi', got 'guess'"),
     ("share_floor", 1, "traction.share_floor: expected true or false"),
     ("brake_hold", "yes", "traction.brake_hold: expected true or false"),
     ("recovery_tau", -0.01, "traction.recovery_tau: must be >= 0"),
     ("h_cog_min", 0.3, "traction.h_cog_min: must be -1 (off) or in [0, h_cog]"),
-    ("drive_margin", 2.0, "traction.drive_margin: must be 0 (off) or in (0, 1.5]"),
-    ("push_slip_target", 0.6, "traction.push_slip_target: must be 0 (off) or in (0, 0.5)"),
+    ("drive_margin", 2.0, "traction.drive_margin: must be in [0, 1.5], got 2.0"),
+    ("push_slip_target", 0.6, "traction.push_slip_target: must be in [0, 0.5), got 0.6"),
     ("push_turn", 1, "traction.push_turn: expected true or false"),
     ("spin_cap", -1.0, "traction.spin_cap: must be >= 0"),
-    ("brake_slip_target", 0.5, "traction.brake_slip_target: must be 0 (off) or in (0, 0.5)"),
-    ("follow_delivered", -0.1, "traction.follow_delivered: must be 0 (off) or in (0, 10] s"),
+    ("brake_slip_target", 0.5, "traction.brake_slip_target: must be in [0, 0.5), got 0.5"),
+    ("follow_delivered", -0.1, "traction.follow_delivered: must be in [0, 10] s, got -0.1"),
     ("follow_delivered", "fast", "traction.follow_delivered: expected a number"),
 ])
 def test_issue_17_options_get_field_named_errors(opt, value, text):

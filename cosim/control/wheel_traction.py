@@ -30,12 +30,13 @@ Per tick: compiled kernels (cosim.jit) on the state arrays.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from cosim.control.allocation import Allocation, force_limits_core
-from cosim.errors import CosimError, require_finite
+from cosim.config.fields import setting, validate
+from cosim.errors import CosimError
 from cosim.jit import njit
 from cosim.motion.kinematics import DRIVE_DIRECTIONS
 
@@ -62,144 +63,93 @@ FRESH_TICKS = 500
 
 @dataclass(frozen=True)
 class WheelTractionParams:
-    """Settable as traction.<name> with traction.method = "wheel"."""
+    """Settable as traction.<name> with traction.method = "wheel". Each field declares its unit, range
+    and doc (cosim.config.fields.setting: read, checked and listed by `cosim config traction` from
+    these); the checks between fields are in __post_init__. The comments say why a default is what it
+    is and what an option did on the robustness grid (issue 17)."""
 
-    slip_target: float = 0.10     # below the tyre peak (~0.17 on the default carpet): 95 % of its grip
-    slip_flag: float = 0.20       # slip reported as an episode (flags, /traction), above the target
-    kp: float = 3.0               # friction cut per unit slip above the target
-    ki: float = 30.0              # 1/s per unit slip error: the friction estimate's integral gain
-    mu_prior: float = 0.8         # friction assumed before anything is learnt (design.md 7)
-    mu_min: float = 0.05          # floor of the estimate and of every force limit: a wheel never
-                                  # loses all authority to one bad slip estimate (0.15 until issue
-                                  # 17: above the sliding friction of a 0.4 floor, so a spinning
-                                  # wheel there was still driven harder than the floor could hold)
-    mu_max: float = 1.5           # the estimate never rises above this
-    recover_rate: float = 1.0     # 1/s: the friction estimate's rise while a wheel pushes at its
-                                  # limit below the slip target ("measured": up to 4x that, the
-                                  # further below the target the faster)
-    plan_release: float = 0.5     # 1/s: the planner's friction follows a fall at once, a rise at this
-                                  # rate (braking is planned on grip the floor has shown lately)
-    plan_margin: float = 0.90     # planner a_max = margin x the transmissible acceleration (the
-                                  # reference stays reachable, so the feedback does not pile up)
-    h_cog: float = 0.20           # m, the software's centre of mass height for the load transfer: the
-                                  # top of the robot's range, as under-estimating it unloads a wheel
-                                  # the planner counted on (overshoot), over-estimating costs time
-    recovery_tau: float = 0.01    # s, the rim-speed loop: a wheel past its slip target has its rim
-                                  # driven back to the target's speed with this time constant
-                                  # (0: off, the force limit alone, as before issue 17)
-    estimate: str = "pushed-pi"   # the friction estimate: "pushed-pi" (the slip controller's integral
-                                  # state, learning only from a wheel that pushes), "pi" (the same
-                                  # from every wheel, as before issue 17) or "measured" (|F_i| / N_i
-                                  # past the target, probing up at the limit below it)
-    brake_hold: bool = True       # while the reference brakes, keep the a_max the braking was planned
-                                  # with as long as the wheels can still give it (the margin is for
-                                  # this); false: margin x what they give, falling (before issue 17)
-    share_floor: bool = True      # a wheel with no recent evidence of its own plans with the lowest
-                                  # friction a wheel measured lately, if lower (the floor is one
-                                  # floor until a wheel shows otherwise); false: each its own
-    h_cog_min: float = -1.0       # m, the lowest centre of mass height the robot may have (-1: h_cog,
-                                  # off). A friction learnt through the load model with h_cog is
-                                  # biased by the true height's load transfer, and the bias reverses
-                                  # when the acceleration does: a wheel unloaded while driving is
-                                  # loaded while braking, and both errors then say "more grip". The
-                                  # planner's limits are the lower of h_cog's and h_cog_min's (the
-                                  # same force at the learning moment, other loads), so the braking
-                                  # limit holds for any height in the range before the braking starts
-    drive_margin: float = 0.0     # the driving limit apart from the braking one (0: off, one a_max
-                                  # both ways, margin x the lower): accelerating phases of the plan
-                                  # get drive_margin x what the wheels transmit driving, while the
-                                  # planner decides when to brake with the braking limit. >= 1 holds
-                                  # the driving wheels at their limit, so the estimate learns the
-                                  # grip of a better floor (evidence below the slip target)
-    spin_pushed: float = 0.3      # a wheel whose slip in the direction of its force is above this counts
-                                  # as pushed whatever its share of the limit (0: off, as before issue
-                                  # 17's second round): a wheel on a far worse floor than its estimate
-                                  # spins with a small share of a limit that is too high, and was
-                                  # never taken as evidence
-    spin_cap: float = 2.0         # x slip_target: above this slip a wheel's limit is at most the force it
-                                  # delivers (the motor current's contact force), so the rim-speed
-                                  # loop's torque brings the rim back whatever the estimate (0: off;
-                                  # a limit floored at mu_min is above the sliding friction of a
-                                  # 0.14 floor and kept such a wheel spinning near standstill)
-    push_turn: bool = False       # push mode: while an external force pushes the robot (m a - sum of the
-                                  # wheels' contact forces, from the accelerometer and the motor
-                                  # currents, above push_force for 30 ms), the heading reference turns
-                                  # by the offset (within +-60 deg) at which the wheels can transmit
-                                  # most force against it, and back when the push ends (false: off)
-    push_slip_target: float = 0.16  # the slip target while a push lasts (0: off, slip_target, as before
-                                  # issue 17's second round): the report's "hold the wheels at their
-                                  # peak, not below it"; the tyres' peaks of the floors 0.4-1.0 lie
-                                  # at slips 0.14-0.18 (0.18 gave back more on the built-in push)
-    brake_slip_target: float = 0.0  # the slip target while the reference brakes (0: off, slip_target):
-                                  # the peak's slip gives the braking the last few per cent of grip
-                                  # that the plan, made with the friction at slip_target, lacks. Off:
-                                  # on the main grid (seed 1) 0.15 / 0.13 halve the overshoot of a grip
-                                  # loss while accelerating on the 0.7-1.0 floors but spin or lock a
-                                  # wheel > 50 ms in 13 / 12 more cells on the 0.4 / 0.55 floors (their
-                                  # peaks lie at 0.137 / 0.151, the target too near or past them)
-    follow_delivered: float = 0.0  # s ("pi", "pushed-pi"): the estimate of a pushed wheel past its slip
-                                  # target follows the friction it delivers (|F| / N, from the motor
-                                  # current) down with this time constant, except while the reference
-                                  # brakes (a plan made is kept; 0: off). The rim-speed loop holds such a
-                                  # wheel at the target, so the slip error the integral learns from is
-                                  # a few thousandths and the estimate stays above the floor's grip
-                                  # for seconds (the sprint on 0.85 after a x0.4 loss: 0.34 planned
-                                  # on, 0.30 delivered; the braking planned on it overshoots 0.12 m).
-                                  # Off: 0.05 s helps the main grid (seed 1: ratio <= 1.15 in 71 -> 77
-                                  # cells, reached 166 -> 168) but not the check grid's turning moves
-                                  # (mean 1.285 -> 1.318, no spin 47 -> 45 of 51; the -y turn on 0.45
-                                  # with the wet patch: a spinning wheel follows its sliding friction)
-    push_force: float = 60.0      # N, the external force that counts as a push (push_turn,
-                                  # push_slip_target)
-    rise_below: float = 0.5       # x slip_target: a wheel held at its limit below this slip is evidence
-                                  # of more grip (the estimate rises, no faster than recover_rate)
+    slip_target: float = setting(0.10, gt=0, lt=0.5, doc="slip the wheels are held at: below the tyre peak "
+                                 "(~0.17 on the default carpet), 95 % of its grip")
+    slip_flag: float = setting(0.20, gt=0, le=1, doc="slip reported as an episode (flags, /traction); "
+                               "above slip_target")
+    kp: float = setting(3.0, ge=0, doc="friction cut per unit slip above the target")
+    ki: float = setting(30.0, "1/s", ge=0, doc="the friction estimate's integral gain per unit slip error")
+    mu_prior: float = setting(0.8, gt=0, le=3, doc="friction assumed before anything is learnt (design.md 7)")
+    # mu_min: 0.15 until issue 17, above the sliding friction of a 0.4 floor, so a spinning wheel
+    # there was still driven harder than the floor could hold
+    mu_min: float = setting(0.05, gt=0, le=3, doc="floor of the estimate and of every force limit (a wheel "
+                            "never loses all authority to one bad slip estimate)")
+    mu_max: float = setting(1.5, gt=0, le=3, doc="the estimate never rises above this")
+    recover_rate: float = setting(1.0, "1/s", ge=0, doc="the estimate's rise while a wheel pushes at its "
+                                  "limit below the slip target (\"measured\": up to 4x, the further below the faster)")
+    plan_release: float = setting(0.5, "1/s", ge=0, doc="the planner's friction follows a fall at once, a "
+                                  "rise at this rate (braking planned on grip the floor has shown lately)")
+    plan_margin: float = setting(0.90, gt=0, le=1.5, doc="planner a_max = margin x the transmissible "
+                                 "acceleration (the reference stays reachable)")
+    # h_cog: under-estimating it unloads a wheel the planner counted on (overshoot), over-estimating
+    # costs time
+    h_cog: float = setting(0.20, "m", ge=0, doc="the software's centre of mass height for the load "
+                           "transfer: the top of the robot's range")
+    recovery_tau: float = setting(0.01, "s", ge=0, doc="the rim-speed loop: a wheel past its slip target "
+                                  "has its rim driven back to the target's speed with this time constant (0: off)")
+    estimate: str = setting("pushed-pi", choices=ESTIMATES, doc="the friction estimate: \"pushed-pi\" (the "
+                            "slip controller's integral, learning only from a wheel that pushes), \"pi\" (from "
+                            "every wheel, before issue 17), \"measured\" (|F|/N past the target)")
+    brake_hold: bool = setting(True, doc="while the reference brakes, keep the a_max the braking was planned "
+                               "with as long as the wheels can give it (false: margin x what they give)")
+    share_floor: bool = setting(True, doc="a wheel with no recent evidence of its own plans with the lowest "
+                                "friction a wheel measured lately, if lower (false: each its own)")
+    # h_cog_min: a friction learnt through the load model with h_cog is biased by the true height's
+    # load transfer, and the bias reverses when the acceleration does (a wheel unloaded while driving
+    # is loaded while braking): the planner's limits are the lower of h_cog's and h_cog_min's
+    h_cog_min: float = setting(-1.0, "m", ge=-1, doc="the lowest centre of mass height the robot may have "
+                               "(-1: off, h_cog); the braking limit then holds for any height in the range")
+    # drive_margin >= 1 holds the driving wheels at their limit, so the estimate learns the grip of a
+    # better floor (evidence below the slip target)
+    drive_margin: float = setting(0.0, ge=0, le=1.5, doc="the accelerating phases' limit, drive_margin x "
+                                  "what the wheels transmit driving; the planner brakes with the braking one (0: off)")
+    # spin_pushed: a wheel on a far worse floor than its estimate spins with a small share of a limit
+    # that is too high, and was never taken as evidence
+    spin_pushed: float = setting(0.3, ge=0, doc="a wheel slipping past this in the direction of its force "
+                                 "counts as pushed whatever its share of the limit (0: off)")
+    # spin_cap: a limit floored at mu_min is above the sliding friction of a 0.14 floor and kept such
+    # a wheel spinning near standstill
+    spin_cap: float = setting(2.0, ge=0, doc="x slip_target: past it a wheel's limit is at most the force it "
+                              "delivers, so the rim-speed loop brings the rim back (0: off)")
+    push_turn: bool = setting(False, doc="push mode: while pushed (m a - sum F_i > push_force for 30 ms) the "
+                              "heading turns by the offset (+-60 deg) at which the wheels transmit most force against it")
+    # push_slip_target: the tyres' peaks of the floors 0.4-1.0 lie at slips 0.14-0.18 (0.18 gave back
+    # more on the built-in push)
+    push_slip_target: float = setting(0.16, ge=0, lt=0.5, doc="the slip target while a push lasts: the "
+                                      "report's \"hold the wheels at their peak\" (0: off, slip_target)")
+    # brake_slip_target, off: on the main grid (seed 1) 0.15 / 0.13 halve the overshoot of a grip
+    # loss while accelerating on the 0.7-1.0 floors but spin or lock a wheel > 50 ms in 13 / 12 more
+    # cells on the 0.4 / 0.55 floors (their peaks lie at 0.137 / 0.151)
+    brake_slip_target: float = setting(0.0, ge=0, lt=0.5, doc="the slip target while the reference brakes "
+                                       "(0: off, slip_target)")
+    # follow_delivered, off: the rim-speed loop holds a limiting wheel at the target, so the slip error
+    # the integral learns from is a few thousandths and the estimate stays above the floor's grip (the
+    # sprint on 0.85 after a x0.4 loss: 0.34 planned on, 0.30 delivered; 0.12 m overshoot). 0.05 s
+    # helps the main grid (seed 1: ratio <= 1.15 in 71 -> 77 cells, reached 166 -> 168) but not the
+    # check grid's turning moves (mean 1.285 -> 1.318, no spin 47 -> 45 of 51: a spinning wheel
+    # follows its sliding friction)
+    follow_delivered: float = setting(0.0, "s", ge=0, le=10, doc="a pushed wheel past its slip target has its "
+                                      "estimate follow the friction it delivers with this time constant, "
+                                      "except while braking (0: off)")
+    push_force: float = setting(60.0, "N", ge=0, doc="the external force that counts as a push (push_turn, "
+                                "push_slip_target)")
+    rise_below: float = setting(0.5, gt=0, le=1, doc="x slip_target: a wheel held at its limit below this "
+                                "slip is evidence of more grip (the estimate rises, at most recover_rate)")
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "estimate":
-                if v not in ESTIMATES:
-                    raise CosimError(f"traction.estimate: expected one of {', '.join(map(repr, ESTIMATES))}, got {v!r}")
-                continue
-            if f.name in ("share_floor", "brake_hold", "push_turn"):
-                if not isinstance(v, bool):
-                    raise CosimError(f"traction.{f.name}: expected true or false, got {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise CosimError(f"traction.{f.name}: expected a number, got {v!r}")
-            require_finite(f"traction.{f.name}", v)
-        if not 0.0 < self.slip_target < 0.5:
-            raise CosimError(f"traction.slip_target: must be in (0, 0.5), got {self.slip_target!r}")
-        if not self.slip_target < self.slip_flag <= 1.0:
+        validate(self, "traction")   # each field's type and range (cosim.config.fields)
+        if not self.slip_target < self.slip_flag:
             raise CosimError(f"traction.slip_flag: must be in (slip_target, 1], got {self.slip_flag!r}")
-        for name in ("kp", "ki", "recover_rate", "h_cog", "recovery_tau", "spin_pushed", "spin_cap", "push_force"):
-            if getattr(self, name) < 0:
-                raise CosimError(f"traction.{name}: must be >= 0, got {getattr(self, name)!r}")
-        if not 0.0 < self.mu_min <= self.mu_prior <= self.mu_max <= 3.0:
+        if not self.mu_min <= self.mu_prior <= self.mu_max:
             raise CosimError("traction.mu_min, mu_prior, mu_max: need 0 < mu_min <= mu_prior <= mu_max <= 3, "
                              f"got {self.mu_min!r}, {self.mu_prior!r}, {self.mu_max!r}")
-        if not 0.0 < self.plan_margin <= 1.5:
-            raise CosimError(f"traction.plan_margin: must be in (0, 1.5], got {self.plan_margin!r}")
         if not (self.h_cog_min == -1.0 or 0.0 <= self.h_cog_min <= self.h_cog):
             raise CosimError(f"traction.h_cog_min: must be -1 (off) or in [0, h_cog], got {self.h_cog_min!r}")
-        if not 0.0 <= self.drive_margin <= 1.5:
-            raise CosimError(f"traction.drive_margin: must be 0 (off) or in (0, 1.5], got {self.drive_margin!r}")
-        if not (self.push_slip_target == 0.0 or 0.0 < self.push_slip_target < 0.5):
-            raise CosimError(f"traction.push_slip_target: must be 0 (off) or in (0, 0.5), got {self.push_slip_target!r}")
-        if not (self.brake_slip_target == 0.0 or 0.0 < self.brake_slip_target < 0.5):
-            raise CosimError(f"traction.brake_slip_target: must be 0 (off) or in (0, 0.5), got {self.brake_slip_target!r}")
-        if not 0.0 <= self.follow_delivered <= 10.0:
-            raise CosimError(f"traction.follow_delivered: must be 0 (off) or in (0, 10] s, got {self.follow_delivered!r}")
-        if not 0.0 < self.rise_below <= 1.0:
-            raise CosimError(f"traction.rise_below: must be in (0, 1], got {self.rise_below!r}")
-
-    @classmethod
-    def from_section(cls, section: dict) -> "WheelTractionParams":
-        known = {f.name for f in fields(cls)}
-        for k in section:
-            if k not in known:
-                raise CosimError(f"traction.{k}: not an option of the wheel method (known: {', '.join(sorted(known))})")
-        return cls(**section)
 
 
 @dataclass(slots=True)
