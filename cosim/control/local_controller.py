@@ -10,7 +10,7 @@ import numpy as np
 
 from cosim.control.allocation import Allocation, voltages_dw_core, wheel_speeds_core
 from cosim.control.design import ControllerGains
-from cosim.control.wheel_traction import _DW, WheelTraction, _limit_output, limit_core
+from cosim.control.wheel_traction import _S, WheelTraction, _limit_output, limit_core
 from cosim.jit import layout, njit
 from cosim.motion.kinematics import wrap_angle_jit
 
@@ -78,7 +78,7 @@ def _control_core(ka, intg, kp, kd, ki, ts, ilim, amax, rp0, rp1, rp2, rv0, rv1,
         a0, a1, a2 = l0, l1, l2
     d0 = d1 = d2 = 0.0
     if ws.shape[0] > 0:   # the wheel method's rim-speed loop
-        d0, d1, d2 = ws[_DW], ws[_DW + 1], ws[_DW + 2]
+        d0, d1, d2 = ws[_S.DW], ws[_S.DW + 1], ws[_S.DW + 2]
     if has_w:
         voltages_dw_core(ka, a0, a1, a2, wm0, wm1, wm2, d0, d1, d2, out, _OUT.U)
     else:

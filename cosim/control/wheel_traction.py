@@ -37,7 +37,7 @@ import numpy as np
 from cosim.control.allocation import Allocation, force_limits_core
 from cosim.config.fields import setting, validate
 from cosim.errors import CosimError
-from cosim.jit import njit
+from cosim.jit import layout, njit, pack
 from cosim.motion.kinematics import DRIVE_DIRECTIONS
 
 
@@ -160,89 +160,89 @@ class WheelTractionOutput:
     f: list              # N, per wheel contact force commanded after the limit
 
 
-# State of the compiled kernels: floats s, ints n, parameters k (one array each).
-_MU, _MUP, _SLE, _LOAD, _FPREV, _SIGN, _FLIM, _MUU, _APLAN, _DW, _FCMD, _MUE, _QLO, _ADRV, _BRK, _NS = (
-    0, 3, 6, 9, 12, 15, 18, 21, 24, 25, 28, 31, 34, 37, 38, 39)
-_ENG, _ATL, _ETK, _FLG, _FRUN, _AGE, _NN = 0, 3, 6, 9, 12, 15, 18
-(_ST, _SF, _KP, _KI, _MUPR, _MUMIN, _MUMAX, _REC, _PREL, _PMARG, _H, _MASS, _G, _DT, _AINV, _FT, _FR,
- _RTAU, _EMODE, _SHARE, _VEPS, _BHOLD, _HLO, _DMARG, _RISE, _SPUSH, _SCAP, _FOLD, _NK) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 23, 29, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43)
+# State of the compiled kernels: floats s, ints n, parameters k (one array each; cosim.jit.layout).
+_S = layout("wheel traction floats", MU=3, MUP=3, SLE=3, LOAD=3, FPREV=3, SIGN=3, FLIM=3, MUU=3, APLAN=1,
+            DW=3, FCMD=3, MUE=3, QLO=3, ADRV=1, BRK=1)
+_N = layout("wheel traction ints", ENG=3, ATL=3, ETK=3, FLG=3, FRUN=3, AGE=3)
+_K = layout("wheel traction parameters", ST=1, SF=1, KP=1, KI=1, MUPR=1, MUMIN=1, MUMAX=1, REC=1, PREL=1,
+            PMARG=1, H=1, MASS=1, G=1, DT=1, AINV=9, FT=6, FR=3, RTAU=1, EMODE=1, SHARE=1, VEPS=1, BHOLD=1,
+            HLO=1, DMARG=1, RISE=1, SPUSH=1, SCAP=1, FOLD=1)
 
 
 @njit
 def _loads(s, k, ax_l, ay_l):
-    h, m = k[_H], k[_MASS]
-    b0, b1, b2 = m * k[_G], -h * m * ax_l, -h * m * ay_l
+    h, m = k[_K.H], k[_K.MASS]
+    b0, b1, b2 = m * k[_K.G], -h * m * ax_l, -h * m * ay_l
     for i in range(3):
-        a = _AINV + 3 * i
-        s[_LOAD + i] = max(0.0, k[a] * b0 + k[a + 1] * b1 + k[a + 2] * b2)
+        a = _K.AINV + 3 * i
+        s[_S.LOAD + i] = max(0.0, k[a] * b0 + k[a + 1] * b1 + k[a + 2] * b2)
 
 
 @njit
 def _load_h(k, i, ax_l, ay_l, h):
-    m = k[_MASS]
-    a = _AINV + 3 * i
-    return max(0.0, k[a] * m * k[_G] - k[a + 1] * h * m * ax_l - k[a + 2] * h * m * ay_l)
+    m = k[_K.MASS]
+    a = _K.AINV + 3 * i
+    return max(0.0, k[a] * m * k[_K.G] - k[a + 1] * h * m * ax_l - k[a + 2] * h * m * ay_l)
 
 
 @njit
 def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1, r2, g0, g1, g2):
     """`WheelTraction.update` on the state arrays."""
-    dt = k[_DT]
+    dt = k[_K.DT]
     _loads(s, k, ax_l, ay_l)
-    lt = k[_ST]
-    measured = k[_EMODE] == 0.0
+    lt = k[_K.ST]
+    measured = k[_K.EMODE] == 0.0
     for i in range(3):
         slip = sl0 if i == 0 else (sl1 if i == 1 else sl2)
         force = f0 if i == 0 else (f1 if i == 1 else f2)
-        Ni = s[_LOAD + i]
+        Ni = s[_S.LOAD + i]
         mu_meas = abs(force) / Ni if Ni > 0.0 else 0.0
-        s[_MUU + i] = mu_meas
+        s[_S.MUU + i] = mu_meas
         # at the friction limit: the force delivered reached last tick's friction bound
-        at = n[_ATL + i] != 0 and abs(force) >= 0.95 * s[_FLIM + i]
+        at = n[_N.ATL + i] != 0 and abs(force) >= 0.95 * s[_S.FLIM + i]
         # evidence only from a force held in one direction (not a command that flips)
-        same = force * s[_FPREV + i] > 0.0
-        n[_ETK + i] = n[_ETK + i] + 1 if (at and same) else 0
-        s[_FPREV + i] = force
-        n[_ENG + i] = 1 if at else 0
-        sg = s[_SIGN + i]
+        same = force * s[_S.FPREV + i] > 0.0
+        n[_N.ETK + i] = n[_N.ETK + i] + 1 if (at and same) else 0
+        s[_S.FPREV + i] = force
+        n[_N.ENG + i] = 1 if at else 0
+        sg = s[_S.SIGN + i]
         lam = slip * sg if sg != 0.0 else abs(slip)
-        s[_SLE + i] = lam
-        mu = s[_MU + i]
-        n[_AGE + i] += 1
+        s[_S.SLE + i] = lam
+        mu = s[_S.MU + i]
+        n[_N.AGE + i] += 1
         # pushed: commanded a force in the slip's direction near its limit (a slip without a push
         # is a measurement artefact, or the wheel turning the robot: no evidence). Against the
         # limit before the slip's own cut: with the cut (floored at mu_min), any slip would count as
         # pushed, and a wheel whose slip reads high took its estimate down with the force it was
         # allowed, to nothing (measured: a robot driving 5 m past its target on the -y wet patch)
-        pushed = sg != 0.0 and (s[_FCMD + i] * sg >= PUSHED * s[_MUE + i] * Ni
-                                or (k[_SPUSH] > 0.0 and lam > k[_SPUSH]))
+        pushed = sg != 0.0 and (s[_S.FCMD + i] * sg >= PUSHED * s[_S.MUE + i] * Ni
+                                or (k[_K.SPUSH] > 0.0 and lam > k[_K.SPUSH]))
         if measured:
             if lam > BAND_HI * lt and pushed:
                 # past the peak: |F| / N is the sliding friction, below the peak; cut as the slip
                 # controller would, but never below what the wheel transmits
-                mu = max(mu + k[_KI] * (lt - lam) * dt, min(mu, mu_meas))
-                n[_AGE + i] = 0
+                mu = max(mu + k[_K.KI] * (lt - lam) * dt, min(mu, mu_meas))
+                n[_N.AGE + i] = 0
             elif lt < lam <= BAND_HI * lt and pushed and force * sg > 0.0:
                 # past the target, short of the peak: the floor holds this much at this slip, and
                 # no more at the target
                 if mu_meas < mu:
                     mu += (mu_meas - mu) * min(1.0, dt / MEASURE_TAU)
-                n[_AGE + i] = 0
-            elif n[_ETK + i] >= EVIDENCE_TICKS and lam < PROBE_BELOW * lt:
+                n[_N.AGE + i] = 0
+            elif n[_N.ETK + i] >= EVIDENCE_TICKS and lam < PROBE_BELOW * lt:
                 # held at its limit clearly below the target: the floor gives more; probe up, the
                 # faster the further below (concave curve: mu(target) <= mu(slip) target / slip)
-                mu += k[_REC] * min(4.0, lt / max(lam, 0.25 * lt)) * dt
-                n[_AGE + i] = 0
+                mu += k[_K.REC] * min(4.0, lt / max(lam, 0.25 * lt)) * dt
+                n[_N.AGE + i] = 0
             if lam <= lt and force * sg > 0.0 and mu_meas > mu:
                 mu = mu_meas   # below the target the floor gave at least this
-                n[_AGE + i] = 0
-        elif lam > lt and (k[_EMODE] == 1.0 or pushed):
+                n[_N.AGE + i] = 0
+        elif lam > lt and (k[_K.EMODE] == 1.0 or pushed):
             # "pi", "pushed-pi": past the target: the floor gives less than this ("pushed-pi":
             # seen on a wheel that pushes; a wheel that carries no force, whose slip reads high
             # while the robot turns, has nothing to say about the floor)
-            mu += k[_KI] * (lt - lam) * dt
-            if (k[_FOLD] > 0.0 and s[_BRK] == 0.0 and n[_ATL + i] != 0 and pushed and force * sg > 0.0
+            mu += k[_K.KI] * (lt - lam) * dt
+            if (k[_K.FOLD] > 0.0 and s[_S.BRK] == 0.0 and n[_N.ATL + i] != 0 and pushed and force * sg > 0.0
                     and mu_meas < mu):
                 # follow_delivered (not while the reference brakes): past the target the rim-speed
                 # loop holds the slip at it, so the slip error the integral learns from stays a
@@ -250,67 +250,67 @@ def _update_core(s, n, k, sl0, sl1, sl2, ax_l, ay_l, f0, f1, f2, has_rim, r0, r1
                 # wheel commanded to its limit delivers past its target is what the floor holds
                 # at it (a wheel commanded below its limit, whose slip reads high while the robot
                 # turns, says nothing)
-                mu += (mu_meas - mu) * min(1.0, dt / k[_FOLD])
-        elif n[_ETK + i] >= EVIDENCE_TICKS and lam < k[_RISE] * lt:
+                mu += (mu_meas - mu) * min(1.0, dt / k[_K.FOLD])
+        elif n[_N.ETK + i] >= EVIDENCE_TICKS and lam < k[_K.RISE] * lt:
             # held at its limit for a while and clearly below the target: the floor gives more;
             # trusted slowly (no faster than recover_rate: the planner's braking depends on it).
             # Near the target is no evidence: a motor that cannot quite deliver looks the same.
-            mu += min(k[_KI] * (k[_RISE] * lt - lam), k[_REC]) * dt
-        elif mu < k[_MUPR] and mu_meas >= PROBE_USAGE * mu and lam < 0.5 * lt:
+            mu += min(k[_K.KI] * (k[_K.RISE] * lt - lam), k[_K.REC]) * dt
+        elif mu < k[_K.MUPR] and mu_meas >= PROBE_USAGE * mu and lam < 0.5 * lt:
             # pushing hard and still below the slip target: probe back up toward the prior
             # (after a wet patch the grip is found again); above the prior only with evidence
-            mu = min(k[_MUPR], mu + k[_REC] * dt)
+            mu = min(k[_K.MUPR], mu + k[_K.REC] * dt)
         # else: no evidence (cruising, standing): the estimate is kept, not forgotten
-        mu = min(k[_MUMAX], max(k[_MUMIN], mu))
-        if mu != s[_MU + i] and k[_HLO] >= 0.0:
+        mu = min(k[_K.MUMAX], max(k[_K.MUMIN], mu))
+        if mu != s[_S.MU + i] and k[_K.HLO] >= 0.0:
             # learnt now, at these loads: the same force with h_cog_min's load transfer
-            nlo = _load_h(k, i, ax_l, ay_l, k[_HLO])
+            nlo = _load_h(k, i, ax_l, ay_l, k[_K.HLO])
             if nlo > 0.0:
-                s[_QLO + i] = Ni / nlo
-        s[_MU + i] = mu
+                s[_S.QLO + i] = Ni / nlo
+        s[_S.MU + i] = mu
         # the rim-speed loop: a wheel past its target has its rim driven back to the target's speed
         dw = 0.0
-        if has_rim and k[_RTAU] > 0.0 and lam > lt:
+        if has_rim and k[_K.RTAU] > 0.0 and lam > lt:
             g = g0 if i == 0 else (g1 if i == 1 else g2)
             rim = r0 if i == 0 else (r1 if i == 1 else r2)
             d = sg if sg != 0.0 else (1.0 if slip > 0.0 else -1.0)
-            err = rim - (g + d * lt * max(abs(g), k[_VEPS]))
+            err = rim - (g + d * lt * max(abs(g), k[_K.VEPS]))
             if err * d > 0.0:
-                dw = -err / k[_RTAU]
-        s[_DW + i] = dw
+                dw = -err / k[_K.RTAU]
+        s[_S.DW + i] = dw
         # episode flags, debounced over 2 ticks like the other slip sources
-        n[_FRUN + i] = n[_FRUN + i] + 1 if abs(slip) > k[_SF] else 0
-        n[_FLG + i] = 1 if n[_FRUN + i] >= 2 else 0
+        n[_N.FRUN + i] = n[_N.FRUN + i] + 1 if abs(slip) > k[_K.SF] else 0
+        n[_N.FLG + i] = 1 if n[_N.FRUN + i] >= 2 else 0
     # one floor until a wheel shows otherwise: a wheel with no fresh evidence of its own is taken to
     # stand on the lowest friction a wheel measured lately, if lower than its own estimate (kept
     # for later): a wheel that brakes may be one that did not push while driving
     floor = math.inf
-    if k[_SHARE] != 0.0:
+    if k[_K.SHARE] != 0.0:
         for i in range(3):
-            if n[_AGE + i] < FRESH_TICKS:
-                floor = min(floor, s[_MU + i])
+            if n[_N.AGE + i] < FRESH_TICKS:
+                floor = min(floor, s[_S.MU + i])
     for i in range(3):
-        mu = s[_MU + i] if n[_AGE + i] < FRESH_TICKS else min(s[_MU + i], floor)
-        s[_MUE + i] = mu
-        s[_MUP + i] = min(mu, s[_MUP + i] + k[_PREL] * dt)
-        sle = s[_SLE + i]
-        cut = k[_KP] * (sle - lt) if sle > lt else 0.0
-        flim = max(k[_MUMIN], mu - cut) * s[_LOAD + i]
-        if k[_SCAP] > 0.0 and sle > k[_SCAP] * lt:
-            flim = min(flim, s[_MUU + i] * s[_LOAD + i])   # what the floor takes now
-        s[_FLIM + i] = flim
+        mu = s[_S.MU + i] if n[_N.AGE + i] < FRESH_TICKS else min(s[_S.MU + i], floor)
+        s[_S.MUE + i] = mu
+        s[_S.MUP + i] = min(mu, s[_S.MUP + i] + k[_K.PREL] * dt)
+        sle = s[_S.SLE + i]
+        cut = k[_K.KP] * (sle - lt) if sle > lt else 0.0
+        flim = max(k[_K.MUMIN], mu - cut) * s[_S.LOAD + i]
+        if k[_K.SCAP] > 0.0 and sle > k[_K.SCAP] * lt:
+            flim = min(flim, s[_S.MUU + i] * s[_S.LOAD + i])   # what the floor takes now
+        s[_S.FLIM + i] = flim
 
 
 @njit
 def _available_h(s, k, ux, uy, h, lo):
-    m, g = k[_MASS], k[_G]
+    m, g = k[_K.MASS], k[_K.G]
     best = math.inf
     for i in range(3):
-        a = _AINV + 3 * i
-        f = abs(k[_FT + 2 * i] * ux + k[_FT + 2 * i + 1] * uy)
+        a = _K.AINV + 3 * i
+        f = abs(k[_K.FT + 2 * i] * ux + k[_K.FT + 2 * i + 1] * uy)
         n0 = k[a] * m * g
         dn = -h * m * (k[a + 1] * ux + k[a + 2] * uy)   # dN_i per m/s^2 along u
-        mu = s[_MUP + i] * (s[_QLO + i] if lo else 1.0)
+        mu = s[_S.MUP + i] * (s[_S.QLO + i] if lo else 1.0)
         den = f - mu * dn
         if den > 1e-9:
             best = min(best, mu * n0 / den)
@@ -319,15 +319,15 @@ def _available_h(s, k, ux, uy, h, lo):
 
 @njit
 def _available_core(s, k, ux, uy):
-    best = _available_h(s, k, ux, uy, k[_H], False)
-    if k[_HLO] >= 0.0:
-        best = min(best, _available_h(s, k, ux, uy, k[_HLO], True))
+    best = _available_h(s, k, ux, uy, k[_K.H], False)
+    if k[_K.HLO] >= 0.0:
+        best = min(best, _available_h(s, k, ux, uy, k[_K.HLO], True))
     return best
 
 
 @njit
 def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
-    s[_BRK] = 1.0 if braking else 0.0   # for follow_delivered (the next update)
+    s[_S.BRK] = 1.0 if braking else 0.0   # for follow_delivered (the next update)
     n = math.hypot(gx, gy)
     if n < 1e-9:
         return a_max
@@ -335,18 +335,18 @@ def _planner_a_max_core(s, k, a_max, gx, gy, phi, braking):
     ux, uy = (c * gx + sn * gy) / n, (-sn * gx + c * gy) / n
     drive = _available_core(s, k, ux, uy)
     avail = _available_core(s, k, -ux, -uy)   # braking
-    if k[_DMARG] > 0.0:
-        s[_ADRV] = drive * k[_DMARG]   # the accelerating phases' own limit
+    if k[_K.DMARG] > 0.0:
+        s[_S.ADRV] = drive * k[_K.DMARG]   # the accelerating phases' own limit
     else:
         avail = min(drive, avail)
-    a = avail * k[_PMARG]
+    a = avail * k[_K.PMARG]
     if braking:
-        # the braking was planned with s[_APLAN]: kept while the wheels can still give it (the
+        # the braking was planned with s[_S.APLAN]: kept while the wheels can still give it (the
         # margin is for this), as a plan finished with less a_max than it started with overshoots
-        a = min(s[_APLAN], avail) if k[_BHOLD] != 0.0 else min(a, s[_APLAN])
-    s[_APLAN] = a
-    if k[_DMARG] <= 0.0:
-        s[_ADRV] = a
+        a = min(s[_S.APLAN], avail) if k[_K.BHOLD] != 0.0 else min(a, s[_S.APLAN])
+    s[_S.APLAN] = a
+    if k[_K.DMARG] <= 0.0:
+        s[_S.ADRV] = a
     return min(a_max, a)
 
 
@@ -372,13 +372,13 @@ def limit_core(s, n, k, ka, ax, ay, al, w0, w1, w2, out, o):
     (3) and the forces (3) into out[o:o+10]."""
     force_limits_core(ka, w0, w1, w2, 0.95, out, o)   # lo, hi: scratch in the output's slots
     lo0, lo1, lo2, hi0, hi1, hi2 = out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5]
-    fl0, fl1, fl2 = s[_FLIM], s[_FLIM + 1], s[_FLIM + 2]
+    fl0, fl1, fl2 = s[_S.FLIM], s[_S.FLIM + 1], s[_S.FLIM + 2]
     up0, up1, up2 = min(fl0, hi0), min(fl1, hi1), min(fl2, hi2)
     dn0, dn1, dn2 = min(fl0, lo0), min(fl1, lo1), min(fl2, lo2)
-    ft0 = k[_FT] * ax + k[_FT + 1] * ay
-    ft1 = k[_FT + 2] * ax + k[_FT + 3] * ay
-    ft2 = k[_FT + 4] * ax + k[_FT + 5] * ay
-    fr0, fr1, fr2 = k[_FR] * al, k[_FR + 1] * al, k[_FR + 2] * al
+    ft0 = k[_K.FT] * ax + k[_K.FT + 1] * ay
+    ft1 = k[_K.FT + 2] * ax + k[_K.FT + 3] * ay
+    ft2 = k[_K.FT + 4] * ax + k[_K.FT + 5] * ay
+    fr0, fr1, fr2 = k[_K.FR] * al, k[_K.FR + 1] * al, k[_K.FR + 2] * al
     sr = _max_scale(0.0, 0.0, 0.0, fr0, fr1, fr2, up0, up1, up2, dn0, dn1, dn2)
     fr0, fr1, fr2 = fr0 * sr, fr1 * sr, fr2 * sr
     sc = _max_scale(fr0, fr1, fr2, ft0, ft1, ft2, up0, up1, up2, dn0, dn1, dn2)
@@ -388,14 +388,14 @@ def limit_core(s, n, k, ka, ax, ay, al, w0, w1, w2, out, o):
         up = up0 if i == 0 else (up1 if i == 1 else up2)
         dn = dn0 if i == 0 else (dn1 if i == 1 else dn2)
         f = fri + sc * fti
-        s[_SIGN + i] = 1.0 if f > 1e-6 else (-1.0 if f < -1e-6 else 0.0)
+        s[_S.SIGN + i] = 1.0 if f > 1e-6 else (-1.0 if f < -1e-6 else 0.0)
         bound = up if f >= 0.0 else dn   # in the direction of the force
         # commanded to the friction limit (not the motor's): then the slip tells about the floor
-        at = abs(f) >= 0.98 * bound and (sc < 1.0 or sr < 1.0) and bound >= 0.999 * s[_FLIM + i]
-        n[_ATL + i] = 1 if at else 0
+        at = abs(f) >= 0.98 * bound and (sc < 1.0 or sr < 1.0) and bound >= 0.999 * s[_S.FLIM + i]
+        n[_N.ATL + i] = 1 if at else 0
         out[o + 4 + i] = bound
         out[o + 7 + i] = f
-        s[_FCMD + i] = f
+        s[_S.FCMD + i] = f
     out[o], out[o + 1], out[o + 2], out[o + 3] = sc * ax, sc * ay, sr * al, sc
 
 
@@ -412,16 +412,16 @@ class WheelTraction:
         self.p, self.alloc, self.dt = p, alloc, dt
         ap = alloc.p
         self.m, self.g = ap.m, g
-        self._s = st = np.zeros(_NS)
-        self._n = np.zeros(_NN, dtype=np.int64)
-        self._n[_AGE:_AGE + 3] = FRESH_TICKS   # no evidence yet
-        st[_MU:_MU + 3] = p.mu_prior
-        st[_MUP:_MUP + 3] = p.mu_prior
-        st[_MUE:_MUE + 3] = p.mu_prior
-        st[_LOAD:_LOAD + 3] = ap.m * g / 3.0
-        st[_APLAN] = math.inf
-        st[_QLO:_QLO + 3] = 1.0
-        st[_ADRV] = math.inf
+        self._s = st = np.zeros(_S.size)
+        self._n = np.zeros(_N.size, dtype=np.int64)
+        self._n[_N.AGE:_N.AGE + 3] = FRESH_TICKS   # no evidence yet
+        st[_S.MU:_S.MU + 3] = p.mu_prior
+        st[_S.MUP:_S.MUP + 3] = p.mu_prior
+        st[_S.MUE:_S.MUE + 3] = p.mu_prior
+        st[_S.LOAD:_S.LOAD + 3] = ap.m * g / 3.0
+        st[_S.APLAN] = math.inf
+        st[_S.QLO:_S.QLO + 3] = 1.0
+        st[_S.ADRV] = math.inf
         self._d = tuple((float(a), float(b)) for a, b in DRIVE_DIRECTIONS)
         # Load model: [1 1 1; p_x; p_y] N = [m g; -h m ax; -h m ay], p_i the wheel positions
         # (p_ix, p_iy) = (R_i d_iy, -R_i d_ix) (as in the plant's moment balance, design.md 4).
@@ -434,40 +434,39 @@ class WheelTraction:
         Mt = alloc.MinvT
         self._ft = [(ap.m * Mt[i][0], ap.m * Mt[i][1]) for i in range(3)]
         self._fr = [ap.J_z * Mt[i][2] for i in range(3)]
-        self._k = np.array([p.slip_target, p.slip_flag, p.kp, p.ki, p.mu_prior, p.mu_min, p.mu_max,
-                            p.recover_rate, p.plan_release, p.plan_margin, p.h_cog, ap.m, g, dt]
-                           + [v for row in self._Ainv for v in row] + [v for f in self._ft for v in f]
-                           + list(self._fr)
-                           + [p.recovery_tau, float(ESTIMATES.index(p.estimate)), float(p.share_floor), slip_v_eps,
-                              float(p.brake_hold), p.h_cog_min, p.drive_margin, p.rise_below,
-                              p.spin_pushed, p.spin_cap, p.follow_delivered], dtype=float)
-        assert self._k.shape[0] == _NK
+        self._k = pack(_K, ST=p.slip_target, SF=p.slip_flag, KP=p.kp, KI=p.ki, MUPR=p.mu_prior, MUMIN=p.mu_min,
+                       MUMAX=p.mu_max, REC=p.recover_rate, PREL=p.plan_release, PMARG=p.plan_margin, H=p.h_cog,
+                       MASS=ap.m, G=g, DT=dt, AINV=[v for row in self._Ainv for v in row],
+                       FT=[v for f in self._ft for v in f], FR=list(self._fr), RTAU=p.recovery_tau,
+                       EMODE=float(ESTIMATES.index(p.estimate)), SHARE=float(p.share_floor), VEPS=slip_v_eps,
+                       BHOLD=float(p.brake_hold), HLO=p.h_cog_min, DMARG=p.drive_margin, RISE=p.rise_below,
+                       SPUSH=p.spin_pushed, SCAP=p.spin_cap, FOLD=p.follow_delivered)
         self._out = np.zeros(10)
 
     # -- views of the state ------------------------------------------------------------------------
-    mu = property(lambda self: self._s[_MU:_MU + 3].tolist(), doc="friction estimate per wheel")
-    mu_eff = property(lambda self: self._s[_MUE:_MUE + 3].tolist(),
+    mu = property(lambda self: self._s[_S.MU:_S.MU + 3].tolist(), doc="friction estimate per wheel")
+    mu_eff = property(lambda self: self._s[_S.MUE:_S.MUE + 3].tolist(),
                       doc="the friction each wheel's limit uses: its own, or the shared floor's if lower")
-    mu_plan = property(lambda self: self._s[_MUP:_MUP + 3].tolist(), doc="the planner's friction per wheel")
-    slip_e = property(lambda self: self._s[_SLE:_SLE + 3].tolist(), doc="slip in the direction of the force")
-    N = property(lambda self: self._s[_LOAD:_LOAD + 3].tolist(), doc="loads (N) of the last update")
-    mu_used = property(lambda self: self._s[_MUU:_MUU + 3].tolist(), doc="|f_i| / N_i delivered")
-    _f_lim = property(lambda self: self._s[_FLIM:_FLIM + 3].tolist())
-    flags = property(lambda self: [bool(v) for v in self._n[_FLG:_FLG + 3]], doc="slip episode per wheel")
-    a_drive = property(lambda self: float(self._s[_ADRV]),
+    mu_plan = property(lambda self: self._s[_S.MUP:_S.MUP + 3].tolist(), doc="the planner's friction per wheel")
+    slip_e = property(lambda self: self._s[_S.SLE:_S.SLE + 3].tolist(), doc="slip in the direction of the force")
+    N = property(lambda self: self._s[_S.LOAD:_S.LOAD + 3].tolist(), doc="loads (N) of the last update")
+    mu_used = property(lambda self: self._s[_S.MUU:_S.MUU + 3].tolist(), doc="|f_i| / N_i delivered")
+    _f_lim = property(lambda self: self._s[_S.FLIM:_S.FLIM + 3].tolist())
+    flags = property(lambda self: [bool(v) for v in self._n[_N.FLG:_N.FLG + 3]], doc="slip episode per wheel")
+    a_drive = property(lambda self: float(self._s[_S.ADRV]),
                        doc="m/s^2, the accelerating phases' limit of the last planner_a_max (drive_margin)")
-    rim_correction = property(lambda self: self._s[_DW:_DW + 3].tolist(),
+    rim_correction = property(lambda self: self._s[_S.DW:_S.DW + 3].tolist(),
                               doc="m/s^2, the rim-speed loop's rim acceleration per wheel (0: inactive)")
 
     def set_slip_target(self, target: float) -> None:
         """The slip target from the next update on (the push mode's; `p.slip_target` otherwise)."""
-        self._k[_ST] = float(target)
+        self._k[_K.ST] = float(target)
 
     # -- loads and friction ------------------------------------------------------------------------
     def loads(self, ax_l: float, ay_l: float) -> list[float]:
         s = self._s.copy()
         _loads(s, self._k, float(ax_l), float(ay_l))
-        return s[_LOAD:_LOAD + 3].tolist()
+        return s[_S.LOAD:_S.LOAD + 3].tolist()
 
     def update(self, slip, a_local, force, rim=None, ground=None) -> None:
         """Per tick, before the planner: slips from the fused observer, the measured local
