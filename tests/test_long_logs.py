@@ -189,6 +189,41 @@ def test_stream_envelope_holds_each_time_bins_extremes_in_any_block_order():
     assert 3500 < len(marks.result()) <= 4001
 
 
+def test_plot_and_compare_memory_does_not_grow_with_the_log(fmus, tmp_path, monkeypatch):
+    """`cosim plot` and `cosim compare` stream the log: the peak of the memory Python and numpy
+    allocate (tracemalloc) for a 40 s run is that of a 4 s run (with compare's segments and its
+    calibration's ticks cut to 2000, so that both logs are several segments and calibration blocks
+    long); the columns in memory were 10x."""
+    import tracemalloc
+
+    from cosim import cli
+    from cosim.analysis import compare
+    from cosim.analysis.log_figures import plot_log
+
+    logs = {}
+    for seconds in (4, 40):
+        logs[seconds] = tmp_path / f"wp{seconds}.mcap"
+        assert cli.main(["run", "wet-patch", "--duration", str(seconds), "--out", str(logs[seconds]), "--quiet"]) == 0
+    monkeypatch.setattr(compare, "SEGMENT", 2000)
+    monkeypatch.setattr(compare, "CAL_MAX_TICKS", 2000)   # the calibration's fit is bounded by it (60 s)
+    monkeypatch.setattr(compare, "CAL_BLOCK", 50)         # ... in blocks that meet every segment
+
+    def peak(fn) -> int:
+        tracemalloc.start()
+        try:
+            fn()
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    jobs = {"plot": lambda log: plot_log(log, tmp_path / "plot.png"),
+            "compare": lambda log: compare.compare_log(log).plots(tmp_path / "figs")}
+    for name, job in jobs.items():
+        job(logs[4])                                  # imports and caches first
+        short, long_ = peak(lambda: job(logs[4])), peak(lambda: job(logs[40]))
+        assert long_ < 1.2 * short + 2e6, (name, short, long_)
+
+
 def test_info_refuses_a_fifo_at_once(tmp_path, small_chunk_log, capsys):
     from cosim.cli import main
 

@@ -296,7 +296,7 @@ class _Joiner:
     def _take(self, topic: str, m: int) -> dict:
         blocks = self.blocks[topic]
         cols = {k: np.concatenate([b[k] for b in blocks]) for k in blocks[0]} if len(blocks) > 1 else blocks[0]
-        rest = {k: v[m:] for k, v in cols.items()}
+        rest = {k: v[m:].copy() for k, v in cols.items()}   # not views: they would keep cols alive
         self.blocks[topic] = [rest] if len(rest["t_ns"]) else []
         self.avail[topic] -= m
         return {k: v[:m] for k, v in cols.items()}
@@ -364,12 +364,13 @@ class _CalibrationData:
         for s, e in self.blocks:
             lo, hi = max(k0, s - FLAG_HALF), min(k1, e + (0 if self.single else CAL_MAX_LAG) + FLAG_HALF)
             if lo < hi:
-                self.flags.append((np.arange(lo, hi), flagged[lo - k0: hi - k0]))
+                # copies: a view would keep the whole segment alive (memory growing with the log)
+                self.flags.append((np.arange(lo, hi), flagged[lo - k0: hi - k0].copy()))
             lo, hi = max(k0, s), min(k1, e + (0 if self.single else CAL_MAX_LAG))
             if lo < hi:
                 sl = slice(lo - k0, hi - k0)
-                cols = {"f": acc["f"][sl], "a": obs["a_local"][sl], "w": obs["phidot"][sl],
-                        "al": obs["phiddot"][sl], "phi": obs["phi"][sl]}
+                cols = {"f": acc["f"][sl].copy(), "a": obs["a_local"][sl].copy(), "w": obs["phidot"][sl].copy(),
+                        "al": obs["phiddot"][sl].copy(), "phi": obs["phi"][sl].copy()}
                 self.data.append((np.arange(lo, hi), cols))
 
     def arrays(self):
@@ -425,7 +426,7 @@ class _VisionNoise:
     def truth(self, t, x, y) -> None:
         if self.tail is not None:
             t, x, y = (np.concatenate([p, q]) for p, q in zip(self.tail, (t, x, y)))
-        self.tail = (t[-self.TAIL:], x[-self.TAIL:], y[-self.TAIL:])
+        self.tail = (t[-self.TAIL:].copy(), x[-self.TAIL:].copy(), y[-self.TAIL:].copy())
         self._interpolate(t, x, y, last=False)
 
     def finish(self) -> np.ndarray | None:
@@ -605,7 +606,7 @@ def compare_log(log: str | Path, segment: int | None = None) -> Comparison:
         dd = (pose[2:] - 2.0 * pose[1:-1] + pose[:-2]) / model.dt ** 2
         c, s_ = np.cos(pose[2:, 2]), np.sin(pose[2:, 2])
         dd_l = np.column_stack([c * dd[:, 0] + s_ * dd[:, 1], -s_ * dd[:, 0] + c * dd[:, 1]])
-        carry["counts"] = full[-2:]
+        carry["counts"] = full[-2:].copy()
         carry["pose"] = tuple(pose_full[-2])
         fa = comp.compensate(acc["f"], obs["phidot"], obs["phiddot"])
         est = {"observer": {"x": obs["a_local"][:, 0], "y": obs["a_local"][:, 1], "phi": obs["phiddot"]},
@@ -650,8 +651,8 @@ def compare_log(log: str | Path, segment: int | None = None) -> Comparison:
                 d = (E[lo:] - T[tr_sl])[all_mask[tr_sl]]
                 lag_sq[a][L] += float(np.dot(d, d))
                 lag_n[a][L] += len(d)
-        carry["lag_true"] = {a: np.concatenate([prev_true[a], truth[a]])[-MAX_LAG:] for a in ("x", "y", "phi")}
-        carry["lag_mask"] = all_mask[-MAX_LAG:]
+        carry["lag_true"] = {a: np.concatenate([prev_true[a], truth[a]])[-MAX_LAG:].copy() for a in ("x", "y", "phi")}
+        carry["lag_mask"] = all_mask[-MAX_LAG:].copy()
         true_slip = np.abs(wh["slip"]).max(axis=1)
         flags = obs["slip_x"].astype(bool) | obs["slip_y"].astype(bool)
         figs.add("slip", "true", t, true_slip)
