@@ -33,6 +33,17 @@ def small_chunk_log(tmp_path_factory, fmus):
     return out
 
 
+@pytest.fixture(scope="module")
+def default_chunk_log(tmp_path_factory, fmus):
+    """A real 1 s x-move run with the writer's default chunks (4 chunks of ~3500 messages)."""
+    from cosim.master import Simulation
+    from cosim.config.scenario import apply_overrides, load
+
+    out = tmp_path_factory.mktemp("long") / "x.mcap"
+    assert Simulation(apply_overrides(load("x-move"), ["duration=1.0"]), out).run().completed
+    return out
+
+
 WANTED = {"/plant/truth": ["x", "ax_local", "vy"], "/plant/wheels": ["slip", "N"],
           "/traction": ["safety_factor", "slip_x"], "/sensors/encoders": ["counts"],
           "/sensors/vision": ["x", "t_taken"], "/observer": ["a_local", "slip_y"]}
@@ -89,29 +100,62 @@ def test_columns_of_other_writers_and_nulls(tmp_path, index, compression):
         read_columns(path, {"/nowhere": ["x"]})
 
 
-@pytest.mark.parametrize("field", ["time", "offset"])
-def test_a_flipped_bit_in_a_message_index_changes_nothing(small_chunk_log, tmp_path, field):
-    """The message index has no CRC: one flipped bit in a message's log time (or its offset) there
-    must not move a point of `cosim plot`'s figures; the times come from the CRC-checked records."""
+def _flip_in_an_index(log: Path, field: str) -> tuple[int, int, str]:
+    """(byte, mask, topic) of one bit to flip in a message index record of `log`: in an entry's
+    log time or offset (far out of the chunk) or in the record's entry length so that it holds
+    entries fewer (/plant/truth), or in an offset so that it points at another message of the
+    channel (searched for among WANTED's topics in the real log)."""
+    import struct
+
     from mcap.reader import make_reader
 
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    ids = {c.topic: c.id for c in summary.channels.values()}
+    raw = log.read_bytes()
+    chunks = summary.chunk_indexes
+    # the index record: opcode, length (u64), channel (u16), entries length (u32), then
+    # (log time, offset) pairs of 8 bytes each
+    for topic in ["/plant/truth", *WANTED]:
+        for ci in chunks[len(chunks) // 2:] + chunks[:len(chunks) // 2]:
+            rec = ci.message_index_offsets.get(ids[topic])
+            if rec is None:
+                continue
+            (body,) = struct.unpack_from("<I", raw, rec + 11)
+            if field in ("time", "offset"):
+                return rec + 15 + (0 if field == "time" else 8) + 2, 0x10, topic
+            if field == "entries":
+                bit = next(b for b in range(4, 32) if body >> b & 1)
+                return rec + 11 + bit // 8, 1 << bit % 8, topic
+            offsets = np.frombuffer(raw, dtype="<u8", count=body // 8, offset=rec + 15)[1::2].tolist()
+            others = set(offsets)
+            for i, o in enumerate(offsets):
+                for bit in range(24):
+                    if o ^ (1 << bit) in others:
+                        return rec + 15 + 16 * i + 8 + bit // 8, 1 << bit % 8, topic
+    raise AssertionError(f"no flip of kind {field} in {log}")
+
+
+@pytest.mark.parametrize("field", ["time", "offset", "offset onto another message", "entries"])
+def test_a_flipped_bit_in_a_message_index_changes_nothing(small_chunk_log, default_chunk_log, tmp_path, field):
+    """The message index has no CRC: one flipped bit in a message's log time (or its offset) there
+    must not move a point of `cosim plot`'s figures; the times come from the CRC-checked records.
+    An offset flipped onto another message of the channel (found in the real log: 12 of 561,680
+    single-bit flips of a 1 s log's offsets do) or an entry length flipped to fewer entries would
+    repeat or leave out messages: the index must account for the chunk's messages exactly, else
+    the chunk is scanned."""
     from cosim.logging.columns import read_columns
 
-    with open(small_chunk_log, "rb") as f:
-        summary = make_reader(f).get_summary()
-    truth = next(c.id for c in summary.channels.values() if c.topic == "/plant/truth")
-    ci = summary.chunk_indexes[len(summary.chunk_indexes) // 2]
-    # the index record of /plant/truth: opcode, length, channel (u16), entries length (u32), then
-    # (log time, offset) pairs of 8 bytes each; flip a bit of the first entry's time or offset
-    at = ci.message_index_offsets[truth] + 9 + 2 + 4 + (0 if field == "time" else 8)
-    data = bytearray(small_chunk_log.read_bytes())
-    data[at + 2] ^= 0x10
+    log = default_chunk_log if field == "offset onto another message" else small_chunk_log
+    at, mask, topic = _flip_in_an_index(log, field)
+    data = bytearray(log.read_bytes())
+    data[at] ^= mask
     flipped = tmp_path / "flipped.mcap"
     flipped.write_bytes(bytes(data))
-    want = {"/plant/truth": ["x", "vx"]}
-    a, b = read_columns(small_chunk_log, want), read_columns(flipped, want)
-    for k in ("t", "x", "vx"):
-        assert np.array_equal(a["/plant/truth"][k], b["/plant/truth"][k]), k
+    want = {topic: WANTED[topic]}
+    a, b = read_columns(log, want)[topic], read_columns(flipped, want)[topic]
+    for k in ("t", *WANTED[topic]):
+        assert np.array_equal(a[k], b[k]), k
 
 
 def test_envelope_keeps_every_extreme():

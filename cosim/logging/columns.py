@@ -281,35 +281,68 @@ def _decode_chunk(data: bytes, index: bytes, ci, sinks: dict[int, _Sink], path) 
         pos += 9 + rlen
 
 
+def _index_records(index: bytes, ci) -> dict[int, tuple[int, int]] | None:
+    """{channel: (where its entries start in `index`, how many)} for a chunk's message index
+    records, or None unless they are whole MessageIndex records that tile the chunk's message index
+    exactly, one per channel, at the offsets the (CRC-covered) chunk index gives. A flipped bit in
+    a record's length or entry count breaks the tiling (messages would otherwise be left out)."""
+    recs: dict[int, tuple[int, int]] = {}
+    pos, end = 0, len(index)
+    while pos < end:
+        if pos + 15 > end:
+            return None
+        op, rlen = _RECORD_HEAD.unpack_from(index, pos)
+        channel, body_len = struct.unpack_from("<HI", index, pos + 9)
+        if (op != _OP_MESSAGE_INDEX or rlen != 6 + body_len or body_len % 16 or pos + 15 + body_len > end
+                or channel in recs):
+            return None
+        recs[channel] = (pos + 15, body_len // 16)
+        pos += 15 + body_len
+    base = ci.chunk_start_offset + ci.chunk_length
+    if {c: o - base for c, o in ci.message_index_offsets.items()} != {c: s - 15 for c, (s, _) in recs.items()}:
+        return None
+    return recs
+
+
 def _indexed(data: bytes, index: bytes, ci, wanted: list[int]) -> dict | None:
     """{channel: (log times, payloads)} through the message index, or None if the index does not
-    point at whole message records of its channel."""
-    view = memoryview(data)
+    account for the chunk's messages exactly: every entry of every channel must point at a whole
+    message record of its channel, and no two records may overlap (an offset with a flipped bit
+    that lands on another message of its channel, or inside one, would repeat one message and
+    leave out another)."""
+    recs = _index_records(index, ci)
+    if recs is None:
+        return None
+    if not recs:
+        return {}
     raw_bytes = np.frombuffer(data, dtype=np.uint8)
-    base = ci.chunk_start_offset + ci.chunk_length
+    channels = list(recs)
+    offsets = np.concatenate([np.frombuffer(index, dtype="<u8", count=2 * n, offset=at)[1::2]
+                              for at, n in recs.values()]).astype(np.int64)
+    owner = np.repeat(np.array(channels, dtype=np.int64), [n for _, n in recs.values()])
+    if not len(offsets):
+        return {cid: ([], []) for cid in wanted}
+    if int(offsets.min()) < 0 or int(offsets.max()) + 31 > len(data):
+        return None
+    # A message record: opcode, length (u64), channel (u16), sequence (u32), log time (u64),
+    # publish time, data. Gathered by numpy for all of them at once, from the checked chunk.
+    head = raw_bytes[offsets[:, None] + _HEAD_BYTES]
+    lengths = head[:, 1:9].copy().view("<u8")[:, 0]
+    if np.any(head[:, 0] != _OP_MESSAGE) or np.any(lengths > len(data)):
+        return None
+    ends = offsets + 9 + lengths.astype(np.int64)
+    if np.any(ends > len(data)) or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != owner):
+        return None
+    order = np.argsort(offsets, kind="stable")
+    if np.any(ends[order[:-1]] > offsets[order[1:]]):
+        return None
+    times = head[:, 15:23].copy().view("<u8")[:, 0]
+    view = memoryview(data)
     out = {}
     for cid in wanted:
-        at = ci.message_index_offsets[cid] - base
-        if at < 0 or at + 15 > len(index):
-            return None
-        op, _ = _RECORD_HEAD.unpack_from(index, at)
-        channel, body_len = struct.unpack_from("<HI", index, at + 9)
-        if op != _OP_MESSAGE_INDEX or channel != cid or at + 15 + body_len > len(index) or body_len % 16:
-            return None
-        pairs = np.frombuffer(index, dtype="<u8", count=body_len // 8, offset=at + 15).reshape(-1, 2)
-        # A message record: opcode, length (u64), channel (u16), sequence (u32), log time (u64),
-        # publish time, data. Gathered by numpy for all of them at once, from the checked chunk.
-        offsets = pairs[:, 1].astype(np.int64)
-        if len(offsets) and (int(offsets.min()) < 0 or int(offsets.max()) + 31 > len(data)):
-            return None
-        head = raw_bytes[offsets[:, None] + _HEAD_BYTES]
-        lengths = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-        ends = offsets + 9 + lengths
-        if (len(offsets) and (np.any(head[:, 0] != _OP_MESSAGE) or np.any(ends > len(data))
-                              or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid))):
-            return None
-        times = head[:, 15:23].copy().view("<u8")[:, 0]
-        out[cid] = (times.tolist(), [view[o: e] for o, e in zip((offsets + 31).tolist(), ends.tolist())])
+        sel = np.flatnonzero(owner == cid)
+        out[cid] = (times[sel].tolist(),
+                    [view[o: e] for o, e in zip((offsets[sel] + 31).tolist(), ends[sel].tolist())])
     return out
 
 
