@@ -36,3 +36,16 @@ def builtin_logs(tmp_path_factory, fmus):
         assert summary.completed, (name, summary.error)
         logs[name] = path
     return logs
+
+
+def pytest_configure(config):
+    """`cosim` keeps a stop signal it was started ignoring (cosim.run.signals.inherit), as programs
+    do; a pytest started so (`nohup make test`, a background job of a script) would hand SIG_IGN to
+    every `cosim` process the signal tests start. A handler that does nothing ignores the signal
+    here as well, and exec resets it to the default in the children."""
+    import signal
+
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) == signal.SIG_IGN:
+            signal.signal(sig, lambda *_: None)

@@ -315,3 +315,42 @@ def test_a_ctrl_c_that_library_code_drops_still_stops_the_run(tmp_path, fmus):
     assert lines[0] == "after __del__: SIGINT" and "Exception ignored in: <function Finalized" not in r.stderr
     assert lines[1] == "dropped: True"
     assert lines[2].startswith("run: SIGINT 0.0 ") and int(lines[2].split()[-1]) > 0, r.stdout
+
+
+@pytest.mark.parametrize("ignored, stopper, how", [(signal.SIGHUP, signal.SIGINT, "nohup"),
+                                                   (signal.SIGINT, signal.SIGTERM, "background job of sh")])
+def test_a_stop_signal_the_run_was_started_ignoring_stays_ignored(tmp_path, fmus, ignored, stopper, how):
+    """SIG_IGN survives exec, and programs keep it: `nohup cosim run ...` must go on when the
+    terminal closes (SIGHUP; it was stopped with exit 129), and a background job of a shell script
+    without job control at a Ctrl-C (SIGINT). The ignored signal, sent while the run goes, does
+    nothing (the log still grows after it); the next stop signal stops it with a finalized log."""
+    import shutil
+
+    out = tmp_path / "ignoring.mcap"
+    partial = out.with_name(out.name + ".partial")
+    if how == "nohup" and shutil.which("nohup"):
+        cmd = ["nohup", sys.executable, "-m", "cosim.cli"]
+        kw = {}
+    else:   # what sh does for `cosim run ... &`, and nohup for SIGHUP
+        cmd = [sys.executable, "-m", "cosim.cli"]
+        kw = {"preexec_fn": lambda: signal.signal(ignored, signal.SIG_IGN)}
+    proc = subprocess.Popen([*cmd, "run", "x-move", "--duration", "30", "--out", str(out), "--quiet"], cwd=ROOT,
+                            env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, **kw)
+
+    def size_grows_past(n: int) -> int:
+        while True:
+            assert proc.poll() is None, proc.stderr.read()
+            size = partial.stat().st_size if partial.exists() else 0
+            if size > n:
+                return size
+            time.sleep(0.02)
+
+    size = size_grows_past(0)          # the run has started writing its log
+    proc.send_signal(ignored)
+    size_grows_past(size)              # ... and goes on after the ignored signal
+    proc.send_signal(stopper)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + int(stopper), (proc.returncode, err)
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"cosim: interrupted by {signal.Signals(stopper).name} at ") and "log finalized" in line
+    assert log_summary(out).message_count > 0

@@ -20,6 +20,7 @@ from cosim.run import signals as _signals
 if sys.argv[0] in ("-m",) or sys.argv[0].rsplit("/", 1)[-1] == "cosim":
     # handlers in place at once, but only recording until main() is inside its try (a signal during
     # the imports below would otherwise raise outside it, with a traceback)
+    _signals.inherit()   # a signal the process was started ignoring (nohup: SIGHUP) stays ignored
     _signals.install(defer=True)
 
 import argparse  # noqa: E402

@@ -34,7 +34,10 @@ class DeferredInterrupts:
         if threading.current_thread() is not threading.main_thread() or self._previous:
             return self
         for s in _SIGNALS:
-            self._previous[s] = signal.signal(s, self._handler)
+            # an ignored signal stays so (nohup's SIGHUP, a sweep worker's SIGINT): no handler,
+            # so the watchdog's wakeup fd never hears of it either
+            if signal.getsignal(s) != signal.SIG_IGN:
+                self._previous[s] = signal.signal(s, self._handler)
         return self
 
     def restore(self) -> None:

@@ -10,6 +10,10 @@ process that hangs). It never raises inside an import (module code or importlib'
 interrupted numpy import can crash the process at exit): there the signal is sent again 20 ms
 later. At the very end, `quiet()` ignores stop signals (CPython would put back their default action
 while it finalizes). `deferred()` records signals only, for a block of code of one's own.
+
+A stop signal the process was started ignoring stays ignored (`inherit()`, at the entry point):
+`nohup cosim run ...` goes on when the terminal closes (SIGHUP), and so does a background job of a
+shell script with no job control at a Ctrl-C (SIGINT), as with any other program.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ class _State:
     received: int | None = None   # the first stop signal seen (None: none yet)
     depth = 0                     # > 0 while deferred
     raised = False                # the CLI's handler raises at most once
+    ignored: frozenset = frozenset()   # stop signals the process was started ignoring (inherit())
 
 
 _state = _State()
@@ -99,6 +104,14 @@ def swallowed() -> int | None:
     return _state.received if _state.raised else None
 
 
+def inherit() -> None:
+    """At the process's entry point, before `install`: the stop signals it was started ignoring
+    (SIG_IGN survives exec: `nohup` ignores SIGHUP, a shell without job control ignores SIGINT in
+    a background job) stay ignored; `install` leaves them alone."""
+    if threading.current_thread() is threading.main_thread():
+        _state.ignored = frozenset(s for s in STOP_SIGNALS if signal.getsignal(s) == signal.SIG_IGN)
+
+
 def install(defer: bool = False, keep: bool = False) -> dict:
     """The CLI's handlers for SIGINT, SIGTERM and SIGHUP (main thread only; else a no-op); a fresh
     state (keep: the signals received so far are kept). defer: only record signals until `go()`.
@@ -111,7 +124,8 @@ def install(defer: bool = False, keep: bool = False) -> dict:
     extra = (signal.SIGXFSZ,) if hasattr(signal, "SIGXFSZ") else ()
     previous = {sig: signal.getsignal(sig) for sig in (*STOP_SIGNALS, *extra)}
     for sig in STOP_SIGNALS:
-        signal.signal(sig, _handler)
+        if sig not in _state.ignored:
+            signal.signal(sig, _handler)
     if extra:
         # `ulimit -f`: a write past the file-size limit fails with EFBIG (a clear "log: cannot write"
         # and a finalized log) instead of the default action, killing the process.
