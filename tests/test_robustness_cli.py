@@ -183,9 +183,25 @@ def test_recover_of_a_directory_or_an_unreadable_file_is_bad_input(tmp_path, run
     locked.write_bytes(b"\x89MCAP0\r\n")
     locked.chmod(0)
     try:
-        if os.access(locked, os.R_OK):   # root reads anything: nothing to test there
-            pytest.skip("running as root: every file is readable")
-        _one_error(*_main("recover", str(locked)), "cannot read")
+        if not os.access(locked, os.R_OK):
+            _one_error(*_main("recover", str(locked)), "cannot read")
+            return
+        # root reads anything: a `cosim` process without the capabilities that let it
+        # (util-linux setpriv drops them from its bounding set) is refused the file as a user is
+        import shutil
+        import subprocess
+        import sys
+
+        setpriv = shutil.which("setpriv")
+        if setpriv is None:
+            pytest.skip("running as root without setpriv: every file is readable")
+        drop = "-dac_override,-dac_read_search"
+        r = subprocess.run([setpriv, f"--inh-caps={drop}", f"--bounding-set={drop}", sys.executable, "-m",
+                            "cosim.cli", "recover", str(locked)], capture_output=True, text=True, timeout=120,
+                           env={**os.environ, "PYTHONPATH": os.path.dirname(os.path.dirname(os.path.abspath(__file__)))})
+        if "Operation not permitted" in r.stderr and "setpriv" in r.stderr:
+            pytest.skip(f"setpriv cannot drop capabilities here: {r.stderr.strip()}")
+        _one_error(r.returncode, r.stderr, "cannot read", "Permission denied")
     finally:
         locked.chmod(0o644)
 
