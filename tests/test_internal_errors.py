@@ -123,3 +123,19 @@ def test_live_at_the_smallest_speed_stops_cleanly(tmp_path, fmus):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130 and "Traceback" not in err and "internal error" not in err, err
     assert "log finalized" in err.strip().splitlines()[-1]
+
+
+def test_a_figure_onto_a_full_filesystem_leaves_no_half_written_png(tmp_path, small_fs, fmus):
+    """`plot --out` and `compare --out` onto a real tmpfs that fills during the write: one line,
+    exit 2, and no truncated PNG (plot left a 0-byte file, compare a cut-off one); a figure that
+    was at the path stays as it was."""
+    log = tmp_path / "f.mcap"
+    assert _main("run", "x-move", "--duration", "0.3", "--out", log, "--quiet")[0] == 0
+    old = small_fs / "p.png"
+    old.write_bytes(b"an older figure")
+    free = os.statvfs(small_fs).f_bavail * os.statvfs(small_fs).f_frsize
+    (small_fs / "filler").write_bytes(b"\0" * (free - 40_000))   # a figure is ~100 kB
+    _one_error(*_main("plot", log, "--out", old), f"--out: cannot write {old}: No space left on device")
+    assert old.read_bytes() == b"an older figure"
+    _one_error(*_main("compare", log, "--out", small_fs / "cmp"), "No space left on device")
+    assert sorted(p.name for p in small_fs.rglob("*") if p.is_file()) == ["filler", "p.png"]
