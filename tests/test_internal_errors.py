@@ -125,17 +125,20 @@ def test_live_at_the_smallest_speed_stops_cleanly(tmp_path, fmus):
     assert "log finalized" in err.strip().splitlines()[-1]
 
 
-def test_a_figure_onto_a_full_filesystem_leaves_no_half_written_png(tmp_path, small_fs, fmus):
-    """`plot --out` and `compare --out` onto a real tmpfs that fills during the write: one line,
-    exit 2, and no truncated PNG (plot left a 0-byte file, compare a cut-off one); a figure that
-    was at the path stays as it was."""
+def test_outputs_onto_a_full_filesystem_leave_no_half_written_file(tmp_path, small_fs, fmus):
+    """`plot --out`, `compare --out`, `export-ssp` and `layout --out` onto a real tmpfs that fills
+    during the write: one line, exit 2, and no truncated file (plot left a 0-byte PNG, compare and
+    export-ssp cut-off ones); a file that was at the path stays as it was."""
     log = tmp_path / "f.mcap"
     assert _main("run", "x-move", "--duration", "0.3", "--out", log, "--quiet")[0] == 0
-    old = small_fs / "p.png"
-    old.write_bytes(b"an older figure")
-    free = os.statvfs(small_fs).f_bavail * os.statvfs(small_fs).f_frsize
-    (small_fs / "filler").write_bytes(b"\0" * (free - 40_000))   # a figure is ~100 kB
-    _one_error(*_main("plot", log, "--out", old), f"--out: cannot write {old}: No space left on device")
-    assert old.read_bytes() == b"an older figure"
+    olds = {name: small_fs / name for name in ("p.png", "a.ssp", "l.json")}
+    for path in olds.values():
+        path.write_bytes(b"an older file")
+    st = os.statvfs(small_fs)
+    (small_fs / "filler").write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 4096))   # one block left
+    _one_error(*_main("plot", log, "--out", olds["p.png"]), f"--out: cannot write {olds['p.png']}: No space left")
     _one_error(*_main("compare", log, "--out", small_fs / "cmp"), "No space left on device")
-    assert sorted(p.name for p in small_fs.rglob("*") if p.is_file()) == ["filler", "p.png"]
+    _one_error(*_main("export-ssp", "--scenario", "x-move", olds["a.ssp"]), "No space left on device")
+    _one_error(*_main("layout", log, "--out", olds["l.json"]), "No space left on device")
+    assert all(path.read_bytes() == b"an older file" for path in olds.values())
+    assert sorted(p.name for p in small_fs.rglob("*") if p.is_file()) == ["a.ssp", "filler", "l.json", "p.png"]

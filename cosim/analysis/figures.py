@@ -1,17 +1,16 @@
 """Writing a matplotlib figure to a file so that a failed write is an error: the PNG is drawn in
 memory, then written and flushed through an unbuffered file whose every error is raised (matplotlib
 writing to the path itself lost the error of a full device: `cosim plot LOG --out /dev/full` said
-"wrote /dev/full", exit 0). A regular file is written beside the path and renamed onto it, so a
-write that fails (a full disk) leaves no half-written PNG and keeps the file that was there."""
+"wrote /dev/full", exit 0). A file is written beside the path and renamed onto it (cosim.outfile), so
+a write that fails (a full disk) leaves no half-written PNG and keeps the file that was there."""
 
 from __future__ import annotations
 
-import contextlib
 import io
-import os
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.outfile import replacing
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110, what: str = "--out") -> Path:
@@ -27,24 +26,10 @@ def save_figure(fig, path: str | Path, dpi: int = 110, what: str = "--out") -> P
     finally:
         plt.close(fig)
     data = memoryview(buf.getbuffer())
-    # a device (/dev/stdout, /dev/full) or a link is written as it is; a file through a temporary
-    direct = path.is_symlink() or (path.exists() and not path.is_file())
-    tmp = path if direct else path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            with open(tmp, "wb", buffering=0) as f:
-                while data:
-                    data = data[f.write(data):]
-                if not direct:
-                    os.fsync(f.fileno())
-            if not direct:
-                os.replace(tmp, path)
-        except BaseException:
-            if not direct:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
-            raise
+        with replacing(path) as target, open(target, "wb", buffering=0) as f:
+            while data:
+                data = data[f.write(data):]
     except OSError as exc:
         raise CosimError(f"{what}: cannot write {path}: {exc.strerror or exc}") from None
     return path

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.outfile import replacing
 
 
 def cmd_layout(args) -> int:
@@ -24,7 +25,8 @@ def cmd_layout(args) -> int:
     if out.resolve() == src.resolve():
         raise CosimError(f"--out: {out} is the log itself; choose another file")
     try:
-        out.write_text(layout.layout_text(variant))
+        with replacing(out) as target:   # whole or not at all (a full disk)
+            target.write_text(layout.layout_text(variant))
     except OSError as exc:
         raise CosimError(f"--out: cannot write {out}: {exc.strerror or exc}") from None
     n = len(layout.panels(variant))

@@ -17,6 +17,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from cosim.errors import CosimError
+from cosim.outfile import replacing
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -139,8 +140,8 @@ def export_ssp(out: str | Path, sc, fmu_paths: dict[str, Path]) -> Path:
     ssd = system_structure(sc.name, f"turtle-cosim FMU system, scenario {sc.name}: {sc.description}",
                            INSTANCES, CONNECTIONS, sc.duration_s)
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        # written whole or not at all: a full disk leaves no cut-off archive
+        with replacing(out) as target, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
             z.writestr("resources/parameters.ssv", parameter_set(sc.name, params))
             for model in sorted({_model(i) for i in INSTANCES}):
