@@ -18,8 +18,16 @@ def x_move(fmus, tmp_path_factory):
     return _run(tmp_path_factory, "x-move", "--duration", "2")
 
 
+def _blas_threads() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [i["num_threads"] for i in threadpool_info() if i.get("user_api") == "blas"]
+
+
 def test_observer_beats_double_differencing_tenfold_and_figures_are_written(x_move, tmp_path, capsys):
+    before = _blas_threads()
     assert cli.main(["compare", str(x_move), "--out", str(tmp_path / "figs")]) == 0
+    assert _blas_threads() == before   # compare's one BLAS thread is its own; the caller's setting is back
     out = capsys.readouterr().out
     assert "double diff / observer RMS" in out and "false alarms" in out
     pngs = sorted(p.name for p in (tmp_path / "figs").glob("*.png"))

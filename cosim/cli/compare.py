@@ -9,7 +9,27 @@ from cosim.analysis.compare import compare_log
 from cosim.errors import CosimError
 
 
+def _one_blas_thread():
+    """One BLAS thread while comparing: the lag search's ~180 dot products a segment, each split
+    over OpenBLAS's spinning threads, took 3x the CPU of the whole comparison on 2 busy cores (a
+    10-minute log: 93 s instead of 29 s); single-threaded they cost microseconds. The caller's
+    setting is put back after (cli.main from a script or a test)."""
+    try:
+        from threadpoolctl import threadpool_limits
+
+        return threadpool_limits(1, user_api="blas")
+    except Exception:  # noqa: BLE001 - only a speed-up
+        import contextlib
+
+        return contextlib.nullcontext()
+
+
 def cmd_compare(args) -> int:
+    with _one_blas_thread():
+        return _compare(args)
+
+
+def _compare(args) -> int:
     try:
         cmp_ = compare_log(args.log)
         table = cmp_.table()
