@@ -1,5 +1,5 @@
 """Long logs: wall time, CPU time and peak memory of `cosim info`, `cosim plot` and `cosim compare`
-on a 10-minute log (issue 13: they must stay under 30 s and 500 MB).
+on a 10-minute log (issue 13: under 30 s; issue 21: at most 400 MB at any length, `--minutes 30`).
 
     .venv/bin/python benchmarks/bench_long_log.py                 # runs `cosim run sprint --duration 600` first (~2 min)
     .venv/bin/python benchmarks/bench_long_log.py --log LONG.mcap # reuse a log
@@ -54,7 +54,11 @@ def main() -> None:
             ("compare", ["compare", str(log), "--out", str(work / "compare")])]
     for name, cmd in rows:
         wall, cpu, rss, _ = measure(cmd)
-        verdict = "ok" if wall < 30 and rss < 500 else ("CPU ok, machine loaded" if cpu < 30 and rss < 500 else "TOO SLOW/BIG")
+        verdict = f"memory {'ok' if rss <= 400 else 'TOO BIG'}"
+        if not args.log:   # the time target is 30 s per 10 simulated minutes
+            scale = 10.0 / args.minutes
+            verdict += ", time " + ("ok" if wall * scale < 30 else
+                                    "CPU ok, machine loaded" if cpu * scale < 30 else "SLOW")
         print(f"cosim {name:8s} {wall:6.1f} s wall, {cpu:6.1f} s CPU, {rss:6.0f} MB peak   [{verdict}]")
     print(f"(outputs in {work})")
 
