@@ -57,7 +57,7 @@ def _one_line(stderr: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("sig, times, isolate", [("SIGINT", 1, False), ("SIGTERM", 1, True),
+@pytest.mark.parametrize("sig, times, isolate", [("SIGINT", 1, False), ("SIGINT", 3, False), ("SIGTERM", 1, True),
                                                  ("SIGHUP", 2, False)])
 def test_a_hanging_fmu_is_ended_by_a_stop_signal(bad_plant, tmp_path, sig, times, isolate):
     marker, out = tmp_path / "hanging", tmp_path / "run.mcap"
