@@ -1,15 +1,16 @@
 """Writing a matplotlib figure to a file so that a failed write is an error: the PNG is drawn in
 memory, then written and flushed through an unbuffered file whose every error is raised (matplotlib
 writing to the path itself lost the error of a full device: `cosim plot LOG --out /dev/full` said
-"wrote /dev/full", exit 0)."""
+"wrote /dev/full", exit 0). A file is written beside the path and renamed onto it (cosim.run.output.replacing), so
+a write that fails (a full disk) leaves no half-written PNG and keeps the file that was there."""
 
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.run.output import replacing
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110, what: str = "--out") -> Path:
@@ -24,14 +25,11 @@ def save_figure(fig, path: str | Path, dpi: int = 110, what: str = "--out") -> P
         fig.savefig(buf, dpi=dpi, format="png")
     finally:
         plt.close(fig)
+    data = memoryview(buf.getbuffer())
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb", buffering=0) as f:
-            data = memoryview(buf.getbuffer())
+        with replacing(path) as target, open(target, "wb", buffering=0) as f:
             while data:
                 data = data[f.write(data):]
-            if path.is_file():
-                os.fsync(f.fileno())
     except OSError as exc:
         raise CosimError(f"{what}: cannot write {path}: {exc.strerror or exc}") from None
     return path
