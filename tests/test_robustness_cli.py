@@ -202,3 +202,13 @@ def test_a_symlinked_lock_file_is_refused_and_its_target_untouched(tmp_path, fmu
     _one_error(*_main("run", "x-move", "--duration", "0.01", "--out", str(out)), "symbolic link")
     assert precious.read_text() == "keep me\n"
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["run", "\0"], ["info", "\0"], ["recover", "\0"], ["compare", "a\0b"],
+                                  ["run", "x-move", "--out", "x\0.mcap"], ["sweep", "\0"]])
+def test_a_nul_character_in_an_argument_is_one_line_exit_2(argv, tmp_path, monkeypatch):
+    """A script calling cosim.cli.main can pass what no shell can (the fuzz found ValueError:
+    embedded null byte as an internal error in info, recover and the scenario loader)."""
+    monkeypatch.chdir(tmp_path)
+    _one_error(*_main(*argv), "holds a NUL character")
+    assert list(tmp_path.iterdir()) == []

@@ -113,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     try:
         _signals.go()   # from here a stop signal raises (once); one that came already raises now
+        if argv is not None:   # (a process's own arguments cannot hold one: only a caller's list can)
+            bad = next((a for a in argv if isinstance(a, str) and "\0" in a), None)
+            if bad is not None:
+                raise CosimError(f"argument {bad!r}: holds a NUL character (no file name or value can)")
         parser = build_parser()
         args = parser.parse_args(argv)
         for name in ("out", "log", "storage", "logs"):   # an empty path: never "the default" silently

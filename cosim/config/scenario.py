@@ -242,6 +242,8 @@ def load(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name (`wet-patch`) or a TOML file by path."""
     p = Path(name_or_path)
     source = str(name_or_path)
+    if "\0" in source:   # no file name holds one (os.stat: ValueError)
+        raise CosimError(f"scenario {source!r}: not a file name (a NUL character)")
     try:
         os.stat(p)
     except FileNotFoundError:
