@@ -94,31 +94,38 @@ def _loss_while_accelerating():
     return from_dict(d, "loss-accel-0.85")
 
 
-def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus):
+@pytest.fixture(scope="module")
+def loss_default(fmus):
+    """That run with the defaults (brake_slip_target and follow_delivered off), for both tests below."""
+    return Simulation(_loss_while_accelerating(), None, fmu_paths=fmus).run()
+
+
+def _with(option: str, fmus):
+    return Simulation(override(_loss_while_accelerating(), [option]), None, fmu_paths=fmus).run()
+
+
+def _stops_shorter(on, off) -> None:
+    assert on.time_to_target_s is not None and off.time_to_target_s is not None
+    assert on.overshoot_m < 0.7 * off.overshoot_m
+    assert on.time_to_target_s < off.time_to_target_s
+    assert on.longest_spin_s <= 0.05
+
+
+def test_braking_at_the_peak_slip_stops_shorter_after_a_grip_loss(fmus, loss_default):
     """The sprint on mu.c1 = 0.85 with the whole floor at x0.4 from 0.5 s (while accelerating): the
     braking is planned with the friction learnt at the slip target 0.10 (95 % of the peak), which
     the wheels then cannot quite give, and each re-plan stops later. Braking at the peak's slip
     (traction.brake_slip_target 0.15) gives the plan its grip: seed 1 overshoots 124 mm at 0.10, 70 mm
     at 0.15 (the causal bound's own overshoot is 0)."""
-    sc = _loss_while_accelerating()
-    res = {v: Simulation(override(sc, [f"traction.brake_slip_target={v}"]), None, fmu_paths=fmus).run()
-           for v in (0.0, 0.15)}
-    assert res[0.15].time_to_target_s is not None and res[0.0].time_to_target_s is not None
-    assert res[0.15].overshoot_m < 0.7 * res[0.0].overshoot_m
-    assert res[0.15].time_to_target_s < res[0.0].time_to_target_s
-    assert res[0.15].longest_spin_s <= 0.05
+    _stops_shorter(_with("traction.brake_slip_target=0.15", fmus), loss_default)
 
 
-def test_the_estimate_that_follows_the_delivered_grip_plans_a_braking_it_can_make(fmus):
+def test_the_estimate_that_follows_the_delivered_grip_plans_a_braking_it_can_make(fmus, loss_default):
     """The same grip loss: wheel 2 is held at the slip target by the rim-speed loop, so the integral
     sees a slip error of a few thousandths and its estimate stays at ~0.34 while it delivers ~0.30
     (seed 1, 1.0-1.4 s); the braking planned on it overshoots 124 mm. With traction.follow_delivered
     the estimate of a wheel commanded to its limit follows what it delivers past its target (not while
     the reference brakes): 62 mm, and the target is reached sooner."""
-    sc = _loss_while_accelerating()
-    res = {v: Simulation(override(sc, [f"traction.follow_delivered={v}"]), None, fmu_paths=fmus).run()
-           for v in (0.0, 0.05)}
-    assert res[0.05].time_to_target_s is not None and res[0.0].time_to_target_s is not None
-    assert res[0.05].overshoot_m < 0.7 * res[0.0].overshoot_m
-    assert res[0.05].time_to_target_s < res[0.0].time_to_target_s
-    assert res[0.05].longest_spin_s <= 0.05 and res[0.05].max_lateral_m < 0.02
+    on = _with("traction.follow_delivered=0.05", fmus)
+    _stops_shorter(on, loss_default)
+    assert on.max_lateral_m < 0.02

@@ -63,15 +63,12 @@ class RunLog:
         self._scene_target = None
 
     def _unencodable(self, t_ns: int, exc: TypeError):
-        import orjson
-
-        from cosim.logging.writer import _DUMPS_OPTIONS
+        """The tick's writer failed to encode: the topic named by encoding each message as
+        McapLog.write does (which raises the CosimError), else the writer's own error."""
+        from cosim.logging.writer import encode_payload
 
         for topic, msg in self.messages(t_ns):
-            try:
-                orjson.dumps(msg, option=_DUMPS_OPTIONS)
-            except TypeError as e:
-                raise CosimError(f"{topic}: payload cannot be encoded as JSON: {e}") from None
+            encode_payload(topic, msg)
         raise exc
 
     def topics(self) -> list[str]:

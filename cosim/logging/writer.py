@@ -42,6 +42,15 @@ EPOCH_ISO = "2026-01-01T00:00:00Z"
 SCENE_PERIOD_NS = 100_000_000  # /scene at 10 Hz (and on change of the target)
 
 _DUMPS_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+
+
+def encode_payload(topic: str, payload: dict) -> bytes:
+    """A custom topic's message as the JSON bytes the log holds; CosimError naming the topic if JSON
+    cannot hold it (an integer beyond 64 bits, an object)."""
+    try:
+        return orjson.dumps(payload, option=_DUMPS_OPTIONS)
+    except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
+        raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
 _LATCH_MAX = 10_000  # latched messages kept for live clients (events: a few a run)
 
 
@@ -187,11 +196,7 @@ class McapLog:
             channel = self._register(topic, typed=False)
         if self._validate:
             validate_payload(topic, payload)
-        try:
-            data = orjson.dumps(payload, option=_DUMPS_OPTIONS)
-        except TypeError as exc:  # orjson.JSONEncodeError is a TypeError
-            raise CosimError(f"{topic}: payload cannot be encoded as JSON: {exc}") from None
-        channel.log(data, EPOCH_NS + t_ns)   # a failed write is kept by the sink: check()
+        channel.log(encode_payload(topic, payload), EPOCH_NS + t_ns)   # a failed write is kept by the sink: check()
         self._last_ns = t_ns
 
     def _log_typed(self, topic: str, t_ns: int, message) -> None:
